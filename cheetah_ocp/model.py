@@ -1,0 +1,428 @@
+"""Robot models: load a quadruped URDF and reduce it to a sagittal Pinocchio model.
+
+The sagittal (planar) model keeps the trunk's pitch and one leg per pair of legs
+that move in unison: ab/ad joints are locked at zero and each left/right pair is
+merged into one planar leg whose body is the sum of the two (boots included).
+The root is one composite joint (x, z, pitch) named ``root_joint``, so that
+floating-base tooling which asks for the root's ``nv`` (Crocoddyl's actuation
+models) applies. Generalised coordinates::
+
+    q = [x, z, pitch, front_hip, front_knee, hind_hip, hind_knee]   (nq = nv = 7)
+
+Positive pitch is the trunk's rotation about +y (nose down). Each sagittal joint
+angle equals the URDF angle of both joints of its pair; the pair's torque is the
+sum of its two motors' torques.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+from xml.etree import ElementTree as ET
+
+import numpy as np
+import pinocchio as pin
+
+from cheetah_ocp.exceptions import ModelError
+
+
+def _default_urdf() -> Path:
+    # A wheel carries urdf/ inside the package; a source checkout has it beside it.
+    here = Path(__file__).resolve().parent
+    for candidate in (here / "urdf", here.parent / "urdf"):
+        if (candidate / "mini_cheetah.urdf").is_file():
+            return candidate / "mini_cheetah.urdf"
+    return here.parent / "urdf" / "mini_cheetah.urdf"
+
+
+DEFAULT_URDF = _default_urdf()
+
+Variant = Literal["hardware", "paper"]
+VARIANTS: tuple[str, ...] = ("hardware", "paper")
+
+#: Point mass that replaces each boot in the paper's simulation model [kg].
+PAPER_BOOT_MASS = 0.5
+#: Rotor inertia about its spin axis [kg m^2] and gear ratios of the Mini Cheetah actuators.
+ROTOR_INERTIA = 63e-6
+GEAR_RATIOS = {"abad": 6.0, "hip": 6.0, "knee": 9.33}
+
+
+@dataclass(frozen=True)
+class SagittalSpec:
+    """How a quadruped's 3D model reduces to the sagittal plane.
+
+    Attributes:
+        locked: joints locked at zero (the ab/ad joints).
+        pairs: ``(sagittal name, left joint, right joint)``, parents before children.
+        feet: ``(sagittal frame, left frame, right frame)`` for the foot frames.
+        boots: links that the paper variant rewrites as point masses at their origin.
+        armature: reflected rotor inertia per URDF joint [kg m^2] (hardware variant).
+    """
+
+    locked: tuple[str, ...]
+    pairs: tuple[tuple[str, str, str], ...]
+    feet: tuple[tuple[str, str, str], ...] = ()
+    boots: tuple[str, ...] = ()
+    armature: dict[str, float] = field(default_factory=dict)
+
+
+def _mini_cheetah_spec() -> SagittalSpec:
+    pairs, feet, armature = [], [], {}
+    for end, (left, right) in (("front", ("fl", "fr")), ("hind", ("hl", "hr"))):
+        for joint in ("hip", "knee"):
+            pairs.append((f"{end}_{joint}", f"{left}_{joint}", f"{right}_{joint}"))
+            for side in (left, right):
+                armature[f"{side}_{joint}"] = GEAR_RATIOS[joint] ** 2 * ROTOR_INERTIA
+        feet.append((f"{end}_foot", f"{left}_foot", f"{right}_foot"))
+    return SagittalSpec(
+        locked=("fl_abad", "fr_abad", "hl_abad", "hr_abad"),
+        pairs=tuple(pairs),
+        feet=tuple(feet),
+        boots=("fl_boot", "fr_boot", "hl_boot", "hr_boot"),
+        armature=armature,
+    )
+
+
+MINI_CHEETAH = _mini_cheetah_spec()
+SAGITTAL_JOINTS: tuple[str, ...] = tuple(name for name, _, _ in MINI_CHEETAH.pairs)
+COORDINATES: tuple[str, ...] = ("x", "z", "pitch", *SAGITTAL_JOINTS)
+
+
+def _read_urdf(path: Path) -> ET.Element:
+    if not path.is_file():
+        raise ModelError(f"{path}: URDF file not found")
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise ModelError(f"{path}: malformed URDF ({exc})") from None
+    if root.tag != "robot":
+        raise ModelError(f"{path}: malformed URDF (root element is <{root.tag}>, expected <robot>)")
+    return root
+
+
+def _boots_as_point_masses(root: ET.Element, boots: tuple[str, ...], path: Path) -> None:
+    links = {link.get("name"): link for link in root.iter("link")}
+    for name in boots:
+        if name not in links:
+            raise ModelError(f"{path}: the paper variant needs link '{name}', which the URDF lacks")
+        link = links[name]
+        for old in link.findall("inertial"):
+            link.remove(old)
+        inertial = ET.SubElement(link, "inertial")
+        ET.SubElement(inertial, "origin", xyz="0 0 0", rpy="0 0 0")
+        ET.SubElement(inertial, "mass", value=repr(PAPER_BOOT_MASS))
+        ET.SubElement(inertial, "inertia", ixx="0", ixy="0", ixz="0", iyy="0", iyz="0", izz="0")
+
+
+def load_robot_model(
+    urdf: str | Path | None = None,
+    variant: Variant = "hardware",
+    spec: SagittalSpec = MINI_CHEETAH,
+) -> pin.Model:
+    """Load the full 3D model (free-flyer root) of a URDF, in the given variant.
+
+    Args:
+        urdf: path of the URDF; the packaged Mini Cheetah when None.
+        variant: ``"hardware"`` keeps the URDF's boots (0.532 kg, with their
+            rotational inertia); ``"paper"`` replaces each boot link of ``spec``
+            by a 0.5 kg point mass at its origin (the foot), as in the paper.
+        spec: names the boot links the paper variant rewrites.
+
+    Returns:
+        The Pinocchio model; masses in [kg], lengths in [m].
+
+    Raises:
+        ModelError: the file is missing or malformed, or the variant is unknown.
+    """
+    if variant not in VARIANTS:
+        raise ModelError(f"unknown model variant '{variant}' (expected one of: {', '.join(VARIANTS)})")
+    path = Path(urdf) if urdf is not None else DEFAULT_URDF
+    root = _read_urdf(path)
+    if variant == "paper":
+        _boots_as_point_masses(root, spec.boots, path)
+    try:
+        return pin.buildModelFromXML(ET.tostring(root, encoding="unicode"), pin.JointModelFreeFlyer())
+    except (RuntimeError, ValueError) as exc:
+        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ModelError(f"{path}: malformed URDF ({message})") from None
+
+
+def planar_root_joint() -> pin.JointModelComposite:
+    """Return the composite root joint: translation x, translation z, rotation about y."""
+    root = pin.JointModelComposite()
+    root.addJoint(pin.JointModelPX())
+    root.addJoint(pin.JointModelPZ())
+    root.addJoint(pin.JointModelRY())
+    return root
+
+
+def _joint_id(model: pin.Model, name: str) -> int:
+    if not model.existJointName(name):
+        raise ModelError(f"model '{model.name}' has no joint '{name}'")
+    return model.getJointId(name)
+
+
+def _check_sagittal(condition: bool, what: str) -> None:
+    if not condition:
+        raise ModelError(f"cannot reduce to the sagittal plane: {what}")
+
+
+def _is_about_y(rotation: np.ndarray) -> bool:
+    return bool(np.allclose(rotation[:, 1], [0.0, 1.0, 0.0], atol=1e-9))
+
+
+def reduce_to_sagittal(model: pin.Model, spec: SagittalSpec, armature: bool = False) -> pin.Model:
+    """Reduce a 3D quadruped model to its sagittal model.
+
+    The spec's ``locked`` joints are locked at zero; each pair's two joints must
+    rotate about the same axis, the sagittal normal (y), with frames that differ
+    only by a translation along it, so that under equal angles the two bodies
+    move as one rigid body; the merged body carries both inertias.
+
+    Args:
+        model: 3D model with a free-flyer root (see ``load_robot_model``).
+        spec: locked joints, pairs and foot frames.
+        armature: add the spec's reflected rotor inertias (both motors of a pair).
+
+    Returns:
+        A Pinocchio model with ``nq = nv = 3 + len(spec.pairs)``.
+
+    Raises:
+        ModelError: a named joint or frame is missing, or the pairs are not mirror images.
+    """
+    locked = [_joint_id(model, name) for name in spec.locked]
+    locked_model = pin.buildReducedModel(model, locked, pin.neutral(model))
+
+    planar = pin.Model()
+    planar.name = f"{model.name}_sagittal"
+    planar.gravity = locked_model.gravity
+    root = planar.addJoint(0, planar_root_joint(), pin.SE3.Identity(), "root_joint")
+    planar.appendBodyToJoint(root, locked_model.inertias[1], pin.SE3.Identity())
+    planar.addBodyFrame("trunk", root, pin.SE3.Identity(), 0)
+
+    # For each merged joint: its id in the planar model and the lateral offsets of
+    # the left and right joint frames from the merged frame (along y).
+    merged: dict[int, tuple[int, float]] = {1: (root, 0.0)}
+    lower = [-np.inf, -np.inf, -np.inf]
+    upper = [np.inf, np.inf, np.inf]
+    effort, velocity, arm = [0.0, 0.0, 0.0], [np.inf, np.inf, np.inf], [0.0, 0.0, 0.0]
+    for name, left_name, right_name in spec.pairs:
+        left, right = _joint_id(locked_model, left_name), _joint_id(locked_model, right_name)
+        jl, jr = locked_model.joints[left], locked_model.joints[right]
+        _check_sagittal(jl.shortname() == jr.shortname() == "JointModelRY",
+                        f"'{left_name}' and '{right_name}' must both be revolute about y "
+                        f"(got {jl.shortname()}, {jr.shortname()})")
+        pl, pr = locked_model.parents[left], locked_model.parents[right]
+        _check_sagittal(pl in merged and pr in merged and merged[pl][0] == merged[pr][0],
+                        f"the parents of '{left_name}' and '{right_name}' are not one merged joint")
+        parent_id = merged[pl][0]
+        ml, mr = locked_model.jointPlacements[left], locked_model.jointPlacements[right]
+        _check_sagittal(np.allclose(ml.rotation, mr.rotation, atol=1e-9) and _is_about_y(ml.rotation),
+                        f"'{left_name}' and '{right_name}' are not rotated alike about y")
+        # Joint frame origins expressed in the merged parent frame.
+        origin_l = ml.translation + np.array([0.0, merged[pl][1], 0.0])
+        origin_r = mr.translation + np.array([0.0, merged[pr][1], 0.0])
+        _check_sagittal(np.allclose(origin_l[[0, 2]], origin_r[[0, 2]], atol=1e-9),
+                        f"'{left_name}' and '{right_name}' are not mirror images in x and z")
+        middle = 0.5 * (origin_l + origin_r)
+        placement = pin.SE3(ml.rotation, middle)
+        # Offsets along y are unchanged by a rotation about y.
+        offset_l, offset_r = origin_l[1] - middle[1], origin_r[1] - middle[1]
+        jid = planar.addJoint(parent_id, pin.JointModelRY(), placement, name)
+        inertia = (pin.SE3(np.eye(3), np.array([0.0, offset_l, 0.0])).act(locked_model.inertias[left])
+                   + pin.SE3(np.eye(3), np.array([0.0, offset_r, 0.0])).act(locked_model.inertias[right]))
+        planar.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
+        planar.addBodyFrame(name, jid, pin.SE3.Identity(), 0)
+        merged[left], merged[right] = (jid, offset_l), (jid, offset_r)
+        il, ir = locked_model.idx_qs[left], locked_model.idx_qs[right]
+        lower.append(max(locked_model.lowerPositionLimit[il], locked_model.lowerPositionLimit[ir]))
+        upper.append(min(locked_model.upperPositionLimit[il], locked_model.upperPositionLimit[ir]))
+        vl, vr = locked_model.idx_vs[left], locked_model.idx_vs[right]
+        effort.append(locked_model.effortLimit[vl] + locked_model.effortLimit[vr])
+        velocity.append(min(locked_model.velocityLimit[vl], locked_model.velocityLimit[vr]))
+        arm.append(spec.armature.get(left_name, 0.0) + spec.armature.get(right_name, 0.0) if armature else 0.0)
+
+    for name, left_frame, right_frame in spec.feet:
+        frames = []
+        for frame_name in (left_frame, right_frame):
+            if not locked_model.existFrame(frame_name):
+                raise ModelError(f"model '{model.name}' has no frame '{frame_name}'")
+            frames.append(locked_model.frames[locked_model.getFrameId(frame_name)])
+        fl, fr = frames
+        _check_sagittal(fl.parentJoint in merged and merged[fl.parentJoint][0] == merged[fr.parentJoint][0],
+                        f"frames '{left_frame}' and '{right_frame}' are not on one merged joint")
+        jid = merged[fl.parentJoint][0]
+        tl = fl.placement.translation + np.array([0.0, merged[fl.parentJoint][1], 0.0])
+        tr = fr.placement.translation + np.array([0.0, merged[fr.parentJoint][1], 0.0])
+        planar.addFrame(pin.Frame(name, jid, pin.SE3(fl.placement.rotation, 0.5 * (tl + tr)),
+                                  pin.FrameType.OP_FRAME))
+
+    planar.lowerPositionLimit = np.array(lower)
+    planar.upperPositionLimit = np.array(upper)
+    planar.effortLimit = np.array(effort)
+    planar.velocityLimit = np.array(velocity)
+    planar.armature = np.array(arm)
+    return planar
+
+
+@dataclass(frozen=True, eq=False)
+class PlanarModel:
+    """The sagittal model of a quadruped and where it came from.
+
+    Attributes:
+        model: Pinocchio model, ``q = [x, z, pitch, *joint_names]``, nq = nv.
+        variant: ``"hardware"`` or ``"paper"``.
+        urdf: the URDF file it was built from.
+        joint_names: sagittal joint names, in coordinate order.
+        urdf_joints: the two URDF joints behind each sagittal joint.
+        armature: whether reflected rotor inertia is included.
+    """
+
+    model: pin.Model
+    variant: str
+    urdf: Path
+    joint_names: tuple[str, ...]
+    urdf_joints: tuple[tuple[str, str], ...]
+    armature: bool
+
+    @property
+    def n_joints(self) -> int:
+        """Number of sagittal leg joints (4 for a quadruped)."""
+        return len(self.joint_names)
+
+    @property
+    def joint_lower(self) -> np.ndarray:
+        """Lower mechanical joint limits [rad], shape (n_joints,)."""
+        return np.array(self.model.lowerPositionLimit[3:])
+
+    @property
+    def joint_upper(self) -> np.ndarray:
+        """Upper mechanical joint limits [rad], shape (n_joints,)."""
+        return np.array(self.model.upperPositionLimit[3:])
+
+    @property
+    def pair_torque_limit(self) -> np.ndarray:
+        """Torque bound of each sagittal joint, the sum of its two motors [N m]."""
+        return np.array(self.model.effortLimit[3:])
+
+    @property
+    def motor_torque_limit(self) -> np.ndarray:
+        """Torque bound of one motor of each pair [N m]."""
+        return self.pair_torque_limit / 2.0
+
+    @property
+    def velocity_limit(self) -> np.ndarray:
+        """Joint speed limits [rad/s], shape (n_joints,)."""
+        return np.array(self.model.velocityLimit[3:])
+
+    @property
+    def total_mass(self) -> float:
+        """Total mass [kg]."""
+        return float(pin.computeTotalMass(self.model))
+
+    def full_configuration(self, pitch: float, joints: np.ndarray) -> np.ndarray:
+        """Return q (nq,) with the root at the origin, for pitch [rad] and joint angles [rad]."""
+        return np.concatenate([[0.0, 0.0, pitch], joints])
+
+    def summary(self) -> dict:
+        """Return masses [kg], inertias [kg m^2] of the merged bodies, limits and variant."""
+        model = self.model
+        bodies = []
+        for jid in range(1, model.njoints):
+            inertia = model.inertias[jid]
+            bodies.append({
+                "joint": model.names[jid],
+                "mass_kg": float(inertia.mass),
+                "com_m": [float(c) for c in inertia.lever],
+                "inertia_about_com_kgm2": np.asarray(inertia.inertia).round(9).tolist(),
+            })
+        return {
+            "model": model.name,
+            "variant": self.variant,
+            "urdf": str(self.urdf),
+            "armature": self.armature,
+            "nq": model.nq,
+            "nv": model.nv,
+            "coordinates": list(COORDINATES[:3]) + list(self.joint_names),
+            "total_mass_kg": self.total_mass,
+            "bodies": bodies,
+            "joints": [
+                {
+                    "name": name,
+                    "urdf_joints": list(urdf_joints),
+                    "lower_rad": float(lo),
+                    "upper_rad": float(hi),
+                    "motor_torque_limit_nm": float(tau),
+                    "pair_torque_limit_nm": float(2 * tau),
+                    "velocity_limit_rad_s": float(vel),
+                    "armature_kgm2": float(arm),
+                }
+                for name, urdf_joints, lo, hi, tau, vel, arm in zip(
+                    self.joint_names, self.urdf_joints, self.joint_lower, self.joint_upper,
+                    self.motor_torque_limit, self.velocity_limit, model.armature[3:], strict=True)
+            ],
+        }
+
+
+def load_planar_model(
+    variant: Variant = "hardware",
+    urdf: str | Path | None = None,
+    armature: bool | None = None,
+    spec: SagittalSpec = MINI_CHEETAH,
+) -> PlanarModel:
+    """Load a URDF and reduce it to the sagittal model.
+
+    Args:
+        variant: ``"hardware"`` (real boots, armature on by default) or
+            ``"paper"`` (0.5 kg point-mass boots, no armature), see ``load_robot_model``.
+        urdf: path of the URDF; the packaged Mini Cheetah when None.
+        armature: include reflected rotor inertia; the variant's default when None.
+        spec: how the URDF reduces (the Mini Cheetah's by default).
+
+    Returns:
+        The sagittal ``PlanarModel``.
+
+    Raises:
+        ModelError: missing or malformed URDF, unknown variant, impossible reduction.
+    """
+    full = load_robot_model(urdf, variant, spec)
+    use_armature = (variant == "hardware") if armature is None else bool(armature)
+    planar = reduce_to_sagittal(full, spec, armature=use_armature)
+    return PlanarModel(
+        model=planar,
+        variant=variant,
+        urdf=Path(urdf) if urdf is not None else DEFAULT_URDF,
+        joint_names=tuple(name for name, _, _ in spec.pairs),
+        urdf_joints=tuple((left, right) for _, left, right in spec.pairs),
+        armature=use_armature,
+    )
+
+
+def summary_text(summary: dict) -> str:
+    """Format a model summary (``PlanarModel.summary()``) for people."""
+    lines = [
+        f"{summary['model']}  variant={summary['variant']}  armature={summary['armature']}",
+        f"urdf: {summary['urdf']}",
+        f"nq = nv = {summary['nq']}: {', '.join(summary['coordinates'])}",
+        f"total mass: {summary['total_mass_kg']:.4f} kg",
+        "",
+        f"{'body (joint)':<14}{'mass kg':>9}{'com x,z m':>18}{'Iyy kg m^2':>13}",
+    ]
+    for body in summary["bodies"]:
+        com = body["com_m"]
+        iyy = body["inertia_about_com_kgm2"][1][1]
+        lines.append(f"{body['joint']:<14}{body['mass_kg']:>9.4f}{com[0]:>9.4f}{com[2]:>9.4f}{iyy:>13.3e}")
+    lines += ["", f"{'joint':<12}{'range rad':>18}{'motor N m':>11}{'pair N m':>10}{'rad/s':>7}{'armature':>10}"]
+    for j in summary["joints"]:
+        lines.append(
+            f"{j['name']:<12}{j['lower_rad']:>9.3f}{j['upper_rad']:>9.3f}{j['motor_torque_limit_nm']:>11.1f}"
+            f"{j['pair_torque_limit_nm']:>10.1f}{j['velocity_limit_rad_s']:>7.1f}{j['armature_kgm2']:>10.2e}"
+        )
+    return "\n".join(lines)
+
+
+def summary_json(summary: dict) -> str:
+    """Format a model summary as JSON."""
+    return json.dumps(summary, indent=2)
