@@ -265,12 +265,20 @@ def falling_cat_dynamics(planar: PlanarModel) -> FallingCatDynamics:
     q = ca.vertcat(0, 0, 0, joints)
     v = ca.vertcat(0, 0, pitch_rate, rates)
     a = rigid.aba_free_fall(q, v, ca.vertcat(0, 0, 0, u))
-    xdot = ca.vertcat(pitch_rate, rates, a[2], a[3:])
+    xdot = ca.vertcat(pitch_rate, a[2], rates, a[3:])  # d/dt of [pitch, pitch rate, q, qdot]
     f = ca.Function("f", [x, u], [xdot], ["x", "u"], ["xdot"])
+    step = ca.Function("rk4_step", [x, u, dt], [rk4(f, x, u, dt)], ["x", "u", "dt"], ["x_next"])
+    return FallingCatDynamics(rigid_body=rigid, f=f, step=step)
+
+
+def rk4(f: ca.Function, x, u, dt):
+    """One classical RK4 step of ``xdot = f(x, u)`` with u held, as an SX or MX expression.
+
+    With MX arguments the four evaluations stay calls of ``f``, so derivatives of
+    the step are built from derivatives of ``f``: a compact graph.
+    """
     k1 = f(x, u)
     k2 = f(x + 0.5 * dt * k1, u)
     k3 = f(x + 0.5 * dt * k2, u)
     k4 = f(x + dt * k3, u)
-    x_next = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    step = ca.Function("rk4_step", [x, u, dt], [x_next], ["x", "u", "dt"], ["x_next"])
-    return FallingCatDynamics(rigid_body=rigid, f=f, step=step)
+    return x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)

@@ -16,7 +16,13 @@ sum of its two motors' torques.
 
 from __future__ import annotations
 
+import argparse
 import json
+import os
+import sys
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -25,7 +31,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pinocchio as pin
 
-from cheetah_ocp.exceptions import ModelError
+from cheetah_ocp.exceptions import CheetahOcpError, ModelError
 
 
 def _default_urdf() -> Path:
@@ -102,11 +108,16 @@ def _read_urdf(path: Path) -> ET.Element:
     return root
 
 
-def _boots_as_point_masses(root: ET.Element, boots: tuple[str, ...], path: Path) -> None:
+def _check_boots(root: ET.Element, boots: tuple[str, ...], path: Path) -> None:
+    names = {link.get("name") for link in root.iter("link")}
+    missing = [name for name in boots if name not in names]
+    if missing:
+        raise ModelError(f"{path}: the URDF lacks the boot link(s) {', '.join(missing)} that the spec names")
+
+
+def _boots_as_point_masses(root: ET.Element, boots: tuple[str, ...]) -> None:
     links = {link.get("name"): link for link in root.iter("link")}
     for name in boots:
-        if name not in links:
-            raise ModelError(f"{path}: the paper variant needs link '{name}', which the URDF lacks")
         link = links[name]
         for old in link.findall("inertial"):
             link.remove(old)
@@ -114,6 +125,30 @@ def _boots_as_point_masses(root: ET.Element, boots: tuple[str, ...], path: Path)
         ET.SubElement(inertial, "origin", xyz="0 0 0", rpy="0 0 0")
         ET.SubElement(inertial, "mass", value=repr(PAPER_BOOT_MASS))
         ET.SubElement(inertial, "inertia", ixx="0", ixy="0", ixz="0", iyy="0", iyz="0", izz="0")
+
+
+@contextmanager
+def _native_stderr() -> Iterator[list[str]]:
+    """Capture what native code writes to file descriptor 2 (urdfdom logs its parse errors there).
+
+    Yields a list that holds the captured lines once the block exits.
+    """
+    lines: list[str] = []
+    try:
+        saved = os.dup(2)
+    except OSError:  # no file descriptor 2: nothing to capture
+        yield lines
+        return
+    with tempfile.TemporaryFile() as tmp:
+        sys.stderr.flush()
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            lines.extend(tmp.read().decode(errors="replace").splitlines())
 
 
 def load_robot_model(
@@ -128,25 +163,46 @@ def load_robot_model(
         variant: ``"hardware"`` keeps the URDF's boots (0.532 kg, with their
             rotational inertia); ``"paper"`` replaces each boot link of ``spec``
             by a 0.5 kg point mass at its origin (the foot), as in the paper.
-        spec: names the boot links the paper variant rewrites.
+        spec: names the boot links, which the URDF must have (the paper variant
+            rewrites them).
 
     Returns:
         The Pinocchio model; masses in [kg], lengths in [m].
 
     Raises:
-        ModelError: the file is missing or malformed, or the variant is unknown.
+        ModelError: the file is missing, is not XML, is a URDF that Pinocchio (urdfdom)
+            rejects or that lacks the spec's boot links, or the variant is unknown.
+            The message names the file and urdfdom's reason, in one line.
     """
     if variant not in VARIANTS:
         raise ModelError(f"unknown model variant '{variant}' (expected one of: {', '.join(VARIANTS)})")
     path = Path(urdf) if urdf is not None else DEFAULT_URDF
     root = _read_urdf(path)
+    model = _build_model(root, path)  # the file as written must be valid, whatever the variant
+    _check_boots(root, spec.boots, path)
     if variant == "paper":
-        _boots_as_point_masses(root, spec.boots, path)
-    try:
-        return pin.buildModelFromXML(ET.tostring(root, encoding="unicode"), pin.JointModelFreeFlyer())
-    except (RuntimeError, ValueError) as exc:
-        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ModelError(f"{path}: malformed URDF ({message})") from None
+        _boots_as_point_masses(root, spec.boots)
+        model = _build_model(root, path)
+    return model
+
+
+def _build_model(root: ET.Element, path: Path) -> pin.Model:
+    model, message = None, None
+    with _native_stderr() as logged:
+        try:
+            model = pin.buildModelFromXML(ET.tostring(root, encoding="unicode"), pin.JointModelFreeFlyer())
+        except (RuntimeError, ValueError) as exc:
+            message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    # urdfdom reports the actual problem on stderr ("Error:   <what>" then "at line ..."),
+    # and for some problems (a mass that is not a number) still returns a model.
+    errors = [line.removeprefix("Error:").strip() for line in logged if line.startswith("Error:")]
+    if errors:
+        raise ModelError(f"{path}: malformed URDF ({errors[0]})")
+    if logged:
+        print("\n".join(logged), file=sys.stderr)
+    if model is None:
+        raise ModelError(f"{path}: malformed URDF ({message})")
+    return model
 
 
 def planar_root_joint() -> pin.JointModelComposite:
@@ -192,6 +248,8 @@ def reduce_to_sagittal(model: pin.Model, spec: SagittalSpec, armature: bool = Fa
     Raises:
         ModelError: a named joint or frame is missing, or the pairs are not mirror images.
     """
+    _check_sagittal(model.njoints > 1 and model.joints[1].shortname() == "JointModelFreeFlyer",
+                    f"model '{model.name}' has no free-flyer root joint")
     locked = [_joint_id(model, name) for name in spec.locked]
     locked_model = pin.buildReducedModel(model, locked, pin.neutral(model))
 
@@ -244,6 +302,10 @@ def reduce_to_sagittal(model: pin.Model, spec: SagittalSpec, armature: bool = Fa
         velocity.append(min(locked_model.velocityLimit[vl], locked_model.velocityLimit[vr]))
         arm.append(spec.armature.get(left_name, 0.0) + spec.armature.get(right_name, 0.0) if armature else 0.0)
 
+    # A joint that is neither locked nor in a pair would silently lose its bodies.
+    left_over = [locked_model.names[j] for j in range(2, locked_model.njoints) if j not in merged]
+    _check_sagittal(not left_over, f"joints {', '.join(left_over)} are neither locked nor in a pair")
+
     for name, left_frame, right_frame in spec.feet:
         frames = []
         for frame_name in (left_frame, right_frame):
@@ -251,11 +313,15 @@ def reduce_to_sagittal(model: pin.Model, spec: SagittalSpec, armature: bool = Fa
                 raise ModelError(f"model '{model.name}' has no frame '{frame_name}'")
             frames.append(locked_model.frames[locked_model.getFrameId(frame_name)])
         fl, fr = frames
-        _check_sagittal(fl.parentJoint in merged and merged[fl.parentJoint][0] == merged[fr.parentJoint][0],
+        _check_sagittal(fl.parentJoint in merged and fr.parentJoint in merged
+                        and merged[fl.parentJoint][0] == merged[fr.parentJoint][0],
                         f"frames '{left_frame}' and '{right_frame}' are not on one merged joint")
         jid = merged[fl.parentJoint][0]
         tl = fl.placement.translation + np.array([0.0, merged[fl.parentJoint][1], 0.0])
         tr = fr.placement.translation + np.array([0.0, merged[fr.parentJoint][1], 0.0])
+        _check_sagittal(np.allclose(tl[[0, 2]], tr[[0, 2]], atol=1e-9)
+                        and np.allclose(fl.placement.rotation, fr.placement.rotation, atol=1e-9),
+                        f"frames '{left_frame}' and '{right_frame}' are not mirror images")
         planar.addFrame(pin.Frame(name, jid, pin.SE3(fl.placement.rotation, 0.5 * (tl + tr)),
                                   pin.FrameType.OP_FRAME))
 
@@ -388,12 +454,16 @@ def load_planar_model(
         ModelError: missing or malformed URDF, unknown variant, impossible reduction.
     """
     full = load_robot_model(urdf, variant, spec)
+    path = Path(urdf) if urdf is not None else DEFAULT_URDF
     use_armature = (variant == "hardware") if armature is None else bool(armature)
-    planar = reduce_to_sagittal(full, spec, armature=use_armature)
+    try:
+        planar = reduce_to_sagittal(full, spec, armature=use_armature)
+    except ModelError as exc:
+        raise ModelError(f"{path}: {exc}") from None
     return PlanarModel(
         model=planar,
         variant=variant,
-        urdf=Path(urdf) if urdf is not None else DEFAULT_URDF,
+        urdf=path,
         joint_names=tuple(name for name, _, _ in spec.pairs),
         urdf_joints=tuple((left, right) for _, left, right in spec.pairs),
         armature=use_armature,
@@ -426,3 +496,36 @@ def summary_text(summary: dict) -> str:
 def summary_json(summary: dict) -> str:
     """Format a model summary as JSON."""
     return json.dumps(summary, indent=2)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print the sagittal model's summary: ``python -m cheetah_ocp.model``.
+
+    Args:
+        argv: command-line arguments (``sys.argv[1:]`` when None).
+
+    Returns:
+        The exit status: 0, or 2 when the model cannot be loaded (the reason on stderr).
+    """
+    parser = argparse.ArgumentParser(
+        prog="python -m cheetah_ocp.model",
+        description="Load the Mini Cheetah URDF, reduce it to the sagittal model and print its summary.",
+    )
+    parser.add_argument("--model", choices=VARIANTS, default="hardware",
+                        help="hardware: real boots and rotor inertia; paper: 0.5 kg point-mass boots "
+                             "(default: %(default)s)")
+    parser.add_argument("--urdf", type=Path, default=None, help=f"URDF file (default: {DEFAULT_URDF})")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    args = parser.parse_args(argv)
+    try:
+        planar = load_planar_model(args.model, urdf=args.urdf)
+    except CheetahOcpError as exc:
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    summary = planar.summary()
+    print(summary_json(summary) if args.json else summary_text(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

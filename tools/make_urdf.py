@@ -16,6 +16,21 @@ Choices made where the sources disagree or are silent:
 * the boot: two rolls of 40 US nickels (200 g each, 21.21 mm diameter, 78 mm
   long) side by side along the shank, in a 132 g printed shell (thin-walled box,
   52 x 48 x 92 mm), 532 g in all, centred 15 mm beyond the foot.
+
+Collision geometry (visual = collision; it only feeds ``cheetah_ocp.collision``,
+never the inertias, which stay MIT's CAD values):
+
+* trunk: 0.30 x 0.19 x 0.093 m box, the simplified collision box of the public
+  Mini Cheetah descriptions (the hips at x = +-0.19 stand 40 mm beyond its ends);
+* actuators: 96 mm diameter (radius 48 mm), the Mini Cheetah module (from the
+  actuator thesis, as remembered: not re-checked against a drawing). Each ab/ad
+  actuator is an 80 mm cylinder along x on the trunk, ending at the hip axis;
+  the hip and knee actuators are stacked along y on the ab/ad link, an 80 mm
+  cylinder whose outer face is the hip joint's plane;
+* thigh: 40 mm (x) by 32 mm (y) box from hip to knee, outboard of the hip plane
+  (the thigh COM is 16 mm outboard: its centre);
+* shank: 22 mm diameter rod from knee to foot, in the hip plane; foot: 40 mm
+  squash ball; boot: the shell box above (the nickel rolls are inside it).
 """
 
 from __future__ import annotations
@@ -54,13 +69,14 @@ BOOT_MASS = 0.532
 BOOT_SHELL_SIZE = (0.052, 0.048, 0.092)  # x, y, z (z along the shank)
 BOOT_BEYOND_FOOT = 0.015  # boot centre beyond the foot, along the shank
 
-# Collision and visual primitives [m].
-TRUNK_BOX = (0.28, 0.10, 0.10)
-ABAD_HOUSING = (0.045, 0.08)  # ab/ad motor: radius, length along x, on the trunk
-HIP_MODULE = (0.048, 0.075)  # hip and knee motors: radius, length along y, on the ab/ad link
-THIGH_BOX = (0.034, 0.030, THIGH_LENGTH)
-SHANK_RADIUS = 0.011
-FOOT_RADIUS = 0.019
+# Collision and visual primitives [m] (see the module docstring for the sources).
+TRUNK_BOX = (0.30, 0.19, 0.093)  # x, y, z, centred on the trunk frame
+ACTUATOR_RADIUS = 0.048  # 96 mm actuator housing
+ABAD_HOUSING = (ACTUATOR_RADIUS, 0.08)  # ab/ad motor: radius, length along x, on the trunk, ends at the hip axis
+HIP_MODULE = (ACTUATOR_RADIUS, 0.08)  # hip + knee motors: radius, length along y, outer face at the hip plane
+THIGH_BOX = (0.040, 0.032, THIGH_LENGTH)  # x, y (outboard of the hip plane), z (hip to knee)
+SHANK_RADIUS = 0.011  # rod from knee to foot, in the hip plane
+FOOT_RADIUS = 0.020  # squash ball
 
 LEGS = {"fl": (1, 1), "fr": (1, -1), "hl": (-1, 1), "hr": (-1, -1)}  # (x sign, y sign)
 
@@ -176,7 +192,8 @@ def build_urdf() -> str:
         link = ET.SubElement(robot, "link", name=abad)
         _inertial(link, *_mirror(ABAD, sy))
         radius, length = HIP_MODULE
-        _both(link, (0, sy * THIGH_OFFSET_Y / 2, 0), (math.pi / 2, 0, 0), _cylinder(radius, length), "motor")
+        _both(link, (0, sy * (THIGH_OFFSET_Y - length / 2), 0), (math.pi / 2, 0, 0), _cylinder(radius, length),
+              "motor")
         _joint(robot, f"{leg}_abad", "revolute", "trunk", abad, (sx * HIP_X, sy * HIP_Y, 0),
                (1, 0, 0), LIMITS["abad"])
 

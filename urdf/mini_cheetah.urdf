@@ -22,66 +22,66 @@
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry>
-        <box size="0.28 0.1 0.1"/>
+        <box size="0.3 0.19 0.093"/>
       </geometry>
       <material name="body"/>
     </visual>
     <collision>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry>
-        <box size="0.28 0.1 0.1"/>
+        <box size="0.3 0.19 0.093"/>
       </geometry>
     </collision>
     <visual>
       <origin xyz="0.15 0.049 0" rpy="0 1.57079633 0"/>
       <geometry>
-        <cylinder radius="0.045" length="0.08"/>
+        <cylinder radius="0.048" length="0.08"/>
       </geometry>
       <material name="motor"/>
     </visual>
     <collision>
       <origin xyz="0.15 0.049 0" rpy="0 1.57079633 0"/>
       <geometry>
-        <cylinder radius="0.045" length="0.08"/>
+        <cylinder radius="0.048" length="0.08"/>
       </geometry>
     </collision>
     <visual>
       <origin xyz="0.15 -0.049 0" rpy="0 1.57079633 0"/>
       <geometry>
-        <cylinder radius="0.045" length="0.08"/>
+        <cylinder radius="0.048" length="0.08"/>
       </geometry>
       <material name="motor"/>
     </visual>
     <collision>
       <origin xyz="0.15 -0.049 0" rpy="0 1.57079633 0"/>
       <geometry>
-        <cylinder radius="0.045" length="0.08"/>
+        <cylinder radius="0.048" length="0.08"/>
       </geometry>
     </collision>
     <visual>
       <origin xyz="-0.15 0.049 0" rpy="0 1.57079633 0"/>
       <geometry>
-        <cylinder radius="0.045" length="0.08"/>
+        <cylinder radius="0.048" length="0.08"/>
       </geometry>
       <material name="motor"/>
     </visual>
     <collision>
       <origin xyz="-0.15 0.049 0" rpy="0 1.57079633 0"/>
       <geometry>
-        <cylinder radius="0.045" length="0.08"/>
+        <cylinder radius="0.048" length="0.08"/>
       </geometry>
     </collision>
     <visual>
       <origin xyz="-0.15 -0.049 0" rpy="0 1.57079633 0"/>
       <geometry>
-        <cylinder radius="0.045" length="0.08"/>
+        <cylinder radius="0.048" length="0.08"/>
       </geometry>
       <material name="motor"/>
     </visual>
     <collision>
       <origin xyz="-0.15 -0.049 0" rpy="0 1.57079633 0"/>
       <geometry>
-        <cylinder radius="0.045" length="0.08"/>
+        <cylinder radius="0.048" length="0.08"/>
       </geometry>
     </collision>
   </link>
@@ -92,16 +92,16 @@
       <inertia ixx="0.000381" ixy="5.8e-05" ixz="4.5e-07" iyy="0.00056" iyz="9.5e-07" izz="0.000444"/>
     </inertial>
     <visual>
-      <origin xyz="0 0.031 0" rpy="1.57079633 0 0"/>
+      <origin xyz="0 0.022 0" rpy="1.57079633 0 0"/>
       <geometry>
-        <cylinder radius="0.048" length="0.075"/>
+        <cylinder radius="0.048" length="0.08"/>
       </geometry>
       <material name="motor"/>
     </visual>
     <collision>
-      <origin xyz="0 0.031 0" rpy="1.57079633 0 0"/>
+      <origin xyz="0 0.022 0" rpy="1.57079633 0 0"/>
       <geometry>
-        <cylinder radius="0.048" length="0.075"/>
+        <cylinder radius="0.048" length="0.08"/>
       </geometry>
     </collision>
   </link>
@@ -119,16 +119,16 @@
       <inertia ixx="0.001983" ixy="0.000245" ixz="1.3e-05" iyy="0.002103" iyz="1.5e-06" izz="0.000408"/>
     </inertial>
     <visual>
-      <origin xyz="0 0.015 -0.1045" rpy="0 0 0"/>
+      <origin xyz="0 0.016 -0.1045" rpy="0 0 0"/>
       <geometry>
-        <box size="0.034 0.03 0.209"/>
+        <box size="0.04 0.032 0.209"/>
       </geometry>
       <material name="link"/>
     </visual>
     <collision>
-      <origin xyz="0 0.015 -0.1045" rpy="0 0 0"/>
+      <origin xyz="0 0.016 -0.1045" rpy="0 0 0"/>
       <geometry>
-        <box size="0.034 0.03 0.209"/>
+        <box size="0.04 0.032 0.209"/>
       </geometry>
     </collision>
   </link>
@@ -170,14 +170,14 @@
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry>
-        <sphere radius="0.019"/>
+        <sphere radius="0.02"/>
       </geometry>
       <material name="boot"/>
     </visual>
     <collision>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry>
-        <sphere radius="0.019"/>
+        <sphere radius="0.02"/>
       </geometry>
     </collision>
   </link>
@@ -218,16 +218,16 @@
       <inertia ixx="0.000381" ixy="-5.8e-05" ixz="4.5e-07" iyy="0.00056" iyz="-9.5e-07" izz="0.000444"/>
     </inertial>
     <visual>
-      <origin xyz="0 -0.031 0" rpy="1.57079633 0 0"/>
+      <origin xyz="0 -0.022 0" rpy="1.57079633 0 0"/>
       <geometry>
-        <cylinder radius="0.048" length="0.075"/>
+        <cylinder radius="0.048" length="0.08"/>
       </geometry>
       <material name="motor"/>
     </visual>
     <collision>
-      <origin xyz="0 -0.031 0" rpy="1.57079633 0 0"/>
+      <origin xyz="0 -0.022 0" rpy="1.57079633 0 0"/>
       <geometry>
-        <cylinder radius="0.048" length="0.075"/>
+        <cylinder radius="0.048" length="0.08"/>
       </geometry>
     </collision>
   </link>
@@ -245,16 +245,16 @@
       <inertia ixx="0.001983" ixy="-0.000245" ixz="1.3e-05" iyy="0.002103" iyz="-1.5e-06" izz="0.000408"/>
     </inertial>
     <visual>
-      <origin xyz="0 -0.015 -0.1045" rpy="0 0 0"/>
+      <origin xyz="0 -0.016 -0.1045" rpy="0 0 0"/>
       <geometry>
-        <box size="0.034 0.03 0.209"/>
+        <box size="0.04 0.032 0.209"/>
       </geometry>
       <material name="link"/>
     </visual>
     <collision>
-      <origin xyz="0 -0.015 -0.1045" rpy="0 0 0"/>
+      <origin xyz="0 -0.016 -0.1045" rpy="0 0 0"/>
       <geometry>
-        <box size="0.034 0.03 0.209"/>
+        <box size="0.04 0.032 0.209"/>
       </geometry>
     </collision>
   </link>
@@ -296,14 +296,14 @@
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry>
-        <sphere radius="0.019"/>
+        <sphere radius="0.02"/>
       </geometry>
       <material name="boot"/>
     </visual>
     <collision>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry>
-        <sphere radius="0.019"/>
+        <sphere radius="0.02"/>
       </geometry>
     </collision>
   </link>
@@ -344,16 +344,16 @@
       <inertia ixx="0.000381" ixy="5.8e-05" ixz="4.5e-07" iyy="0.00056" iyz="9.5e-07" izz="0.000444"/>
     </inertial>
     <visual>
-      <origin xyz="0 0.031 0" rpy="1.57079633 0 0"/>
+      <origin xyz="0 0.022 0" rpy="1.57079633 0 0"/>
       <geometry>
-        <cylinder radius="0.048" length="0.075"/>
+        <cylinder radius="0.048" length="0.08"/>
       </geometry>
       <material name="motor"/>
     </visual>
     <collision>
-      <origin xyz="0 0.031 0" rpy="1.57079633 0 0"/>
+      <origin xyz="0 0.022 0" rpy="1.57079633 0 0"/>
       <geometry>
-        <cylinder radius="0.048" length="0.075"/>
+        <cylinder radius="0.048" length="0.08"/>
       </geometry>
     </collision>
   </link>
@@ -371,16 +371,16 @@
       <inertia ixx="0.001983" ixy="0.000245" ixz="1.3e-05" iyy="0.002103" iyz="1.5e-06" izz="0.000408"/>
     </inertial>
     <visual>
-      <origin xyz="0 0.015 -0.1045" rpy="0 0 0"/>
+      <origin xyz="0 0.016 -0.1045" rpy="0 0 0"/>
       <geometry>
-        <box size="0.034 0.03 0.209"/>
+        <box size="0.04 0.032 0.209"/>
       </geometry>
       <material name="link"/>
     </visual>
     <collision>
-      <origin xyz="0 0.015 -0.1045" rpy="0 0 0"/>
+      <origin xyz="0 0.016 -0.1045" rpy="0 0 0"/>
       <geometry>
-        <box size="0.034 0.03 0.209"/>
+        <box size="0.04 0.032 0.209"/>
       </geometry>
     </collision>
   </link>
@@ -422,14 +422,14 @@
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry>
-        <sphere radius="0.019"/>
+        <sphere radius="0.02"/>
       </geometry>
       <material name="boot"/>
     </visual>
     <collision>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry>
-        <sphere radius="0.019"/>
+        <sphere radius="0.02"/>
       </geometry>
     </collision>
   </link>
@@ -470,16 +470,16 @@
       <inertia ixx="0.000381" ixy="-5.8e-05" ixz="4.5e-07" iyy="0.00056" iyz="-9.5e-07" izz="0.000444"/>
     </inertial>
     <visual>
-      <origin xyz="0 -0.031 0" rpy="1.57079633 0 0"/>
+      <origin xyz="0 -0.022 0" rpy="1.57079633 0 0"/>
       <geometry>
-        <cylinder radius="0.048" length="0.075"/>
+        <cylinder radius="0.048" length="0.08"/>
       </geometry>
       <material name="motor"/>
     </visual>
     <collision>
-      <origin xyz="0 -0.031 0" rpy="1.57079633 0 0"/>
+      <origin xyz="0 -0.022 0" rpy="1.57079633 0 0"/>
       <geometry>
-        <cylinder radius="0.048" length="0.075"/>
+        <cylinder radius="0.048" length="0.08"/>
       </geometry>
     </collision>
   </link>
@@ -497,16 +497,16 @@
       <inertia ixx="0.001983" ixy="-0.000245" ixz="1.3e-05" iyy="0.002103" iyz="-1.5e-06" izz="0.000408"/>
     </inertial>
     <visual>
-      <origin xyz="0 -0.015 -0.1045" rpy="0 0 0"/>
+      <origin xyz="0 -0.016 -0.1045" rpy="0 0 0"/>
       <geometry>
-        <box size="0.034 0.03 0.209"/>
+        <box size="0.04 0.032 0.209"/>
       </geometry>
       <material name="link"/>
     </visual>
     <collision>
-      <origin xyz="0 -0.015 -0.1045" rpy="0 0 0"/>
+      <origin xyz="0 -0.016 -0.1045" rpy="0 0 0"/>
       <geometry>
-        <box size="0.034 0.03 0.209"/>
+        <box size="0.04 0.032 0.209"/>
       </geometry>
     </collision>
   </link>
@@ -548,14 +548,14 @@
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry>
-        <sphere radius="0.019"/>
+        <sphere radius="0.02"/>
       </geometry>
       <material name="boot"/>
     </visual>
     <collision>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry>
-        <sphere radius="0.019"/>
+        <sphere radius="0.02"/>
       </geometry>
     </collision>
   </link>

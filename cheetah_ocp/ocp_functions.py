@@ -1,0 +1,109 @@
+"""The stage functions every optimiser shares: RK4 step, cost, and their derivatives.
+
+Built once per problem structure from ``dynamics.falling_cat_dynamics`` and the
+problem's weights, as SX Functions of one stage, optionally compiled to C
+(``codegen``). Solvers evaluate them for all stages at once with ``map``:
+Ipopt/FATROP through an MX graph of one stage, DDP numerically.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from cheetah_ocp.codegen import compile_functions
+from cheetah_ocp.dynamics import FallingCatDynamics, falling_cat_dynamics, rk4
+from cheetah_ocp.problem import Problem
+
+
+@dataclass(frozen=True, eq=False)
+class OcpFunctions:
+    """Stage functions of a problem, with ``z = [x; u]`` (nx + nu = 14).
+
+    Attributes:
+        dynamics: the continuous dynamics they were built from.
+        step: ``(x, u) -> x_next``, one RK4 step of the problem's dt.
+        step_jac: ``(x, u) -> (x_next, dF/dz)``, dF/dz of shape (nx, nz).
+        step_hess: ``(x, u, lam) -> h``, the upper triangle (column-major) of the
+            Hessian of ``lam' F(x, u)`` w.r.t. z, as nz (nz + 1) / 2 numbers.
+        running: ``(x, u) -> dt * (|x - x_des|^2_Q + |u|^2_R)``.
+        terminal: ``x -> |x - x_des|^2_Qf``.
+        running_hess: constant Hessian of ``running`` w.r.t. z, (nz, nz).
+        terminal_hess: constant Hessian of ``terminal``, (nx, nx).
+        x_des: the desired state (nx,).
+    """
+
+    dynamics: FallingCatDynamics
+    step: ca.Function
+    step_jac: ca.Function
+    step_hess: ca.Function
+    running: ca.Function
+    terminal: ca.Function
+    running_hess: np.ndarray
+    terminal_hess: np.ndarray
+    x_des: np.ndarray
+
+    @property
+    def nx(self) -> int:
+        """State dimension."""
+        return self.step.size1_in(0)
+
+    @property
+    def nu(self) -> int:
+        """Input dimension."""
+        return self.step.size1_in(1)
+
+    def running_grad(self, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
+        """Gradients of the running cost at each stage, (N, nz), for states (N, nx), inputs (N, nu)."""
+        return np.hstack([xs - self.x_des, us]) @ self.running_hess
+
+    def terminal_grad(self, x: np.ndarray) -> np.ndarray:
+        """Gradient of the terminal cost, (nx,)."""
+        return self.terminal_hess @ (x - self.x_des)
+
+
+def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions:
+    """Build (and compile, unless told not to) the stage functions of a problem.
+
+    Args:
+        problem: its model, dt, weights and x_des are used; x0 is not.
+        compiled: generate C and compile it (cached on disk) for speed.
+
+    Returns:
+        The ``OcpFunctions``.
+    """
+    dynamics = falling_cat_dynamics(problem.model)
+    nx, nu = problem.nx, problem.nu
+    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+    step = ca.Function("cat_step", [x, u], [dynamics.step(x, u, problem.dt)], ["x", "u"], ["x_next"])
+    # Derivatives through an MX graph of four calls of f: built from f's own
+    # derivatives, they stay small (an inlined SX Hessian is ~130k instructions).
+    xm, um, lam = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("lam", nx)
+    z = ca.vertcat(xm, um)
+    x_next = rk4(dynamics.f, xm, um, problem.dt)
+    hess = ca.densify(ca.hessian(ca.dot(lam, x_next), z)[0])
+    upper = ca.vertcat(*[hess[: j + 1, j] for j in range(nx + nu)])
+    step_jac = ca.Function("cat_step_jac", [xm, um], [x_next, ca.densify(ca.jacobian(x_next, z))],
+                           ["x", "u"], ["x_next", "jac"])
+    step_hess = ca.Function("cat_step_hess", [xm, um, lam], [upper], ["x", "u", "lam"], ["hess_upper"])
+    if compiled:
+        step, step_jac, step_hess = compile_functions([step, step_jac, step_hess], "cheetah_ocp_stage")
+
+    dx = x - ca.DM(problem.x_des)
+    w = problem.weights
+    running = ca.Function("running_cost", [x, u], [
+        problem.dt * (ca.dot(ca.DM(w.Q) * dx, dx) + ca.dot(ca.DM(w.R) * u, u))])
+    terminal = ca.Function("terminal_cost", [x], [ca.dot(ca.DM(w.Qf) * dx, dx)])
+    return OcpFunctions(
+        dynamics=dynamics,
+        step=step,
+        step_jac=step_jac,
+        step_hess=step_hess,
+        running=running,
+        terminal=terminal,
+        running_hess=np.diag(2.0 * problem.dt * np.concatenate([w.Q, w.R])),
+        terminal_hess=np.diag(2.0 * w.Qf),
+        x_des=np.asarray(problem.x_des),
+    )

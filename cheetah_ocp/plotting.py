@@ -1,0 +1,64 @@
+"""Plots of a solution: pitch, joints and torques against their limits, angular momentum."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from cheetah_ocp.simulation import angular_momentum
+from cheetah_ocp.trajectory import Solution
+
+
+def plot_solution(solution: Solution, path: str | Path) -> Path:
+    """Write a four-panel PNG of a solution (degrees, per-motor torques), atomically.
+
+    Panels: pitch over time; joint angles with their bounds; motor torques with
+    their bounds; centroidal angular momentum of trunk, legs and their sum.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    problem, t = solution.problem, solution.t
+    names = problem.model.joint_names
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+
+    ax = axes[0, 0]
+    ax.plot(t, np.rad2deg(solution.xs[:, 0]), color="k")
+    ax.axhline(np.rad2deg(problem.x_des[0]), ls=":", color="gray")
+    ax.set(ylabel="pitch [deg]", title=f"{solution.solver}: {solution.status}")
+
+    ax = axes[0, 1]
+    lim = problem.limits
+    for i, name in enumerate(names):
+        ax.plot(t, np.rad2deg(solution.xs[:, 2 + i]), color=colors[i], label=name)
+        for bound in (lim.joint_lower[i], lim.joint_upper[i]):
+            ax.axhline(np.rad2deg(bound), ls="--", lw=0.8, color=colors[i])
+    ax.set(ylabel="joint angle [deg]")
+    ax.legend(fontsize=8)
+
+    ax = axes[1, 0]
+    tau = solution.motor_torques
+    for i, name in enumerate(names):
+        ax.step(t[:-1], tau[:, i], where="post", color=colors[i], label=name)
+        ax.axhline(lim.torque[i] / 2, ls="--", lw=0.8, color=colors[i])
+        ax.axhline(-lim.torque[i] / 2, ls="--", lw=0.8, color=colors[i])
+    ax.set(xlabel="time [s]", ylabel="motor torque [N m]")
+
+    ax = axes[1, 1]
+    momentum = angular_momentum(problem.model, solution.q, solution.v)
+    for key, style in (("trunk", "-"), ("legs", "-"), ("total", "k--")):
+        ax.plot(t, momentum[key], style, label=key)
+    ax.set(xlabel="time [s]", ylabel="angular momentum about COM [kg m²/s]")
+    ax.legend(fontsize=8)
+
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+    return path

@@ -1,0 +1,277 @@
+"""The falling-cat problem: one frozen definition that every solver and consumer takes.
+
+State ``x = [pitch, pitch rate, front hip, front knee, hind hip, hind knee,
+and their 4 rates]`` ([rad], [rad/s]), input ``u`` = the 4 pair torques [N m]
+(each the sum of the pair's two motors). Cost, as in the paper (eq. 3)::
+
+    dt * sum_k ( |x_k - x_des|^2_Q + |u_k|^2_R ) + |x_N - x_des|^2_Qf
+
+subject to the RK4-discretised dynamics, joint-angle bounds and torque bounds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from cheetah_ocp.exceptions import ProblemError
+from cheetah_ocp.model import PlanarModel, load_planar_model
+
+NX, NU = 10, 4
+STATE_NAMES: tuple[str, ...] = (
+    "pitch", "pitch_rate",
+    "front_hip", "front_knee", "hind_hip", "hind_knee",
+    "front_hip_rate", "front_knee_rate", "hind_hip_rate", "hind_knee_rate",
+)
+
+#: The paper's standing pose (front hip, front knee, hind hip, hind knee) [rad]; with
+#: hip and knee axes along +y it is also this package's joint angles.
+STANDING_JOINTS = (0.778, -1.578, 0.778, -1.578)
+
+WeightReading = Literal["uniform_rates", "printed"]
+#: Appendix A prints Q = diag(2000 | 0.1 | 20 | 0.1 10 0.1 10), with fewer groups than
+#: states. Both readings agree on pitch 2000, pitch rate 0.1, joint angles 20; they
+#: differ on the joint-rate weights.
+WEIGHT_READINGS: dict[str, tuple[float, float, float, float]] = {
+    "uniform_rates": (0.1, 0.1, 0.1, 0.1),
+    "printed": (0.1, 10.0, 0.1, 10.0),
+}
+
+JointBox = Literal["collision_free", "paper"]
+#: Joint-angle boxes [rad]: (hip lower, hip upper, knee lower, knee upper), the same for
+#: front and hind pairs. ``collision_free`` is derived from the URDF's collision geometry
+#: by ``tools/derive_joint_box.py`` and proven in ``tests/test_collision.py``;
+#: ``paper`` is a paper-like conservative box.
+JOINT_BOXES: dict[str, tuple[float, float, float, float]] = {
+    "collision_free": (-1.5, 1.5, -2.6, -0.4),
+    "paper": (-1.5, 1.5, -2.6, -0.4),
+}
+
+
+def _vector(name: str, value, size: int) -> np.ndarray:
+    array = np.array(value, dtype=float).reshape(-1) if np.ndim(value) else np.full(size, float(value))
+    if array.shape != (size,):
+        raise ProblemError(f"{name} must have {size} entries, got {np.shape(value)}")
+    if not np.all(np.isfinite(array)):
+        raise ProblemError(f"{name} must be finite, got {array.tolist()}")
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class Weights:
+    """Cost weights: diagonals of Q (10), R (4) and Qf (10), non-negative.
+
+    Units: Q and Qf weigh [rad]^2 and [rad/s]^2, R weighs [N m]^2; the running
+    cost is integrated over time ([s]).
+    """
+
+    Q: np.ndarray
+    R: np.ndarray
+    Qf: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name, size in (("Q", NX), ("R", NU), ("Qf", NX)):
+            array = _vector(f"weights.{name}", getattr(self, name), size)
+            if np.any(array < 0):
+                raise ProblemError(f"weights.{name} must be non-negative, got {array.tolist()}")
+            object.__setattr__(self, name, array)
+
+    @classmethod
+    def paper(cls, reading: WeightReading = "uniform_rates") -> Weights:
+        """The paper's weights (Appendix A) in one of the two readings of its Q.
+
+        ``uniform_rates`` (every joint-rate weight 0.1) lands the ±90 deg drops within
+        a few degrees; ``printed`` (joint-rate weights 0.1, 10, 0.1, 10) leaves more.
+        """
+        if reading not in WEIGHT_READINGS:
+            raise ProblemError(f"unknown weight reading '{reading}' (expected one of: "
+                               f"{', '.join(WEIGHT_READINGS)})")
+        rates = WEIGHT_READINGS[reading]
+        return cls(
+            Q=np.array([2000.0, 0.1, 20.0, 20.0, 20.0, 20.0, *rates]),
+            R=np.ones(NU),
+            Qf=np.array([7000.0, 0.1, 3000.0, 3000.0, 3000.0, 3000.0, 0.1, 0.1, 0.1, 0.1]),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class Limits:
+    """Joint-angle bounds [rad] and pair-torque bounds [N m], each of shape (4,)."""
+
+    joint_lower: np.ndarray
+    joint_upper: np.ndarray
+    torque: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("joint_lower", "joint_upper", "torque"):
+            object.__setattr__(self, name, _vector(f"limits.{name}", getattr(self, name), NU))
+        if np.any(self.joint_lower >= self.joint_upper):
+            raise ProblemError("limits.joint_lower must be below limits.joint_upper")
+        if np.any(self.torque <= 0):
+            raise ProblemError(f"limits.torque must be positive, got {self.torque.tolist()}")
+
+    @classmethod
+    def for_model(cls, model: PlanarModel, box: JointBox = "collision_free") -> Limits:
+        """Limits of a named joint box and the model's pair torque bounds.
+
+        The box is clipped to the model's mechanical range; pair torque bounds are
+        twice the per-motor bound [N m].
+        """
+        if box not in JOINT_BOXES:
+            raise ProblemError(f"unknown joint box '{box}' (expected one of: {', '.join(JOINT_BOXES)})")
+        hip_lo, hip_hi, knee_lo, knee_hi = JOINT_BOXES[box]
+        lower = np.maximum([hip_lo, knee_lo, hip_lo, knee_lo], model.joint_lower)
+        upper = np.minimum([hip_hi, knee_hi, hip_hi, knee_hi], model.joint_upper)
+        return cls(joint_lower=lower, joint_upper=upper, torque=model.pair_torque_limit)
+
+
+def standing_state(pitch: float = 0.0, pitch_rate: float = 0.0) -> np.ndarray:
+    """Return the state at the standing pose with the given pitch [rad] and rate [rad/s]."""
+    return np.array([pitch, pitch_rate, *STANDING_JOINTS, 0.0, 0.0, 0.0, 0.0])
+
+
+def _default_model() -> PlanarModel:
+    return load_planar_model("hardware")
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """The falling-cat optimal control problem.
+
+    Attributes:
+        model: the sagittal model (variant, URDF, armature).
+        horizon: duration T [s].
+        dt: RK4 step [s]; must divide the horizon.
+        x0: initial state (10,) [rad, rad/s]; pitch within [-pi, pi], joints in the box.
+        x_des: desired state (10,).
+        weights: cost weights.
+        limits: joint and torque bounds.
+    """
+
+    model: PlanarModel = field(default_factory=_default_model)
+    horizon: float = 0.5
+    dt: float = 1e-3
+    x0: np.ndarray = field(default_factory=standing_state)
+    x_des: np.ndarray = field(default_factory=standing_state)
+    weights: Weights = field(default_factory=Weights.paper)
+    limits: Limits | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.model, PlanarModel):
+            raise ProblemError(f"model must be a PlanarModel, got {type(self.model).__name__}")
+        if self.model.n_joints != NU:
+            raise ProblemError(f"the falling-cat problem needs 4 sagittal joints, the model has "
+                               f"{self.model.n_joints}")
+        for name in ("horizon", "dt"):
+            value = getattr(self, name)
+            if not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
+                raise ProblemError(f"{name} must be a positive finite number of seconds, got {value!r}")
+        steps = self.horizon / self.dt
+        if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
+            raise ProblemError(f"dt = {self.dt} s does not divide the horizon {self.horizon} s")
+        object.__setattr__(self, "x0", _vector("x0", self.x0, NX))
+        object.__setattr__(self, "x_des", _vector("x_des", self.x_des, NX))
+        if self.limits is None:
+            object.__setattr__(self, "limits", Limits.for_model(self.model))
+        if not isinstance(self.weights, Weights):
+            raise ProblemError("weights must be a Weights")
+        if abs(self.x0[0]) > math.pi:
+            raise ProblemError(f"initial pitch {self.x0[0]:.4g} rad is outside [-pi, pi]")
+        joints = self.x0[2:6]
+        outside = (joints < self.limits.joint_lower - 1e-12) | (joints > self.limits.joint_upper + 1e-12)
+        if np.any(outside):
+            names = [STATE_NAMES[2 + i] for i in np.flatnonzero(outside)]
+            raise ProblemError(f"initial joint angles outside the joint limits: {', '.join(names)}")
+
+    @property
+    def N(self) -> int:
+        """Number of RK4 intervals."""
+        return round(self.horizon / self.dt)
+
+    @property
+    def nx(self) -> int:
+        """State dimension (10)."""
+        return NX
+
+    @property
+    def nu(self) -> int:
+        """Input dimension (4)."""
+        return NU
+
+    @property
+    def times(self) -> np.ndarray:
+        """Node times [s], shape (N+1,)."""
+        return np.linspace(0.0, self.horizon, self.N + 1)
+
+    def with_initial_state(self, x0: np.ndarray) -> Problem:
+        """Return a copy with another initial state."""
+        return dataclasses.replace(self, x0=x0)
+
+    def with_initial_pitch(self, pitch: float, pitch_rate: float = 0.0) -> Problem:
+        """Return a copy dropped from the standing pose at pitch [rad], pitch rate [rad/s]."""
+        return self.with_initial_state(standing_state(pitch, pitch_rate))
+
+    def to_dict(self) -> dict:
+        """Every parameter of the problem, as JSON-ready values."""
+        return {
+            "model": {"variant": self.model.variant, "urdf": str(self.model.urdf),
+                      "armature": self.model.armature,
+                      "urdf_joints": {name: list(pair) for name, pair in
+                                      zip(self.model.joint_names, self.model.urdf_joints, strict=True)}},
+            "horizon_s": self.horizon,
+            "dt_s": self.dt,
+            "integrator": "rk4",
+            "x0": self.x0.tolist(),
+            "x_des": self.x_des.tolist(),
+            "state_names": list(STATE_NAMES),
+            "weights": {"Q": self.weights.Q.tolist(), "R": self.weights.R.tolist(),
+                        "Qf": self.weights.Qf.tolist()},
+            "limits": {"joint_lower_rad": self.limits.joint_lower.tolist(),
+                       "joint_upper_rad": self.limits.joint_upper.tolist(),
+                       "pair_torque_nm": self.limits.torque.tolist()},
+        }
+
+    def fingerprint(self) -> str:
+        """Hash of everything but the initial state: solutions of one fingerprint are comparable."""
+        spec = self.to_dict()
+        spec.pop("x0")
+        spec["model"]["urdf_sha256"] = hashlib.sha256(self.model.urdf.read_bytes()).hexdigest()
+        return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def problem_from_dict(spec: dict, model: PlanarModel | None = None) -> Problem:
+    """Rebuild a problem from ``Problem.to_dict()`` output.
+
+    Args:
+        spec: the dict.
+        model: the model to use; loaded from the dict's variant and URDF when None.
+
+    Raises:
+        ProblemError: a field is missing or invalid.
+    """
+    try:
+        if model is None:
+            m = spec["model"]
+            model = load_planar_model(m["variant"], m["urdf"], armature=m["armature"])
+        limits = spec["limits"]
+        weights = spec["weights"]
+        return Problem(
+            model=model,
+            horizon=float(spec["horizon_s"]),
+            dt=float(spec["dt_s"]),
+            x0=np.asarray(spec["x0"], float),
+            x_des=np.asarray(spec["x_des"], float),
+            weights=Weights(Q=np.asarray(weights["Q"]), R=np.asarray(weights["R"]), Qf=np.asarray(weights["Qf"])),
+            limits=Limits(joint_lower=np.asarray(limits["joint_lower_rad"]),
+                          joint_upper=np.asarray(limits["joint_upper_rad"]),
+                          torque=np.asarray(limits["pair_torque_nm"])),
+        )
+    except (KeyError, TypeError) as exc:
+        raise ProblemError(f"problem description lacks or garbles field {exc}") from None

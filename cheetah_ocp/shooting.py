@@ -1,0 +1,327 @@
+"""Direct multiple shooting of the falling-cat problem, solved by Ipopt or FATROP.
+
+The transcription is built once per problem structure (model, horizon, weights,
+limits) and is parametric in the initial state, so one NLP serves many drops.
+Decision variables are ordered stage-wise ``w = [x_0, u_0, x_1, u_1, ..., x_N]``
+and constraints ``g = [x_0 - x0, x_1 - F(x_0, u_0), ..., x_N - F(x_{N-1}, u_{N-1})]``,
+the layout FATROP's structure detection expects. The RK4 step ``F`` is one SX
+Function, mapped over the horizon: the graph is one step long, whatever N.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+
+from cheetah_ocp.exceptions import SolverError
+from cheetah_ocp.ocp_functions import OcpFunctions, build_ocp_functions
+from cheetah_ocp.problem import Problem
+from cheetah_ocp.trajectory import Solution, evaluate
+
+Backend = Literal["ipopt", "fatrop"]
+
+
+@dataclass(frozen=True)
+class ShootingOptions:
+    """Options of the multiple-shooting solve.
+
+    Attributes:
+        backend: ``"ipopt"`` (MUMPS) or ``"fatrop"``.
+        tol: convergence tolerance on the scaled KKT error.
+        max_iter: iteration cap.
+        threads: threads over which the horizon's stages are evaluated.
+        verbose: print the solver's iteration log.
+        extra: further solver options, passed as they are.
+    """
+
+    backend: Backend = "ipopt"
+    tol: float = 1e-8
+    max_iter: int = 500
+    threads: int = 1
+    verbose: bool = False
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RawResult:
+    """What a transcription solve returns, before it becomes a ``Solution``.
+
+    Attributes:
+        xs: states (N+1, 10); us: pair torques (N, 4) [N m].
+        cost: objective value; status: the backend's return status.
+        converged: the backend reported success.
+        iterations: iteration count; solve_time: wall time of the solve [s].
+        lam_g, lam_x: multipliers, for warm starts.
+    """
+
+    xs: np.ndarray
+    us: np.ndarray
+    cost: float
+    status: str
+    converged: bool
+    iterations: int
+    solve_time: float
+    lam_g: np.ndarray
+    lam_x: np.ndarray
+
+
+def _sparse_from_triplets(nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarray, values: ca.MX) -> ca.MX:
+    """A sparse MX matrix whose entry (rows[i], cols[i]) is values[i]."""
+    order = np.lexsort((rows, cols))
+    pattern = ca.Sparsity.triplet(nrow, ncol, rows[order].tolist(), cols[order].tolist())
+    return ca.sparsity_cast(values[order.tolist()], pattern)
+
+
+class ShootingNLP:
+    """The multiple-shooting NLP of a problem's structure (x0 is a parameter).
+
+    The Jacobian of the constraints and the exact Hessian of the Lagrangian are
+    assembled from the per-stage Functions of ``OcpFunctions`` (RK4 Jacobian and
+    the Hessian of ``lam' F``), mapped over the horizon, instead of being derived
+    by CasADi from the whole graph: the Hessian is block diagonal in the
+    stage-wise layout, one dense (nx + nu) block per stage.
+
+    Attributes:
+        problem: the problem it was built from (its x0 is only the default).
+        functions: the stage functions it uses.
+        nlp: the CasADi NLP dict ``{"x", "p", "f", "g"}``.
+        lbw, ubw: variable bounds (stage-wise layout).
+    """
+
+    def __init__(self, problem: Problem, functions: OcpFunctions | None = None, threads: int = 1) -> None:
+        self.problem = problem
+        self.functions = functions if functions is not None else build_ocp_functions(problem)
+        fns = self.functions
+        nx, nu, N = problem.nx, problem.nu, problem.N
+        nz = nx + nu
+        self._nw = nz * N + nx
+        w = ca.MX.sym("w", self._nw)
+        p = ca.MX.sym("x0", nx)
+        lam_f = ca.MX.sym("lam_f")
+        lam_g = ca.MX.sym("lam_g", nx * (N + 1))
+        Z = ca.reshape(w[: nz * N], nz, N)
+        X = ca.horzcat(Z[:nx, :], w[nz * N:])
+        U = Z[nx:, :]
+
+        def mapped(function: ca.Function) -> ca.Function:
+            return function.map(N, "thread", threads) if threads > 1 else function.map(N)
+
+        # The NLP's own g uses the differentiable SX step (CasADi builds, but never
+        # calls, derivatives of it); the derivative functions below use the fast ones.
+        sx_step = fns.dynamics.step.map(N)(X[:, :-1], U, problem.dt)
+        g = ca.vertcat(X[:, 0] - p, ca.vec(X[:, 1:] - sx_step))
+        f = ca.sum2(fns.running.map(N)(X[:, :-1], U)) + fns.terminal(X[:, -1])
+        self.nlp = {"x": w, "p": p, "f": f, "g": g}
+        x_next, jac = mapped(fns.step_jac)(X[:, :-1], U)
+        g_fast = ca.vertcat(X[:, 0] - p, ca.vec(X[:, 1:] - x_next))
+
+        # Jacobian of g: identity at x_0, then per interval -dF/dz_k and +I at x_{k+1}.
+        k = np.arange(N)
+        i, j = np.meshgrid(np.arange(nx), np.arange(nz), indexing="ij")  # entry (i, j) of a block
+        block_rows = (nx * (k[:, None, None] + 1) + i[None]).transpose(0, 2, 1).ravel()
+        block_cols = (nz * k[:, None, None] + j[None]).transpose(0, 2, 1).ravel()
+        eye_rows = np.arange(nx * (N + 1))
+        eye_cols = (nz * np.repeat(np.arange(N + 1), nx) + np.tile(np.arange(nx), N + 1))
+        jac_g = _sparse_from_triplets(
+            nx * (N + 1), self._nw,
+            np.concatenate([block_rows, eye_rows]), np.concatenate([block_cols, eye_cols]),
+            ca.vertcat(-ca.vec(jac), ca.DM.ones(nx * (N + 1))),
+        )
+        jac_g_fun = ca.Function("nlp_jac_g", [w, p], [g_fast, jac_g], ["x", "p"], ["g", "jac_g_x"])
+
+        # Gradient of f: the weights are constant, so it is linear in w.
+        z_des = ca.DM(np.concatenate([problem.x_des, np.zeros(nu)]))
+        grad_stages = ca.DM(fns.running_hess) @ (Z - ca.repmat(z_des, 1, N))
+        grad_f = ca.vertcat(ca.vec(grad_stages), ca.DM(fns.terminal_hess) @ (X[:, -1] - ca.DM(problem.x_des)))
+        grad_f_fun = ca.Function("nlp_grad_f", [w, p], [f, grad_f], ["x", "p"], ["f", "grad_f_x"])
+
+        # Upper triangle of the Hessian of lam_f f + lam_g' g, block diagonal.
+        triu_r, triu_c = np.triu_indices(nz)
+        order = np.lexsort((triu_r, triu_c))
+        triu_r, triu_c = triu_r[order], triu_c[order]  # column-major, as step_hess returns it
+        running_triu = ca.DM(fns.running_hess[triu_r, triu_c])
+        lam_next = ca.reshape(lam_g[nx:], nx, N)
+        stage_blocks = lam_f * ca.repmat(running_triu, 1, N) - mapped(fns.step_hess)(X[:, :-1], U, lam_next)
+        tr_r, tr_c = np.triu_indices(nx)
+        order_t = np.lexsort((tr_r, tr_c))
+        tr_r, tr_c = tr_r[order_t], tr_c[order_t]
+        hess = _sparse_from_triplets(
+            self._nw, self._nw,
+            np.concatenate([(nz * k[:, None] + triu_r[None]).ravel(), nz * N + tr_r]),
+            np.concatenate([(nz * k[:, None] + triu_c[None]).ravel(), nz * N + tr_c]),
+            ca.vertcat(ca.vec(stage_blocks), lam_f * ca.DM(fns.terminal_hess[tr_r, tr_c])),
+        )
+        hess_fun = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [hess],
+                               ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+        # The stage functions may be compiled (no CasADi derivatives), so every
+        # derivative the solver needs is given and multipliers of p are not asked for.
+        self._derivatives = {"jac_g": jac_g_fun, "grad_f": grad_f_fun, "hess_lag": hess_fun,
+                             "calc_lam_p": False}
+
+        lim = problem.limits
+        lb_stage = np.concatenate([np.full(2, -np.inf), lim.joint_lower, np.full(4, -np.inf), -lim.torque])
+        ub_stage = np.concatenate([np.full(2, np.inf), lim.joint_upper, np.full(4, np.inf), lim.torque])
+        self.lbw = np.concatenate([np.tile(lb_stage, N), lb_stage[:nx]])
+        self.ubw = np.concatenate([np.tile(ub_stage, N), ub_stage[:nx]])
+        self._solvers: dict[tuple, ca.Function] = {}
+
+    def pack(self, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
+        """Stack states (N+1, nx) and inputs (N, nu) into the stage-wise vector w."""
+        N = self.problem.N
+        return np.concatenate([np.hstack([xs[:N], us]).ravel(), xs[N]])
+
+    def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Split w into states (N+1, nx) and inputs (N, nu)."""
+        nx, nu, N = self.problem.nx, self.problem.nu, self.problem.N
+        stages = np.asarray(w[: (nx + nu) * N]).reshape(N, nx + nu)
+        xs = np.vstack([stages[:, :nx], np.asarray(w[(nx + nu) * N:]).reshape(1, nx)])
+        return xs, stages[:, nx:].copy()
+
+    def solver(self, options: ShootingOptions) -> ca.Function:
+        """The CasADi solver of this NLP for the given backend (built once, cached)."""
+        key = (options.backend, options.tol, options.max_iter, options.verbose,
+               tuple(sorted(options.extra.items())))
+        if key not in self._solvers:
+            self._solvers[key] = self._build_solver(options)
+        return self._solvers[key]
+
+    def _build_solver(self, options: ShootingOptions) -> ca.Function:
+        if options.backend == "ipopt":
+            opts = {
+                "ipopt.tol": options.tol,
+                "ipopt.max_iter": options.max_iter,
+                "ipopt.linear_solver": "mumps",
+                "ipopt.hessian_approximation": "exact",
+                "ipopt.mu_strategy": "adaptive",
+                "ipopt.print_level": 5 if options.verbose else 0,
+                "ipopt.sb": "yes",
+                "print_time": options.verbose,
+                **self._derivatives,
+            }
+            opts.update({f"ipopt.{k}": v for k, v in options.extra.items()})
+            return ca.nlpsol("falling_cat_ipopt", "ipopt", self.nlp, opts)
+        if options.backend == "fatrop":
+            nx, nu, N = self.problem.nx, self.problem.nu, self.problem.N
+            opts = {
+                "structure_detection": "manual",
+                "nx": [nx] * (N + 1),
+                "nu": [nu] * N + [0],
+                "ng": [nx] + [0] * N,
+                "N": N,
+                "fatrop.tol": options.tol,
+                "fatrop.max_iter": options.max_iter,
+                "fatrop.print_level": 10 if options.verbose else 0,
+                "print_time": options.verbose,
+                **self._derivatives,
+            }
+            opts.update({f"fatrop.{k}": v for k, v in options.extra.items()})
+            return ca.nlpsol("falling_cat_fatrop", "fatrop", self.nlp, opts)
+        raise SolverError(f"unknown backend '{options.backend}' (expected ipopt or fatrop)")
+
+    def cold_start(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Initial guess from scratch: states interpolated from x0 to x_des, zero torques."""
+        s = np.linspace(0.0, 1.0, self.problem.N + 1)[:, None]
+        xs = (1 - s) * x0 + s * self.problem.x_des
+        xs[:, [1, 6, 7, 8, 9]] = 0.0
+        return xs, np.zeros((self.problem.N, self.problem.nu))
+
+    def solve(
+        self,
+        x0: np.ndarray,
+        options: ShootingOptions = ShootingOptions(),
+        guess: tuple[np.ndarray, np.ndarray] | None = None,
+        duals: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> RawResult:
+        """Solve from initial state x0 (10,), from a guess (xs, us) or from scratch.
+
+        Args:
+            x0: initial state [rad, rad/s].
+            options: backend and tolerances.
+            guess: states (N+1, 10) and inputs (N, 4) to start from; ``cold_start`` when None.
+            duals: (lam_g, lam_x) of an earlier solve, for an Ipopt warm start.
+
+        Returns:
+            The raw result; ``converged`` is the backend's success flag.
+        """
+        xs, us = guess if guess is not None else self.cold_start(x0)
+        N, nx, nu = self.problem.N, self.problem.nx, self.problem.nu
+        if np.shape(xs) != (N + 1, nx) or np.shape(us) != (N, nu):
+            raise SolverError(f"warm start must be xs ({N + 1}, {nx}) and us ({N}, {nu}), "
+                              f"got {np.shape(xs)} and {np.shape(us)}")
+        w0 = np.clip(self.pack(np.asarray(xs, float), np.asarray(us, float)), self.lbw, self.ubw)
+        args = {"x0": w0, "p": x0, "lbx": self.lbw, "ubx": self.ubw, "lbg": 0.0, "ubg": 0.0}
+        solver_options = options
+        if duals is not None and options.backend == "ipopt":
+            args["lam_g0"], args["lam_x0"] = duals
+            extra = {"warm_start_init_point": "yes", "mu_init": 1e-6, "warm_start_bound_push": 1e-9,
+                     "warm_start_mult_bound_push": 1e-9, "warm_start_slack_bound_push": 1e-9,
+                     "mu_strategy": "monotone", **options.extra}
+            solver_options = ShootingOptions(**{**options.__dict__, "extra": extra})
+        solver = self.solver(solver_options)
+        start = time.perf_counter()
+        out = solver(**args)
+        elapsed = time.perf_counter() - start
+        stats = solver.stats()
+        xs_opt, us_opt = self.unpack(np.asarray(out["x"]).ravel())
+        return RawResult(
+            xs=xs_opt,
+            us=us_opt,
+            cost=float(out["f"]),
+            status=str(stats.get("return_status", "unknown")),
+            converged=bool(stats.get("success", False)),
+            iterations=int(stats.get("iter_count", -1)),
+            solve_time=elapsed,
+            lam_g=np.asarray(out["lam_g"]).ravel(),
+            lam_x=np.asarray(out["lam_x"]).ravel(),
+        )
+
+
+_NLP_CACHE: dict[tuple[str, bool, int], ShootingNLP] = {}
+
+
+def shooting_nlp(problem: Problem, compiled: bool = True, threads: int = 1) -> ShootingNLP:
+    """The NLP of a problem's structure, built once per process and fingerprint.
+
+    Args:
+        problem: the problem; problems that differ only in x0 share one NLP.
+        compiled: compile the stage functions to C (cached on disk).
+        threads: threads over which stages are evaluated.
+    """
+    key = (problem.fingerprint(), compiled, threads)
+    if key not in _NLP_CACHE:
+        _NLP_CACHE[key] = ShootingNLP(problem, build_ocp_functions(problem, compiled=compiled), threads=threads)
+    return _NLP_CACHE[key]
+
+
+def solve_shooting(
+    problem: Problem,
+    options: ShootingOptions = ShootingOptions(),
+    guess: tuple[np.ndarray, np.ndarray] | None = None,
+    duals: tuple[np.ndarray, np.ndarray] | None = None,
+    compiled: bool = True,
+) -> Solution:
+    """Solve a falling-cat problem by direct multiple shooting.
+
+    Args:
+        problem: the problem (its x0 is the drop).
+        options: backend (Ipopt or FATROP), tolerance, iterations, threads.
+        guess: states (N+1, 10) and torques (N, 4) to start from (a previous
+            solution, a network's prediction); from scratch when None.
+        duals: ``(lam_g, lam_x)``, ``Solution.duals`` of a neighbouring solve.
+        compiled: compile the stage functions to C (cached on disk).
+
+    Returns:
+        The ``Solution``; ``converged`` is False when the backend did not succeed.
+    """
+    nlp = shooting_nlp(problem, compiled=compiled, threads=options.threads)
+    raw = nlp.solve(problem.x0, options, guess=guess, duals=duals)
+    return evaluate(
+        problem, raw.xs, raw.us, nlp.functions.step,
+        cost=raw.cost, status=raw.status, converged=raw.converged, iterations=raw.iterations,
+        solve_time=raw.solve_time, solver=options.backend,
+        duals=(raw.lam_g, raw.lam_x),
+    )

@@ -1,0 +1,101 @@
+"""Numeric simulation with Pinocchio, the ground truth for the dynamics.
+
+The optimisers work on the 10-dimensional falling-cat state; here trajectories are
+lifted to the full 7-DoF coordinates (root x, z from the free-falling centre of
+mass), rolled out with ``pinocchio.aba`` and RK4, and analysed (centroidal
+angular momentum of the trunk and of the legs).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from cheetah_ocp.model import PlanarModel
+
+
+def _relative_configuration(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Root at the origin and at rest: (q, v) of the 7-DoF model for a 10-state x."""
+    return np.concatenate([[0.0, 0.0, x[0]], x[2:6]]), np.concatenate([[0.0, 0.0, x[1]], x[6:10]])
+
+
+def full_trajectory(model: PlanarModel, xs: np.ndarray, t: np.ndarray,
+                    com0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Lift 10-state trajectories to the full coordinates of the sagittal model.
+
+    The centre of mass falls freely from ``com0`` (x, z) [m], at rest at t = 0;
+    the root position and velocity follow from it and the shape.
+
+    Args:
+        model: the sagittal model.
+        xs: states (K, 10) [rad, rad/s].
+        t: times (K,) [s], from 0.
+        com0: initial COM position (x, z) [m]; the origin when None.
+
+    Returns:
+        q (K, 7) and v (K, 7): ``[x, z, pitch, joints]`` [m, rad] and their rates.
+    """
+    m, data = model.model, model.model.createData()
+    g = np.array([m.gravity.linear[0], m.gravity.linear[2]])
+    c0 = np.zeros(2) if com0 is None else np.asarray(com0, float)
+    qs, vs = np.empty((len(xs), m.nq)), np.empty((len(xs), m.nv))
+    for k, (x, tk) in enumerate(zip(xs, t, strict=True)):
+        q, v = _relative_configuration(x)
+        pin.centerOfMass(m, data, q, v)
+        com_rel, vcom_rel = data.com[0][[0, 2]], data.vcom[0][[0, 2]]
+        q[:2] = c0 + 0.5 * g * tk**2 - com_rel
+        v[:2] = g * tk - vcom_rel
+        qs[k], vs[k] = q, v
+    return qs, vs
+
+
+def rollout(model: PlanarModel, q0: np.ndarray, v0: np.ndarray, us: np.ndarray,
+            dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Integrate the full model with ``pinocchio.aba`` and RK4, torques held per step.
+
+    Args:
+        model: the sagittal model.
+        q0, v0: initial configuration and velocity (7,) [m, rad, m/s, rad/s].
+        us: pair torques (N, 4) [N m].
+        dt: step [s].
+
+    Returns:
+        q (N+1, 7) and v (N+1, 7).
+    """
+    m, data = model.model, model.model.createData()
+    nv = m.nv
+    n_root = nv - us.shape[1]
+
+    def deriv(q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return v, pin.aba(m, data, q, v, tau)
+
+    qs, vs = np.empty((len(us) + 1, m.nq)), np.empty((len(us) + 1, nv))
+    qs[0], vs[0] = q0, v0
+    for k, u in enumerate(us):
+        tau = np.concatenate([np.zeros(n_root), u])
+        q, v = qs[k], vs[k]
+        k1q, k1v = deriv(q, v, tau)
+        k2q, k2v = deriv(pin.integrate(m, q, 0.5 * dt * k1q), v + 0.5 * dt * k1v, tau)
+        k3q, k3v = deriv(pin.integrate(m, q, 0.5 * dt * k2q), v + 0.5 * dt * k2v, tau)
+        k4q, k4v = deriv(pin.integrate(m, q, dt * k3q), v + dt * k3v, tau)
+        qs[k + 1] = pin.integrate(m, q, dt / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q))
+        vs[k + 1] = v + dt / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+    return qs, vs
+
+
+def angular_momentum(model: PlanarModel, qs: np.ndarray, vs: np.ndarray) -> dict[str, np.ndarray]:
+    """Angular momentum about the COM (y component) [kg m^2/s] of trunk, legs, and in all.
+
+    Returns:
+        ``{"trunk", "legs", "total"}``, each of shape (K,); ``total`` is Pinocchio's
+        centroidal momentum and equals trunk + legs.
+    """
+    m, data = model.model, model.model.createData()
+    trunk, total = np.empty(len(qs)), np.empty(len(qs))
+    for k, (q, v) in enumerate(zip(qs, vs, strict=True)):
+        total[k] = pin.computeCentroidalMomentum(m, data, q, v).angular[1]
+        pin.forwardKinematics(m, data, q, v)
+        com = pin.centerOfMass(m, data, q, v)
+        h = data.oMi[1].act(m.inertias[1] * data.v[1])
+        trunk[k] = (h.angular - np.cross(com, h.linear))[1]
+    return {"trunk": trunk, "legs": total - trunk, "total": total}

@@ -1,0 +1,141 @@
+"""Solve one drop: ``python -m cheetah_ocp.solve --pitch DEG``.
+
+Angles on the command line are in degrees; the package's API uses radians.
+Exit codes: 0 converged, 1 not converged (a written file says so), 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from cheetah_ocp.exceptions import CheetahOcpError
+from cheetah_ocp.model import VARIANTS, load_planar_model
+from cheetah_ocp.problem import Problem, standing_state
+from cheetah_ocp.trajectory import Solution, save_solution
+
+SOLVERS = ("ipopt", "fatrop", "ddp")
+
+
+class _InputError(Exception):
+    """A command-line value is invalid."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, no usage dump
+        raise _InputError(message)
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line parser (degrees and seconds)."""
+    parser = _Parser(prog="python -m cheetah_ocp.solve",
+                     description="Solve the falling-cat problem for one drop (angles in degrees).")
+    parser.add_argument("--pitch", type=_finite, required=True,
+                        help="initial pitch [deg], in [-180, 180]; positive is nose down")
+    parser.add_argument("--pitch-rate", type=_finite, default=0.0, help="initial pitch rate [deg/s]")
+    parser.add_argument("--solver", default="ipopt", help=f"one of {', '.join(SOLVERS)}")
+    parser.add_argument("--model", default="hardware", help=f"model variant, one of {', '.join(VARIANTS)}")
+    parser.add_argument("--horizon", type=_finite, default=0.5, help="horizon [s]")
+    parser.add_argument("--dt", type=_finite, default=1e-3, help="RK4 step [s]")
+    parser.add_argument("--out", type=Path, help="write the solution to FILE.npz")
+    parser.add_argument("--plot", type=Path, help="write a plot to FILE.png")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    return parser
+
+
+def _check_writable(path: Path | None, flag: str) -> None:
+    if path is None:
+        return
+    directory = path.parent if str(path.parent) else Path(".")
+    if not directory.is_dir() or not os.access(directory, os.W_OK) or path.is_dir():
+        raise _InputError(f"{flag} {path}: cannot write there")
+
+
+def _solve(problem: Problem, solver: str) -> Solution:
+    if solver == "ddp":
+        from cheetah_ocp.ddp import solve_ddp
+
+        return solve_ddp(problem)
+    from cheetah_ocp.shooting import ShootingOptions, solve_shooting
+
+    return solve_shooting(problem, ShootingOptions(backend=solver))
+
+
+def human_report(solution: Solution) -> str:
+    """A few lines for people: status, time, final pitch, torques and joint margins."""
+    r = solution.report()
+    lines = [
+        f"{r['solver']}: {r['status']} ({'converged' if r['converged'] else 'NOT converged'}), "
+        f"{r['iterations']} iterations, {r['solve_time_s']:.2f} s",
+        f"pitch {r['initial_pitch_deg']:+.1f} deg -> {r['final_pitch_deg']:+.2f} deg after "
+        f"{solution.problem.horizon:g} s",
+        "max motor torque / limit [N m]: " + ", ".join(
+            f"{name} {tau:.1f}/{lim:.0f}" for name, tau, lim in
+            zip(solution.problem.model.joint_names, r["max_motor_torque_nm"], r["motor_torque_limit_nm"],
+                strict=True)),
+        f"smallest joint-limit margin: {r['joint_limit_margin_rad']:.4f} rad",
+        f"checks: constraint violation {r['max_constraint_violation']:.1e}, re-simulation gap "
+        f"{r['resimulation_gap_deg']:.1e} deg, angular momentum drift {r['angular_momentum_drift']:.1e} kg m^2/s",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit code (0 converged, 1 not, 2 bad input)."""
+    try:
+        args = build_parser().parse_args(argv)
+        if not -180.0 <= args.pitch <= 180.0:
+            raise _InputError(f"--pitch {args.pitch:g} deg is outside [-180, 180]")
+        if args.solver not in SOLVERS:
+            raise _InputError(f"unknown --solver '{args.solver}' (expected one of: {', '.join(SOLVERS)})")
+        if args.model not in VARIANTS:
+            raise _InputError(f"unknown --model '{args.model}' (expected one of: {', '.join(VARIANTS)})")
+        _check_writable(args.out, "--out")
+        _check_writable(args.plot, "--plot")
+        problem = Problem(
+            model=load_planar_model(args.model),
+            horizon=args.horizon,
+            dt=args.dt,
+            x0=standing_state(np.deg2rad(args.pitch), np.deg2rad(args.pitch_rate)),
+        )
+    except (_InputError, CheetahOcpError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+    try:
+        solution = _solve(problem, args.solver)
+        if args.out is not None:
+            save_solution(solution, args.out)
+        if args.plot is not None:
+            from cheetah_ocp.plotting import plot_solution
+
+            plot_solution(solution, args.plot)
+    except CheetahOcpError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(solution.report()))
+    elif not args.quiet:
+        print(human_report(solution))
+    return 0 if solution.converged else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,61 @@
+import numpy as np
+import pytest
+
+from cheetah_ocp.exceptions import ProblemError
+from cheetah_ocp.problem import JOINT_BOXES, STANDING_JOINTS, Limits, Problem, Weights, problem_from_dict
+
+
+def test_defaults_follow_the_paper(planar_model):
+    problem = Problem(model=planar_model)
+    assert problem.N == 500 and problem.dt == 1e-3 and problem.horizon == 0.5
+    np.testing.assert_allclose(problem.x_des[2:6], STANDING_JOINTS)
+    np.testing.assert_allclose(problem.weights.Q, [2000, 0.1, 20, 20, 20, 20, 0.1, 0.1, 0.1, 0.1])
+    np.testing.assert_allclose(problem.weights.Qf, [7000, 0.1, 3000, 3000, 3000, 3000, 0.1, 0.1, 0.1, 0.1])
+    np.testing.assert_allclose(problem.weights.R, np.ones(4))
+    np.testing.assert_allclose(Weights.paper("printed").Q[6:], [0.1, 10, 0.1, 10])
+    np.testing.assert_allclose(problem.limits.torque, [36, 52, 36, 52])
+
+
+def test_named_boxes_contain_the_standing_pose(planar_model):
+    for box in JOINT_BOXES:
+        limits = Limits.for_model(planar_model, box)
+        assert np.all(limits.joint_lower < STANDING_JOINTS) and np.all(np.array(STANDING_JOINTS) < limits.joint_upper)
+        assert np.all(limits.joint_lower >= planar_model.joint_lower)
+        assert np.all(limits.joint_upper <= planar_model.joint_upper)
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"horizon": 0.0}, "horizon must be a positive finite number"),
+    ({"horizon": float("nan")}, "horizon must be a positive finite number"),
+    ({"dt": -1e-3}, "dt must be a positive finite number"),
+    ({"dt": 3e-3}, "does not divide the horizon"),
+    ({"x0": np.zeros(9)}, "x0 must have 10 entries"),
+    ({"x0": np.full(10, np.nan)}, "x0 must be finite"),
+    ({"x0": np.array([4.0, 0, *STANDING_JOINTS, 0, 0, 0, 0])}, "outside [-pi, pi]"),
+    ({"x0": np.array([0.0, 0, 2.5, -1.578, 0.778, -1.578, 0, 0, 0, 0])}, "outside the joint limits: front_hip"),
+])
+def test_invalid_problems_are_refused(planar_model, kwargs, message):
+    with pytest.raises(ProblemError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        Problem(model=planar_model, **kwargs)
+
+
+def test_invalid_weights_and_limits():
+    with pytest.raises(ProblemError, match=r"weights\.Q must have 10 entries"):
+        Weights(Q=np.ones(3), R=np.ones(4), Qf=np.ones(10))
+    with pytest.raises(ProblemError, match=r"weights\.R must be non-negative"):
+        Weights(Q=np.ones(10), R=-np.ones(4), Qf=np.ones(10))
+    with pytest.raises(ProblemError, match="joint_lower must be below"):
+        Limits(joint_lower=np.ones(4), joint_upper=np.zeros(4), torque=np.ones(4))
+    with pytest.raises(ProblemError, match="unknown weight reading 'foo'"):
+        Weights.paper("foo")
+
+
+def test_round_trip_and_fingerprint(planar_model):
+    problem = Problem(model=planar_model).with_initial_pitch(0.3)
+    again = problem_from_dict(problem.to_dict(), model=planar_model)
+    np.testing.assert_array_equal(again.x0, problem.x0)
+    assert again.fingerprint() == problem.fingerprint()
+    # The fingerprint ignores x0 but not the weights.
+    assert problem.with_initial_pitch(-0.5).fingerprint() == problem.fingerprint()
+    other = Problem(model=planar_model, weights=Weights.paper("printed"))
+    assert other.fingerprint() != problem.fingerprint()
