@@ -25,6 +25,8 @@ class OcpFunctions:
     Attributes:
         dynamics: the continuous dynamics they were built from.
         step: ``(x, u) -> x_next``, one RK4 step of the problem's dt.
+        step_graph: the same step as a differentiable MX graph of four calls of f
+            (never compiled), for solvers that differentiate the NLP themselves.
         step_jac: ``(x, u) -> (x_next, dF/dz)``, dF/dz of shape (nx, nz).
         step_hess: ``(x, u, lam) -> h``, the upper triangle (column-major) of the
             Hessian of ``lam' F(x, u)`` w.r.t. z, as nz (nz + 1) / 2 numbers.
@@ -37,6 +39,7 @@ class OcpFunctions:
 
     dynamics: FallingCatDynamics
     step: ca.Function
+    step_graph: ca.Function
     step_jac: ca.Function
     step_hess: ca.Function
     running: ca.Function
@@ -88,6 +91,7 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
     step_jac = ca.Function("cat_step_jac", [xm, um], [x_next, ca.densify(ca.jacobian(x_next, z))],
                            ["x", "u"], ["x_next", "jac"])
     step_hess = ca.Function("cat_step_hess", [xm, um, lam], [upper], ["x", "u", "lam"], ["hess_upper"])
+    step_graph = ca.Function("cat_step_graph", [xm, um], [x_next], ["x", "u"], ["x_next"])
     if compiled:
         step, step_jac, step_hess = compile_functions([step, step_jac, step_hess], "cheetah_ocp_stage")
 
@@ -99,6 +103,7 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
     return OcpFunctions(
         dynamics=dynamics,
         step=step,
+        step_graph=step_graph,
         step_jac=step_jac,
         step_hess=step_hess,
         running=running,

@@ -110,10 +110,9 @@ class ShootingNLP:
         def mapped(function: ca.Function) -> ca.Function:
             return function.map(N, "thread", threads) if threads > 1 else function.map(N)
 
-        # The NLP's own g uses the differentiable SX step (CasADi builds, but never
-        # calls, derivatives of it); the derivative functions below use the fast ones.
-        sx_step = fns.dynamics.step.map(N)(X[:, :-1], U, problem.dt)
-        g = ca.vertcat(X[:, 0] - p, ca.vec(X[:, 1:] - sx_step))
+        # The NLP's own g uses the differentiable step graph (FATROP differentiates
+        # it; Ipopt gets the derivative functions below, built on the fast ones).
+        g = ca.vertcat(X[:, 0] - p, ca.vec(X[:, 1:] - mapped(fns.step_graph)(X[:, :-1], U)))
         f = ca.sum2(fns.running.map(N)(X[:, :-1], U)) + fns.terminal(X[:, -1])
         self.nlp = {"x": w, "p": p, "f": f, "g": g}
         x_next, jac = mapped(fns.step_jac)(X[:, :-1], U)
@@ -205,18 +204,13 @@ class ShootingNLP:
             opts.update({f"ipopt.{k}": v for k, v in options.extra.items()})
             return ca.nlpsol("falling_cat_ipopt", "ipopt", self.nlp, opts)
         if options.backend == "fatrop":
-            nx, nu, N = self.problem.nx, self.problem.nu, self.problem.N
             opts = {
-                "structure_detection": "manual",
-                "nx": [nx] * (N + 1),
-                "nu": [nu] * N + [0],
-                "ng": [nx] + [0] * N,
-                "N": N,
+                "structure_detection": "auto",
+                "equality": [True] * self.nlp["g"].shape[0],
                 "fatrop.tol": options.tol,
                 "fatrop.max_iter": options.max_iter,
                 "fatrop.print_level": 10 if options.verbose else 0,
                 "print_time": options.verbose,
-                **self._derivatives,
             }
             opts.update({f"fatrop.{k}": v for k, v in options.extra.items()})
             return ca.nlpsol("falling_cat_fatrop", "fatrop", self.nlp, opts)

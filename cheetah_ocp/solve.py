@@ -57,6 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--plot", type=Path, help="write a plot to FILE.png")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    parser.add_argument("--no-compile", action="store_true",
+                        help="evaluate the stage functions in CasADi's virtual machine instead of compiled C")
     return parser
 
 
@@ -68,14 +70,15 @@ def _check_writable(path: Path | None, flag: str) -> None:
         raise _InputError(f"{flag} {path}: cannot write there")
 
 
-def _solve(problem: Problem, solver: str) -> Solution:
+def _solve(problem: Problem, solver: str, compiled: bool) -> Solution:
     if solver == "ddp":
         from cheetah_ocp.ddp import solve_ddp
 
-        return solve_ddp(problem)
+        return solve_ddp(problem, compiled=compiled)
     from cheetah_ocp.shooting import ShootingOptions, solve_shooting
 
-    return solve_shooting(problem, ShootingOptions(backend=solver))
+    return solve_shooting(problem, ShootingOptions(backend=solver, threads=min(2, os.cpu_count() or 1)),
+                          compiled=compiled)
 
 
 def human_report(solution: Solution) -> str:
@@ -120,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     try:
-        solution = _solve(problem, args.solver)
+        solution = _solve(problem, args.solver, compiled=not args.no_compile)
         if args.out is not None:
             save_solution(solution, args.out)
         if args.plot is not None:

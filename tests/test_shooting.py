@@ -1,0 +1,151 @@
+import casadi as ca
+import numpy as np
+import pytest
+
+from cheetah_ocp.exceptions import SolverError, TrajectoryFileError
+from cheetah_ocp.shooting import ShootingNLP, ShootingOptions, solve_shooting
+from cheetah_ocp.trajectory import load_solution, save_solution
+
+
+@pytest.fixture(scope="module")
+def nlp(small_problem, small_functions):
+    return ShootingNLP(small_problem, small_functions)
+
+
+@pytest.fixture(scope="module")
+def solution(small_problem):
+    return solve_shooting(small_problem, compiled=False)
+
+
+def _random_point(nlp, rng):
+    xs = nlp.problem.x0 + 0.3 * rng.standard_normal((nlp.problem.N + 1, 10))
+    us = 5.0 * rng.standard_normal((nlp.problem.N, 4))
+    return nlp.pack(xs, us)
+
+
+def test_given_derivatives_equal_casadi_automatic_ones(nlp):
+    """The assembled Jacobian and Lagrangian Hessian match CasADi's AD of the whole NLP."""
+    rng = np.random.default_rng(0)
+    w, p = nlp.nlp["x"], nlp.nlp["p"]
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", nlp.nlp["g"].shape[0])
+    lagrangian = lam_f * nlp.nlp["f"] + ca.dot(lam_g, nlp.nlp["g"])
+    auto_jac = ca.Function("j", [w, p], [ca.jacobian(nlp.nlp["g"], w)])
+    auto_hess = ca.Function("h", [w, p, lam_f, lam_g], [ca.triu(ca.hessian(lagrangian, w)[0])])
+    auto_grad = ca.Function("g", [w, p], [ca.gradient(nlp.nlp["f"], w)])
+    given = nlp._derivatives
+    for _ in range(3):
+        wv, pv = _random_point(nlp, rng), nlp.problem.x0
+        lf, lg = rng.uniform(0.5, 2.0), rng.standard_normal(lam_g.shape[0])
+        np.testing.assert_allclose(given["jac_g"](wv, pv)[1].full(), auto_jac(wv, pv).full(), atol=1e-10)
+        np.testing.assert_allclose(given["hess_lag"](wv, pv, lf, lg).full(), auto_hess(wv, pv, lf, lg).full(),
+                                   atol=1e-8, rtol=1e-8)
+        np.testing.assert_allclose(given["grad_f"](wv, pv)[1].full(), auto_grad(wv, pv).full(), atol=1e-10)
+
+
+def test_nlp_is_parametric_in_x0(nlp, small_problem):
+    assert nlp.nlp["p"].shape == (10, 1)
+    w = nlp.pack(np.tile(small_problem.x0, (small_problem.N + 1, 1)), np.zeros((small_problem.N, 4)))
+    g = ca.Function("g", [nlp.nlp["x"], nlp.nlp["p"]], [nlp.nlp["g"]])
+    assert np.abs(g(w, small_problem.x0).full()[:10]).max() == 0.0
+    assert np.abs(g(w, np.zeros(10)).full()[:10]).max() > 0.1
+
+
+def test_solution_is_optimal_and_physical(solution, small_problem):
+    assert solution.converged and solution.status == "Solve_Succeeded"
+    assert solution.max_constraint_violation < 1e-8
+    assert solution.resimulation_gap_deg < 1e-6
+    assert solution.angular_momentum_drift < 1e-8
+    lim = small_problem.limits
+    assert np.all(np.abs(solution.us) <= lim.torque + 1e-6)
+    assert np.all(solution.xs[:, 2:6] >= lim.joint_lower - 1e-6)
+    assert np.all(solution.xs[:, 2:6] <= lim.joint_upper + 1e-6)
+    np.testing.assert_allclose(solution.xs[0], small_problem.x0, atol=1e-10)
+    # The legs counter-rotate the trunk: pitch decreases from 30 deg toward 0.
+    assert solution.final_pitch < small_problem.x0[0]
+
+
+def test_optimum_is_a_local_minimum(nlp, solution, small_problem, small_functions):
+    """Feasible perturbations of the torques (re-rolled through the dynamics) cost more."""
+    rng = np.random.default_rng(1)
+    cost = ca.Function("J", [nlp.nlp["x"]], [nlp.nlp["f"]])
+    base = float(cost(nlp.pack(solution.xs, solution.us)))
+    assert base == pytest.approx(solution.cost, rel=1e-9)
+    lim = small_problem.limits
+    for _ in range(5):
+        us = np.clip(solution.us + 0.05 * rng.standard_normal(solution.us.shape), -lim.torque, lim.torque)
+        xs = [small_problem.x0]
+        for u in us:
+            xs.append(np.asarray(small_functions.step(xs[-1], u)).ravel())
+        xs = np.array(xs)
+        if np.all((xs[:, 2:6] >= lim.joint_lower) & (xs[:, 2:6] <= lim.joint_upper)):
+            assert float(cost(nlp.pack(xs, us))) > base
+
+
+def test_warm_start_converges_quickly(small_problem, solution):
+    nearby = small_problem.with_initial_pitch(small_problem.x0[0] + np.deg2rad(2.0))
+    warm = solve_shooting(nearby, guess=(solution.xs, solution.us), duals=solution.duals, compiled=False)
+    cold = solve_shooting(nearby, compiled=False)
+    assert warm.converged and cold.converged
+    assert warm.iterations < cold.iterations
+    assert warm.cost == pytest.approx(cold.cost, rel=1e-6)
+
+
+def test_fatrop_agrees_with_ipopt(small_problem, solution):
+    fatrop = solve_shooting(small_problem, ShootingOptions(backend="fatrop"), compiled=False)
+    assert fatrop.converged, fatrop.status
+    assert fatrop.cost == pytest.approx(solution.cost, rel=1e-5)
+    np.testing.assert_allclose(fatrop.us, solution.us, atol=1e-3)
+
+
+def test_not_converged_is_reported(small_problem, tmp_path):
+    short = solve_shooting(small_problem, ShootingOptions(max_iter=2), compiled=False)
+    assert not short.converged
+    assert short.status == "Maximum_Iterations_Exceeded"
+    path = save_solution(short, tmp_path / "short.npz")
+    assert not load_solution(path).converged
+
+
+def test_bad_warm_start_and_backend(small_problem):
+    with pytest.raises(SolverError, match=r"warm start must be xs \(41, 10\) and us \(40, 4\)"):
+        solve_shooting(small_problem, guess=(np.zeros((3, 10)), np.zeros((2, 4))), compiled=False)
+    with pytest.raises(SolverError, match="unknown backend 'snopt'"):
+        solve_shooting(small_problem, ShootingOptions(backend="snopt"), compiled=False)
+
+
+def test_npz_round_trip(solution, tmp_path):
+    path = save_solution(solution, tmp_path / "drop.npz")
+    loaded = load_solution(path)
+    for name in ("xs", "us", "q", "v"):
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(solution, name))
+    assert loaded.converged and loaded.cost == solution.cost
+    assert loaded.problem.fingerprint() == solution.problem.fingerprint()
+    with np.load(path) as data:
+        assert set(data.files) == {"t", "q", "v", "x", "u", "meta"}
+        assert data["q"].shape == (41, 7) and data["u"].shape == (40, 4)
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_npz_errors(tmp_path):
+    with pytest.raises(TrajectoryFileError, match="file not found"):
+        load_solution(tmp_path / "missing.npz")
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(TrajectoryFileError, match="not a cheetah_ocp trajectory file"):
+        load_solution(bad)
+    partial = tmp_path / "partial.npz"
+    np.savez(partial, t=np.zeros(3))
+    with pytest.raises(TrajectoryFileError, match="not a cheetah_ocp trajectory file"):
+        load_solution(partial)
+
+
+def test_full_state_is_a_free_fall(solution, small_problem):
+    """The lifted root trajectory makes the COM fall with g from rest."""
+    import pinocchio as pin
+
+    model = small_problem.model.model
+    data = model.createData()
+    t = solution.t
+    for k in (0, len(t) // 2, len(t) - 1):
+        com = pin.centerOfMass(model, data, solution.q[k], solution.v[k])
+        np.testing.assert_allclose(com[[0, 2]], [0.0, -0.5 * 9.81 * t[k] ** 2], atol=1e-9)
+        np.testing.assert_allclose(data.vcom[0][[0, 2]], [0.0, -9.81 * t[k]], atol=1e-9)
