@@ -1,45 +1,38 @@
 """Cost of the falling-cat dynamics in CasADi: graph sizes and evaluation times.
 
-For f, the RK4 step, its Jacobian w.r.t. (x, u) and the exact Hessian of
-lambda^T step w.r.t. (x, u): the number of SX instructions and the median time of
-one evaluation in CasADi's virtual machine (VM), called from Python and inside a
-serial ``map`` (no Python overhead: what a shooting transcription pays), next to
-pinocchio.aba and pinocchio.computeABADerivatives (C++, called from Python) on the
-same 7-DoF model, all in one run.
+For the stage functions the solvers use (``ocp_functions``: RK4 step, its
+Jacobian w.r.t. (x, u), the exact Hessian of lambda' step, built as an MX graph of
+four calls of f) and, for contrast, the same Hessian with RK4 inlined into one
+SX graph (what to avoid): instruction counts and the median time of one stage
+inside a serial ``map`` over 500 stages (what a shooting transcription pays), in
+CasADi's virtual machine (VM) and compiled to C (``codegen``, cached), next to
+pinocchio.aba and pinocchio.computeABADerivatives on the same 7-DoF model, all in
+one run.
 
-The JIT columns compile each function's generated C with ``gcc -O1`` (what CasADi's
-``{"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"]}}`` does) in a
-subprocess with a timeout, so that a function whose compile takes longer than
-``--jit-timeout`` seconds is skipped instead of blocking the run.
-
-    python benchmarks/bench_dynamics.py [--model hardware|paper] [--no-jit] [--jit-timeout 60]
+    python benchmarks/bench_dynamics.py [--model hardware|paper] [--no-compile]
 """
 
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
-import signal
-import subprocess
 import sys
-import tempfile
 import time
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from cheetah_ocp.dynamics import falling_cat_dynamics
+from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.model import VARIANTS, load_planar_model
+from cheetah_ocp.ocp_functions import build_ocp_functions
+from cheetah_ocp.problem import Problem
 
 MAP_SIZE = 500  # one 0.5 s horizon at 1 ms
 
 
-def median_time(call, repeats: int, inner: int) -> float:
+def median_time(call, repeats: int, inner: int = 1) -> float:
     """Median over ``repeats`` of the mean time of ``inner`` calls [s]."""
-    call()  # warm up
+    call()
     samples = []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -49,128 +42,63 @@ def median_time(call, repeats: int, inner: int) -> float:
     return float(np.median(samples))
 
 
-def build_functions(planar) -> dict[str, ca.Function]:
-    dynamics = falling_cat_dynamics(planar)
-    x, u = ca.SX.sym("x", dynamics.nx), ca.SX.sym("u", dynamics.nu)
-    lam, dt = ca.SX.sym("lam", dynamics.nx), ca.SX.sym("dt")
-    z = ca.vertcat(x, u)
-    x_next = dynamics.step(x, u, dt)
-    hessian, _ = ca.hessian(ca.dot(lam, x_next), z)
-    return {
-        "f": ca.Function("f", [x, u], [dynamics.f(x, u)], ["x", "u"], ["xdot"]),
-        "step": ca.Function("step", [x, u, dt], [x_next], ["x", "u", "dt"], ["x_next"]),
-        "step Jacobian": ca.Function("step_jacobian", [x, u, dt], [ca.jacobian(x_next, z)],
-                                     ["x", "u", "dt"], ["jac"]),
-        "Hessian lam'step": ca.Function("step_hessian", [x, u, lam, dt], [hessian],
-                                        ["x", "u", "lam", "dt"], ["hess"]),
-    }
-
-
-def sample_inputs(fn: ca.Function, rng: np.random.Generator) -> list[ca.DM]:
-    """Random inputs in [-1, 1], and dt = 1 ms."""
-    return [ca.DM(1e-3) if fn.name_in(i) == "dt" else ca.DM(rng.uniform(-1.0, 1.0, fn.size1_in(i)))
-            for i in range(fn.n_in())]
-
-
-def compile_jit(fn: ca.Function, workdir: Path, timeout: float) -> tuple[ca.Function | None, float]:
-    """Generate C for ``fn``, compile it with gcc -O1 within ``timeout`` s and load it."""
-    name = fn.name()
-    source = workdir / f"{name}.c"
-    library = workdir / f"{name}.so"
-    start = time.perf_counter()
-    generator = ca.CodeGenerator(source.name)
-    generator.add(fn)
-    generator.generate(str(workdir) + os.sep)
-    command = ["gcc", "-O1", "-fPIC", "-shared", str(source), "-o", str(library), "-lm"]
-    # A new session, so that a timeout ends gcc's own children (cc1) with it.
-    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
-    try:
-        _, err = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.communicate()
-        return None, time.perf_counter() - start
-    if proc.returncode != 0:
-        raise RuntimeError(f"gcc failed on {source}: {err.decode(errors='replace')[:500]}")
-    return ca.external(name, str(library)), time.perf_counter() - start
+def instructions(fn: ca.Function) -> int:
+    """SX instructions of a function, or of the functions an MX graph calls."""
+    if fn.is_a("SXFunction"):
+        return fn.n_instructions()
+    return fn.expand().n_instructions()
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", choices=VARIANTS, default="hardware")
-    parser.add_argument("--no-jit", action="store_true", help="skip the compiled columns")
-    parser.add_argument("--jit-timeout", type=float, default=60.0, help="compile budget per function [s]")
-    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--no-compile", action="store_true", help="skip the compiled column")
+    parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args(argv)
 
-    planar = load_planar_model(args.model)
+    problem = Problem(model=load_planar_model(args.model))
+    fns = build_ocp_functions(problem, compiled=False)
+    x, u, lam = ca.SX.sym("x", 10), ca.SX.sym("u", 4), ca.SX.sym("lam", 10)
+    inlined = ca.hessian(ca.dot(lam, fns.dynamics.step(x, u, problem.dt)), ca.vertcat(x, u))[0]
+    inlined_hess = ca.Function("inlined_step_hess", [x, u, lam], [inlined])
+    functions = {
+        "f": fns.dynamics.f,
+        "step": fns.step,
+        "step Jacobian": fns.step_jac,
+        "step Hessian": fns.step_hess,
+        "inlined SX Hessian": inlined_hess,
+    }
+    compiled = {}
+    compile_time = None
+    if not args.no_compile:
+        start = time.perf_counter()
+        names = ["f", "step", "step Jacobian", "step Hessian"]
+        compiled = dict(zip(names, compile_functions([functions[n] for n in names], "bench_dynamics"),
+                            strict=True))
+        compile_time = time.perf_counter() - start
+
     rng = np.random.default_rng(0)
-    start = time.perf_counter()
-    functions = build_functions(planar)
-    build_time = time.perf_counter() - start
-    jit_ok = not args.no_jit and shutil.which("gcc") is not None
-
-    rows, notes = [], []
-    workdir = Path(tempfile.mkdtemp(prefix="bench_dynamics_"))
-    try:
-        for label, fn in functions.items():
-            inputs = sample_inputs(fn, rng)
-            mapped = fn.map(MAP_SIZE, "serial")
-            map_inputs = [ca.repmat(a, 1, MAP_SIZE) for a in inputs]
-            inner = max(1, int(2e4 // max(fn.n_instructions(), 1)))
-            row = {
-                "label": label,
-                "instructions": fn.n_instructions(),
-                "vm_call": median_time(lambda fn=fn, a=inputs: fn(*a), args.repeats, 20 * inner),
-                "vm_map": median_time(lambda m=mapped, a=map_inputs: m(*a), args.repeats, 1) / MAP_SIZE,
-                "jit_call": None, "jit_map": None, "compile": None,
-            }
-            if jit_ok:
-                compiled, seconds = compile_jit(fn, workdir, args.jit_timeout)
-                row["compile"] = seconds
-                if compiled is None:
-                    notes.append(f"{label}: JIT skipped, gcc -O1 took more than {args.jit_timeout:.0f} s")
-                else:
-                    cmapped = compiled.map(MAP_SIZE, "serial")
-                    row["jit_call"] = median_time(lambda c=compiled, a=inputs: c(*a), args.repeats, 20 * inner)
-                    row["jit_map"] = median_time(lambda m=cmapped, a=map_inputs: m(*a), args.repeats, 1) / MAP_SIZE
-                    np.testing.assert_allclose(np.asarray(compiled(*inputs)), np.asarray(fn(*inputs)),
-                                               rtol=1e-9, atol=1e-9)
-            rows.append(row)
-    finally:
-        shutil.rmtree(workdir, ignore_errors=True)
-
-    model = planar.model
-    data = model.createData()
-    q, v, tau = (rng.uniform(-1.0, 1.0, model.nv) for _ in range(3))
-    aba_time = median_time(lambda: pin.aba(model, data, q, v, tau), args.repeats, 2000)
-    aba_derivatives_time = median_time(lambda: pin.computeABADerivatives(model, data, q, v, tau), args.repeats, 500)
-
-    def us(value: float | None) -> str:
-        return f"{value * 1e6:11.2f}" if value is not None else f"{'-':>11}"
-
-    print(f"model: {model.name} ({planar.variant}), nv = {model.nv}; casadi {ca.__version__}, pinocchio "
-          f"{pin.__version__}, python {sys.version.split()[0]}; SX graphs built in {build_time:.2f} s")
-    print("times: median of one evaluation [us]; 'map' = inside a serial map over "
-          f"{MAP_SIZE} points (no Python overhead)")
-    print()
-    header = (f"{'function':<18}{'SX instr':>10}{'VM call':>11}{'VM map':>11}"
-              f"{'JIT call':>11}{'JIT map':>11}{'compile s':>11}")
+    print(f"model: {problem.model.model.name} ({args.model}); casadi {ca.__version__}, pinocchio "
+          f"{pin.__version__}, python {sys.version.split()[0]}")
+    print(f"per stage, inside a serial map over {MAP_SIZE} stages [us]; compile (or cache load) "
+          f"{compile_time:.1f} s" if compile_time is not None else "compiled column skipped")
+    header = f"{'function':<20}{'SX instr':>10}{'VM':>11}{'compiled C':>12}"
     print(header)
     print("-" * len(header))
-    for row in rows:
-        compile_s = f"{row['compile']:11.1f}" if row["compile"] is not None else f"{'-':>11}"
-        print(f"{row['label']:<18}{row['instructions']:>10}{us(row['vm_call'])}{us(row['vm_map'])}"
-              f"{us(row['jit_call'])}{us(row['jit_map'])}{compile_s}")
-    print()
-    print(f"{'pinocchio.aba':<38}{us(aba_time)}  (numeric C++, called from Python, same model)")
-    print(f"{'pinocchio.computeABADerivatives':<38}{us(aba_derivatives_time)}")
-    if not jit_ok:
-        print("JIT columns skipped (--no-jit or no gcc on PATH)")
-    print("JIT: generated C compiled with gcc -O1 (as CasADi's jit with compiler 'shell' and flags -O1), "
-          f"budget {args.jit_timeout:.0f} s per function")
-    for note in notes:
-        print(note)
+    for label, fn in functions.items():
+        inputs = [rng.uniform(-1, 1, (fn.size1_in(i), MAP_SIZE)) for i in range(fn.n_in())]
+        vm = median_time(lambda fn=fn, a=inputs: fn.map(MAP_SIZE)(*a), args.repeats) / MAP_SIZE
+        c = compiled.get(label)
+        cc = median_time(lambda c=c, a=inputs: c.map(MAP_SIZE)(*a), args.repeats) / MAP_SIZE if c else None
+        c_text = f"{cc * 1e6:12.1f}" if cc is not None else f"{'-':>12}"
+        print(f"{label:<20}{instructions(fn):>10}{vm * 1e6:>11.1f}{c_text}")
+    model = problem.model.model
+    data = model.createData()
+    q, v, tau = (rng.uniform(-1.0, 1.0, model.nv) for _ in range(3))
+    aba = median_time(lambda: pin.aba(model, data, q, v, tau), args.repeats, 2000)
+    aba_d = median_time(lambda: pin.computeABADerivatives(model, data, q, v, tau), args.repeats, 500)
+    print(f"{'pinocchio.aba':<41}{aba * 1e6:>10.1f}  (numeric C++, called from Python)")
+    print(f"{'pinocchio.computeABADerivatives':<41}{aba_d * 1e6:>10.1f}")
     return 0
 
 

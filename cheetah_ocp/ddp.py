@@ -206,92 +206,88 @@ def box_qp(
     Armijo search along the projected arc.
 
     Args:
-        H: positive definite Hessian (n, n).
+        H: symmetric positive definite Hessian (n, n).
         g: gradient (n,).
         lower, upper: bounds (n,), ``lower <= upper``.
         x: starting point (n,), projected onto the box.
         max_iter: Newton iteration cap.
 
     Returns:
-        The minimiser, the mask of free variables and the Cholesky factor
-        (upper) of ``H`` restricted to them, or None when ``H_ff`` is not positive
-        definite.
+        The minimiser, the mask of its free variables and the upper Cholesky factor
+        of ``H`` restricted to them, or None in its place when that block is not
+        positive definite.
     """
-    x = np.clip(x, lower, upper)
+    x = np.minimum(np.maximum(x, lower), upper)
     value = 0.5 * x @ H @ x + g @ x
-    factor: np.ndarray | None = np.empty((0, 0))
-    free = np.ones(len(x), dtype=bool)
-    for _ in range(max_iter):
+    tolerance = 1e-20 * max(1.0, g @ g)
+    for iteration in range(max_iter + 1):
         grad = g + H @ x
         free = ~(((x <= lower) & (grad > 0)) | ((x >= upper) & (grad < 0)))
         if not free.any():
             return x, free, np.empty((0, 0))
-        factor, info = lapack.dpotrf(H[np.ix_(free, free)])
+        index = np.flatnonzero(free)
+        factor, info = lapack.dpotrf(H[index[:, None], index])
         if info != 0:
             return x, free, None
-        grad_free = grad[free]
-        if grad_free @ grad_free < 1e-24:
-            break
+        grad_free = grad[index]
+        if grad_free @ grad_free <= tolerance or iteration == max_iter:
+            return x, free, factor
         step = np.zeros_like(x)
-        step[free] = -lapack.dpotrs(factor, grad_free)[0]
+        step[index] = -lapack.dpotrs(factor, grad_free)[0]
         alpha = 1.0
-        while alpha > 1e-10:
-            candidate = np.clip(x + alpha * step, lower, upper)
+        while True:
+            candidate = np.minimum(np.maximum(x + alpha * step, lower), upper)
             candidate_value = 0.5 * candidate @ H @ candidate + g @ candidate
-            if candidate_value - value <= 0.1 * grad @ (candidate - x):
+            if candidate_value - value <= 0.1 * grad @ (candidate - x) or alpha < 1e-10:
                 break
             alpha *= 0.5
-        else:
-            break
-        if value - candidate_value < 1e-14 * (1.0 + abs(value)):
-            x, value = candidate, candidate_value
-            break
+        decrease = value - candidate_value
         x, value = candidate, candidate_value
-    grad = g + H @ x
-    free = ~(((x <= lower) & (grad > 0)) | ((x >= upper) & (grad < 0)))
-    if free.any():
-        factor, info = lapack.dpotrf(H[np.ix_(free, free)])
-        if info != 0:
-            return x, free, None
-    else:
-        factor = np.empty((0, 0))
-    return x, free, factor
+        if decrease <= 1e-14 * (1.0 + abs(value)):
+            tolerance = np.inf  # no progress left: return at the next gradient evaluation
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
-class _BufferedFunction:
-    """A CasADi Function called through ``Function.buffer``: a few microseconds per call."""
+class _Buffered:
+    """A CasADi Function evaluated in place on numpy arrays through ``Function.buffer``.
 
-    def __init__(self, function: ca.Function) -> None:
+    A few microseconds of overhead per call, against tens for a regular call.
+    Inputs and outputs are C-ordered views of CasADi's column-major storage.
+    """
+
+    def __init__(self, function: ca.Function, inputs: list[tuple[int, ...]], outputs: list[tuple[int, ...]]) -> None:
         self._buffer, self._eval = function.buffer()
-        self.inputs = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
-        self.output = np.zeros(function.nnz_out(0))
+        self.inputs = [np.zeros(shape) for shape in inputs]
+        self.outputs = [np.zeros(shape) for shape in outputs]
         for i, array in enumerate(self.inputs):
+            assert array.size == function.nnz_in(i)
             self._buffer.set_arg(i, memoryview(array))
-        self._buffer.set_res(0, memoryview(self.output))
-        for i in range(1, function.n_out()):
-            self._buffer.set_res(i, None)
+        for i, array in enumerate(self.outputs):
+            assert array.size == function.nnz_out(i)
+            self._buffer.set_res(i, memoryview(array))
 
-    def __call__(self, *args: np.ndarray) -> np.ndarray:
+    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
         for array, value in zip(self.inputs, args, strict=True):
-            array[:] = value
+            array[...] = value
         self._eval()
-        return self.output
+        return self.outputs
 
 
 @dataclass
 class _Iterate:
-    """A trajectory and what the backward pass needs of it."""
+    """A trajectory and its linearisation."""
 
     xs: np.ndarray  # (N+1, nx)
     us: np.ndarray  # (N, nu)
     gaps: np.ndarray  # (N, nx): F(x_k, u_k) - x_{k+1}
-    jac: np.ndarray  # (N, nx, nz)
+    jac_t: np.ndarray  # (N, nz, nx): dF/dz transposed
     task: float  # cost without barrier
+    hess: np.ndarray | None = None  # (N, nz, nz): Hessian of lam' F, exact mode only
 
 
 @dataclass
 class _Policy:
-    """The backward pass's result: gains, value function and model Hessians."""
+    """The backward pass's result: gains, value function and the LQ model's cost terms."""
 
     k: np.ndarray  # (N, nu)
     K: np.ndarray  # (N, nu, nx)
@@ -304,109 +300,112 @@ class _Policy:
 
 
 class _DDPSolver:
-    """State of one DDP solve of a problem."""
+    """Evaluations and passes of one DDP solve."""
 
     def __init__(self, problem: Problem, functions: OcpFunctions, options: DDPOptions) -> None:
         self.problem, self.functions, self.options = problem, functions, options
         N = problem.N
-        self.nx, self.nu = problem.nx, problem.nu
-        self.nz = self.nx + self.nu
-        jac = functions.step_jac
-        self._jac_map = jac.map(N, "thread", options.threads) if options.threads > 1 else jac.map(N)
-        self._step = _BufferedFunction(functions.step)
-        self._hess = _BufferedFunction(functions.step_hess) if options.hessian == "exact" else None
-        rows, cols = np.triu_indices(self.nz)
+        self.nx, self.nu = nx, nu = problem.nx, problem.nu
+        self.nz = nz = nx + nu
+
+        def mapped(function: ca.Function) -> ca.Function:
+            return function.map(N, "thread", options.threads) if options.threads > 1 else function.map(N)
+
+        self._jac = _Buffered(mapped(functions.step_jac), [(N, nx), (N, nu)], [(N, nx), (N, nz, nx)])
+        self._hess = (_Buffered(mapped(functions.step_hess), [(N, nx), (N, nu), (N, nx)], [(N, nz * (nz + 1) // 2)])
+                      if options.hessian == "exact" else None)
+        self._step = _Buffered(functions.step, [(nx,), (nu,)], [(nx,)])
+        rows, cols = np.triu_indices(nz)
         order = np.lexsort((rows, cols))  # column-major upper triangle, as step_hess returns it
         self._triu = (rows[order], cols[order])
         self.torque = problem.limits.torque
         self.timers = {"derivatives": 0.0, "backward": 0.0, "forward": 0.0, "model": 0.0}
         self.counts = {"backward_passes": 0, "rollouts": 0, "box_qps": 0, "mu_updates": 0}
 
-    # --- evaluations --------------------------------------------------------
-
-    def linearise(self, xs: np.ndarray, us: np.ndarray) -> _Iterate:
-        """Gaps and dynamics Jacobians of all stages, in one mapped call."""
+    def linearise(self, xs: np.ndarray, us: np.ndarray, lam: np.ndarray | None = None) -> _Iterate:
+        """Gaps and dynamics Jacobians of all stages in one mapped call; Hessians of ``lam' F`` if given."""
         start = time.perf_counter()
-        x_next, jac = self._jac_map(xs[:-1].T, us.T)
-        N, nx, nz = self.problem.N, self.nx, self.nz
-        gaps = np.asarray(x_next).T - xs[1:]
-        jac = np.asarray(jac).reshape(nx, N, nz).transpose(1, 0, 2).copy()
+        x_next, jac_t = self._jac(xs[:-1], us)
+        it = _Iterate(xs=xs, us=us, gaps=x_next - xs[1:], jac_t=jac_t.copy(), task=task_cost(self.problem, xs, us))
+        if self._hess is not None and lam is not None:
+            (upper,) = self._hess(xs[:-1], us, lam)
+            hess = np.empty((self.problem.N, self.nz, self.nz))
+            rows, cols = self._triu
+            hess[:, rows, cols] = upper
+            hess[:, cols, rows] = upper
+            it.hess = hess
         self.timers["derivatives"] += time.perf_counter() - start
-        return _Iterate(xs=xs, us=us, gaps=gaps, jac=jac, task=task_cost(self.problem, xs, us))
+        return it
 
     def merit(self, xs: np.ndarray, task: float, mu: float) -> float:
         """Cost plus barrier."""
         return task + joint_barrier(self.problem, xs, mu, self.options.barrier_delta * mu)[0]
-
-    # --- backward pass ------------------------------------------------------
 
     def backward(self, it: _Iterate, mu: float, reg: float, k_prev: np.ndarray) -> _Policy | None:
         """Riccati recursion with box-QP feedforwards; None when a ``Q_uu`` is not positive definite."""
         start = time.perf_counter()
         self.counts["backward_passes"] += 1
         problem, fns = self.problem, self.functions
-        N, nx = problem.N, self.nx
+        N, nx, nu, nz = problem.N, self.nx, self.nu, self.nz
         _, bar_grad, bar_hess = joint_barrier(problem, it.xs, mu, self.options.barrier_delta * mu)
-        lz = fns.running_grad(it.xs[:-1], it.us)
-        lz[:, _JOINTS] += bar_grad[:-1]
-        Hzz = np.repeat(fns.running_hess[None], N, axis=0)
         joints = np.arange(2, 6)
-        Hzz[:, joints, joints] += bar_hess[:-1]
+        lz = fns.running_grad(it.xs[:-1], it.us)
+        lz[:, joints] += bar_grad[:-1]
+        # [Hzz | lz] per stage: the cost's quadratic model, with the dynamics' curvature if exact.
+        H_aug = np.zeros((N, nz, nz + 1))
+        H_aug[:, :, :nz] = fns.running_hess if it.hess is None else fns.running_hess + it.hess
+        H_aug[:, joints, joints] += bar_hess[:-1]
+        H_aug[:, :, nz] = lz
         lx_final = fns.terminal_grad(it.xs[-1])
-        lx_final[_JOINTS] += bar_grad[-1]
+        lx_final[joints] += bar_grad[-1]
         Hxx_final = fns.terminal_hess.copy()
         Hxx_final[joints, joints] += bar_hess[-1]
 
         Vx = np.empty((N + 1, nx))
         Vxx = np.empty((N + 1, nx, nx))
         Vx[N], Vxx[N] = lx_final, Hxx_final
-        k = np.empty((N, self.nu))
-        K = np.empty((N, self.nu, nx))
-        reg_eye = reg * np.eye(self.nu)
+        k = np.empty((N, nu))
+        K = np.empty((N, nu, nx))
+        reg_eye = reg * np.eye(nu)
         lower_all, upper_all = -self.torque - it.us, self.torque - it.us
-        rhs = np.empty((self.nu, nx + 1))
-        triu_r, triu_c = self._triu
+        W = np.empty((nx, nz + 1))  # [V_xx' F_z' | V_x' + V_xx' f]
+        jac_t, gaps = it.jac_t, it.gaps
         for t in range(N - 1, -1, -1):
             vxx = Vxx[t + 1]
-            lam = Vx[t + 1] + vxx @ it.gaps[t]
-            Fz = it.jac[t]
-            if self._hess is not None:
-                h = self._hess(it.xs[t], it.us[t], lam)
-                Hzz[t, triu_r, triu_c] += h
-                Hzz[t, triu_c, triu_r] = Hzz[t, triu_r, triu_c]
-            Qzz = Hzz[t] + Fz.T @ (vxx @ Fz)
-            Qz = lz[t] + Fz.T @ lam
-            Qxx, Qux, Quu = Qzz[:nx, :nx], Qzz[nx:, :nx], Qzz[nx:, nx:]
-            Qx, Qu = Qz[:nx], Qz[nx:]
-            rhs[:, 0] = -Qu
-            rhs[:, 1:] = -Qux
-            factor, info = lapack.dpotrf(Quu + reg_eye)
+            F_t = jac_t[t]
+            np.matmul(vxx, F_t.T, out=W[:, :nz])
+            np.matmul(vxx, gaps[t], out=W[:, nz])
+            W[:, nz] += Vx[t + 1]
+            Q = H_aug[t] + F_t @ W  # [Qzz | Qz]
+            Quu = Q[nx:, nx:nz] + reg_eye
+            factor, info = lapack.dpotrf(Quu)
             if info != 0:
                 self.timers["backward"] += time.perf_counter() - start
                 return None
-            sol = lapack.dpotrs(factor, rhs)[0]
-            kt, Kt = sol[:, 0], sol[:, 1:]
+            X = lapack.dpotrs(factor, Q[nx:])[0]
+            kt, Kt = -X[:, nz], -X[:, :nx]
             lower, upper = lower_all[t], upper_all[t]
-            if np.any(kt < lower) or np.any(kt > upper):
+            if ((kt < lower) | (kt > upper)).any():
                 self.counts["box_qps"] += 1
-                kt, free, factor_free = box_qp(Quu + reg_eye, Qu, lower, upper, k_prev[t], self.options.box_qp_iter)
-                if factor_free is None:
+                kt, free, factor = box_qp(Quu, Q[nx:, nz], lower, upper, k_prev[t], self.options.box_qp_iter)
+                if factor is None:
                     self.timers["backward"] += time.perf_counter() - start
                     return None
-                Kt = np.zeros((self.nu, nx))
+                Kt = np.zeros((nu, nx))
                 if free.any():
-                    Kt[free] = -lapack.dpotrs(factor_free, Qux[free])[0]
+                    Kt[free] = -lapack.dpotrs(factor, Q[nx:][free, :nx])[0]
             k[t], K[t] = kt, Kt
-            KtQuu = Kt.T @ Quu
-            Vx[t] = Qx + KtQuu @ kt + Kt.T @ Qu + Qux.T @ kt
-            v = Qxx + KtQuu @ Kt + Kt.T @ Qux
-            v += Qux.T @ Kt
-            Vxx[t] = 0.5 * (v + v.T)
+            Qux_t = Q[nx:, :nx].T
+            Vx[t] = Q[:nx, nz] + Qux_t @ kt
+            v = Q[:nx, :nx] + Qux_t @ Kt
+            np.add(v, v.T, out=Vxx[t])
+            Vxx[t] *= 0.5
         self.timers["backward"] += time.perf_counter() - start
-        return _Policy(k=k, K=K, Vx=Vx, Vxx=Vxx, lz=lz, Hzz=Hzz, lx_final=lx_final, Hxx_final=Hxx_final)
+        return _Policy(k=k, K=K, Vx=Vx, Vxx=Vxx, lz=lz, Hzz=H_aug[:, :, :nz], lx_final=lx_final,
+                       Hxx_final=Hxx_final)
 
     def model(self, it: _Iterate, policy: _Policy) -> tuple[float, float]:
-        """The quadratic model's change of cost along the step of length alpha: ``alpha g1 + alpha^2 g2 / 2``.
+        """The LQ model's change of cost along the step of length alpha: ``alpha g1 + alpha^2 g2 / 2``.
 
         The step's linear rollout ``s_{k+1} = A s_k + B (k_k + K_k s_k) + f_k``, ``s_0 = 0``,
         scales with alpha when the gaps are closed by alpha, as the forward pass does.
@@ -416,37 +415,46 @@ class _DDPSolver:
         """
         start = time.perf_counter()
         N, nx = self.problem.N, self.nx
-        s = np.zeros((N + 1, nx))
-        dz = np.empty((N, self.nz))
+        dz = np.empty((N + 1, self.nz))
+        dz[0, :nx] = 0.0
+        k, K, jac_t, gaps = policy.k, policy.K, it.jac_t, it.gaps
         for t in range(N):
-            du = policy.k[t] + policy.K[t] @ s[t]
-            dz[t, :nx], dz[t, nx:] = s[t], du
-            s[t + 1] = it.jac[t] @ dz[t] + it.gaps[t]
-        g1 = float(np.sum(policy.lz * dz) + policy.lx_final @ s[N])
-        g2 = float(np.einsum("ti,tij,tj->", dz, policy.Hzz, dz) + s[N] @ policy.Hxx_final @ s[N])
+            s = dz[t, :nx]
+            dz[t, nx:] = k[t] + K[t] @ s
+            dz[t + 1, :nx] = dz[t] @ jac_t[t] + gaps[t]
+        s_final, dz = dz[N, :nx], dz[:N]
+        g1 = float(np.sum(policy.lz * dz) + policy.lx_final @ s_final)
+        g2 = float(np.einsum("ti,tij,tj->", dz, policy.Hzz, dz) + s_final @ policy.Hxx_final @ s_final)
         self.timers["model"] += time.perf_counter() - start
         return g1, g2
-
-    # --- forward pass -------------------------------------------------------
 
     def rollout(self, it: _Iterate, policy: _Policy, alpha: float) -> tuple[np.ndarray, np.ndarray]:
         """Nonlinear rollout of the policy, the gaps closed by ``alpha``."""
         start = time.perf_counter()
         self.counts["rollouts"] += 1
-        N = self.problem.N
         xs = np.empty_like(it.xs)
-        us = np.empty_like(it.us)
+        us = it.us + alpha * policy.k
         xs[0] = it.xs[0]
         keep = (1.0 - alpha) * it.gaps
         lo, hi = -self.torque, self.torque
-        k, K, step = alpha * policy.k, policy.K, self._step
-        for t in range(N):
-            u = it.us[t] + k[t] + K[t] @ (xs[t] - it.xs[t])
-            np.clip(u, lo, hi, out=u)
-            us[t] = u
-            xs[t + 1] = step(xs[t], u) - keep[t]
+        K, step = policy.K, self._step
+        (x_next,) = step.outputs
+        with np.errstate(over="ignore", invalid="ignore"):
+            for t in range(self.problem.N):
+                u = us[t]
+                u += K[t] @ (xs[t] - it.xs[t])
+                np.minimum(np.maximum(u, lo, out=u), hi, out=u)
+                step(xs[t], u)
+                np.subtract(x_next, keep[t], out=xs[t + 1])
         self.timers["forward"] += time.perf_counter() - start
         return xs, us
+
+    def costate(self, it: _Iterate, policy: _Policy, xs: np.ndarray, alpha: float) -> np.ndarray:
+        """The LQ model's costates at a new trajectory: the gradient of each next value function
+        at the step's prediction ``F(x_k, u_k) = x_{k+1} + (1 - alpha) f_k``, (N, nx).
+        """
+        predicted = xs[1:] + (1.0 - alpha) * it.gaps - it.xs[1:]
+        return policy.Vx[1:] + np.einsum("tij,tj->ti", policy.Vxx[1:], predicted)
 
 
 def _next_mu(mu: float, options: DDPOptions) -> float:
@@ -550,7 +558,8 @@ def solve_ddp(
                   f"mu {mu:.1e}  reg {reg:.0e}  alpha {alpha if accepted else 0.0:.3g}")
         if accepted:
             k_prev = policy.k
-            it = solver.linearise(xs_try, us_try)
+            lam = solver.costate(it, policy, xs_try, alpha) if options.hessian == "exact" else None
+            it = solver.linearise(xs_try, us_try, lam)
             merit = merit_try
             reg = max(options.reg_min, reg / options.reg_factor)
         else:

@@ -56,6 +56,7 @@ class RawResult:
         converged: the backend reported success.
         iterations: iteration count; solve_time: wall time of the solve [s].
         lam_g, lam_x: multipliers, for warm starts.
+        timings: wall time [s] spent in each NLP function and in the backend itself.
     """
 
     xs: np.ndarray
@@ -67,6 +68,7 @@ class RawResult:
     solve_time: float
     lam_g: np.ndarray
     lam_x: np.ndarray
+    timings: dict[str, float]
 
 
 def _sparse_from_triplets(nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarray, values: ca.MX) -> ca.MX:
@@ -195,7 +197,12 @@ class ShootingNLP:
                 "ipopt.max_iter": options.max_iter,
                 "ipopt.linear_solver": "mumps",
                 "ipopt.hessian_approximation": "exact",
+                # Measured on the +-90 deg drops: the objective (~1e3) scaled by 1e-3 and
+                # the adaptive barrier without its monotone fallback take the fewest
+                # iterations (about 35-65, against 140-340 with Ipopt's defaults).
+                "ipopt.obj_scaling_factor": 1e-3,
                 "ipopt.mu_strategy": "adaptive",
+                "ipopt.adaptive_mu_globalization": "never-monotone-mode",
                 "ipopt.print_level": 5 if options.verbose else 0,
                 "ipopt.sb": "yes",
                 "print_time": options.verbose,
@@ -217,11 +224,12 @@ class ShootingNLP:
         raise SolverError(f"unknown backend '{options.backend}' (expected ipopt or fatrop)")
 
     def cold_start(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Initial guess from scratch: states interpolated from x0 to x_des, zero torques."""
-        s = np.linspace(0.0, 1.0, self.problem.N + 1)[:, None]
-        xs = (1 - s) * x0 + s * self.problem.x_des
-        xs[:, [1, 6, 7, 8, 9]] = 0.0
-        return xs, np.zeros((self.problem.N, self.problem.nu))
+        """Initial guess from scratch: the initial state held, zero torques.
+
+        (Interpolating the states from x0 to x_des took 2-3 times more Ipopt
+        iterations on the +-90 deg drops.)
+        """
+        return np.tile(x0, (self.problem.N + 1, 1)), np.zeros((self.problem.N, self.problem.nu))
 
     def solve(
         self,
@@ -271,7 +279,16 @@ class ShootingNLP:
             solve_time=elapsed,
             lam_g=np.asarray(out["lam_g"]).ravel(),
             lam_x=np.asarray(out["lam_x"]).ravel(),
+            timings=_timings(stats, elapsed),
         )
+
+
+def _timings(stats: dict, elapsed: float) -> dict[str, float]:
+    """Wall time per NLP function (``t_wall_nlp_hess_l`` -> ``hess_l``) and the rest [s]."""
+    parts = {key[len("t_wall_nlp_"):]: float(value) for key, value in stats.items()
+             if key.startswith("t_wall_nlp_") and value > 0}
+    parts["backend_and_linear_algebra"] = max(0.0, elapsed - sum(parts.values()))
+    return parts
 
 
 _NLP_CACHE: dict[tuple[str, bool, int], ShootingNLP] = {}
@@ -317,5 +334,5 @@ def solve_shooting(
         problem, raw.xs, raw.us, nlp.functions.step,
         cost=raw.cost, status=raw.status, converged=raw.converged, iterations=raw.iterations,
         solve_time=raw.solve_time, solver=options.backend,
-        duals=(raw.lam_g, raw.lam_x),
+        stats={"timings_s": raw.timings}, duals=(raw.lam_g, raw.lam_x),
     )

@@ -13,7 +13,10 @@ differ), in the sagittal joint angles of ``cheetah_ocp.model`` [rad]. Steps:
    certified by branch and bound: a cell of the joint space whose centre has
    distance d is free down to d - rate_bounds @ half_widths; cells are split until
    each is certified to keep ``--certify`` metres, or one is found that does not.
-   If so, the box is shrunk at the offending bound and certified again.
+   The 4D check first finds, on a grid, the front-hind conflicts (a capsule bound
+   prunes the pairs of leg poses that are far apart), then cuts the box to the
+   largest 4D volume without conflicts (see ``best_coupled_box``); a conflict that
+   the branch and bound finds between grid points is added, and so on.
 4. The same for the paper-like conservative box (hip [-1.5, 1.5], knee [-2.6, -0.4]),
    for comparison, and distance statistics of random samples in both boxes.
 
@@ -25,11 +28,16 @@ prints are the defaults in ``cheetah_ocp.collision`` (``COLLISION_FREE_LOWER`` a
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from cheetah_ocp.collision import SelfCollisionChecker
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import make_urdf as geo
 
 STAND = np.array([0.778, -1.578, 0.778, -1.578])  # front hip, front knee, hind hip, hind knee [rad]
 MECHANICAL = 2.6  # hip and knee range of the authors' URDF [rad]
@@ -74,6 +82,108 @@ def largest_box(free: np.ndarray, hips: np.ndarray, knees: np.ndarray, stand: np
                 best, box = area, (hips[i0], hips[i1], knees[lo], knees[hi])
     if box is None:
         raise SystemExit("no free box holds the standing pose with that margin")
+    return box
+
+
+def _segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """Distance between 2D segments p1-q1 and p2-q2 (arrays (..., 2)), of positive length."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a, e = np.sum(d1 * d1, -1), np.sum(d2 * d2, -1)
+    b, c, f = np.sum(d1 * d2, -1), np.sum(d1 * r, -1), np.sum(d2 * r, -1)
+    denom = a * e - b * b
+    s = np.where(denom > 1e-12, np.clip((b * f - c * e) / np.where(denom > 1e-12, denom, 1.0), 0.0, 1.0), 0.0)
+    t = (b * s + f) / e
+    s = np.where(t < 0.0, np.clip(-c / a, 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / a, 0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    return np.linalg.norm(p1 + d1 * s[..., None] - p2 - d2 * t[..., None], axis=-1)
+
+
+def leg_capsules(hip_x: float, joints: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Capsules (start, end, radius) in the leg plane (x, z) that contain the leg's shapes.
+
+    Each shape of a leg (thigh box, shank rod, foot ball, boot box) lies inside its
+    capsule, so capsule distances are lower bounds of the true ones: a pre-filter.
+    """
+    h, k = joints[:, 0], joints[:, 1]
+    u1 = np.stack([-np.sin(h), -np.cos(h)], -1)  # thigh direction: rotation about +y of (0, -1) in (x, z)
+    u2 = np.stack([-np.sin(h + k), -np.cos(h + k)], -1)
+    hip = np.broadcast_to(np.array([hip_x, 0.0]), u1.shape)
+    knee = hip + geo.THIGH_LENGTH * u1
+    foot = knee + geo.SHANK_LENGTH * u2
+    boot = foot + geo.BOOT_BEYOND_FOOT * u2
+    half = geo.BOOT_SHELL_SIZE[2] / 2  # a capsule of the box's half-width holds the box if this long
+    return [
+        (hip, knee, geo.THIGH_BOX[0] / 2),
+        (knee, foot, geo.SHANK_RADIUS),
+        (foot, foot + 1e-9 * u2, geo.FOOT_RADIUS),
+        (boot - half * u2, boot + half * u2, geo.BOOT_SHELL_SIZE[0] / 2),
+    ]
+
+
+def capsule_distance(front: np.ndarray, hind: np.ndarray) -> np.ndarray:
+    """Lower bound [m] of the front-hind distance, shape (len(front), len(hind))."""
+    fc, hc = leg_capsules(geo.HIP_X, front), leg_capsules(-geo.HIP_X, hind)
+    out = np.full((len(front), len(hind)), np.inf)
+    for p1, q1, r1 in fc:
+        for p2, q2, r2 in hc:
+            d = _segment_distance(p1[:, None], q1[:, None], p2[None], q2[None]) - r1 - r2
+            np.minimum(out, d, out=out)
+    return out
+
+
+def grid(lo: float, hi: float, step: float) -> np.ndarray:
+    """Grid lo, lo + step, ... and hi [rad]."""
+    return np.unique(np.round(np.concatenate([np.arange(lo, hi, step), [hi]]), 9))
+
+
+def coupled_conflicts(checker: SelfCollisionChecker, lower: np.ndarray, upper: np.ndarray, step: float,
+                      clearance: float) -> np.ndarray:
+    """Grid points of the 4D box where a front-hind pair is closer than ``clearance`` [m]."""
+    axes = [grid(lower[i], upper[i], step) for i in range(4)]
+    front = np.array(np.meshgrid(axes[0], axes[1], indexing="ij")).reshape(2, -1).T
+    hind = np.array(np.meshgrid(axes[2], axes[3], indexing="ij")).reshape(2, -1).T
+    rates = checker.rate_bounds
+    coupled = (rates[:, :2].max(axis=1) > 0) & (rates[:, 2:].max(axis=1) > 0)
+    conflicts = []
+    for chunk in np.array_split(np.arange(len(front)), max(1, len(front) // 200)):
+        i, j = np.nonzero(capsule_distance(front[chunk], hind) < clearance)
+        for a, b in zip(chunk[i], j, strict=True):
+            q = np.concatenate([front[a], hind[b]])
+            if checker.distances(q)[coupled].min() < clearance:
+                conflicts.append(q)
+    return np.array(conflicts).reshape(-1, 4)
+
+
+def best_coupled_box(conflicts: np.ndarray, lower: np.ndarray, upper: np.ndarray, step: float,
+                     keep_lo: np.ndarray, keep_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Largest-volume box without conflict points, cutting the four bounds that bring the legs together.
+
+    The front legs reach back with a larger hip and a straighter knee, the hind legs
+    reach forward with a smaller hip and a more bent knee; so the cuts are the front
+    hip and knee upper bounds and the hind hip and knee lower bounds (the other four
+    stay as step 2 left them). The search is exhaustive over grid values of those
+    four; ``keep_lo``/``keep_hi`` is the standing-pose margin the box must hold.
+    """
+    axes = [grid(lower[i], upper[i], step) for i in range(4)]  # the grid of ``coupled_conflicts``
+    hf, kf = axes[0][axes[0] >= keep_hi[0]], axes[1][axes[1] >= keep_hi[1]]
+    hh, kh = axes[2][axes[2] <= keep_lo[2]], axes[3][axes[3] <= keep_lo[3]]
+    best, box = -1.0, (lower, upper)
+    for a in hf:
+        for b in kf:
+            inside = conflicts[(conflicts[:, 0] <= a + 1e-9) & (conflicts[:, 1] <= b + 1e-9)]
+            front_volume = (a - lower[0]) * (b - lower[1])
+            for c in hh:
+                # The hind knee's lower bound must pass every conflict left with hind hip >= c.
+                left = inside[inside[:, 2] >= c - 1e-9, 3]
+                need = kh[kh > left.max() + 1e-9] if left.size else kh
+                if need.size == 0:
+                    continue
+                volume = front_volume * (upper[2] - c) * (upper[3] - need[0])
+                if volume > best:
+                    best = volume
+                    box = (np.array([lower[0], lower[1], c, need[0]]), np.array([a, b, upper[2], upper[3]]))
+    if best < 0:
+        raise SystemExit("cannot remove the conflicts without cutting into the standing-pose margin")
     return box
 
 
@@ -140,6 +250,8 @@ def describe(name: str, checker: SelfCollisionChecker, lower: np.ndarray, upper:
     if (dmin <= 0).any():
         worst = samples[int(np.argmin(dmin))]
         print(f"  worst sample {np.round(worst, 3).tolist()}: {checker.colliding_pairs(worst)}")
+    if (dmin <= threshold).any():
+        return
     t0 = time.perf_counter()
     result = certify(checker, lower, upper, threshold)
     verdict = "certified" if result["ok"] else ("undecided" if result.get("undecided") else "VIOLATED")
@@ -151,15 +263,18 @@ def describe(name: str, checker: SelfCollisionChecker, lower: np.ndarray, upper:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--step", type=float, default=0.02, help="grid step of step 1 [rad]")
-    parser.add_argument("--clearance", type=float, default=0.005, help="clearance on the grid [m]")
-    parser.add_argument("--certify", type=float, default=0.004, help="distance certified in the whole box [m]")
+    parser.add_argument("--clearance", type=float, default=0.005, help="distance certified in the whole box [m]")
+    parser.add_argument("--slack", type=float, default=0.002, help="extra clearance asked of grid points [m]")
+    parser.add_argument("--step", type=float, default=0.02, help="grid step per leg pair [rad]")
+    parser.add_argument("--coupled-step", type=float, default=0.04, help="grid step of the front-hind check [rad]")
     parser.add_argument("--stand-margin", type=float, default=0.3, help="margin around the standing pose [rad]")
     parser.add_argument("--stop-margin", type=float, default=0.1, help="margin from the mechanical stops [rad]")
     parser.add_argument("--knee-max", type=float, default=-0.2, help="largest knee angle allowed [rad]")
     parser.add_argument("--samples", type=int, default=4000, help="random samples per box for the statistics")
     args = parser.parse_args()
+    grid_clearance = args.clearance + args.slack
 
+    t_start = time.perf_counter()
     checker = SelfCollisionChecker()
     print(f"{len(checker.pairs)} checked pairs of shapes; joints {checker.joint_names}")
     limit = MECHANICAL - args.stop_margin
@@ -167,37 +282,37 @@ def main() -> None:
     knees = np.round(np.arange(-limit, args.knee_max + 1e-9, args.step), 6)
     t0 = time.perf_counter()
     front_map, hind_map = leg_maps(checker, hips, knees)
-    print(f"step 1: {hips.size} x {knees.size} grid per leg pair in {time.perf_counter() - t0:.1f} s")
+    print(f"step 1: {hips.size} x {knees.size} grid per leg pair, {time.perf_counter() - t0:.1f} s")
 
     lower, upper = np.empty(4), np.empty(4)
     for leg, dist_map in ((0, front_map), (1, hind_map)):
         stand = STAND[2 * leg:2 * leg + 2]
-        h0, h1, k0, k1 = largest_box(dist_map >= args.clearance, hips, knees, stand, args.stand_margin)
+        h0, h1, k0, k1 = largest_box(dist_map >= grid_clearance, hips, knees, stand, args.stand_margin)
         lower[2 * leg:2 * leg + 2], upper[2 * leg:2 * leg + 2] = (h0, k0), (h1, k1)
-        print(f"step 2 ({'front' if leg == 0 else 'hind'}): hip [{h0:+.2f}, {h1:+.2f}], knee [{k0:+.2f}, {k1:+.2f}]"
-              f" rad, area {(h1 - h0) * (k1 - k0):.2f} rad^2")
+        print(f"step 2 ({'front' if leg == 0 else 'hind'} alone): hip [{h0:+.2f}, {h1:+.2f}], "
+              f"knee [{k0:+.2f}, {k1:+.2f}] rad, area {(h1 - h0) * (k1 - k0):.2f} rad^2")
 
-    # Step 3: certify the 4D product; shrink the offending bound until it holds.
+    t0 = time.perf_counter()
+    conflicts = coupled_conflicts(checker, lower, upper, args.coupled_step, grid_clearance)
+    lower0, upper0 = lower.copy(), upper.copy()
+    keep_lo, keep_hi = STAND - args.stand_margin, STAND + args.stand_margin
     while True:
-        result = certify(checker, lower, upper, args.certify)
+        lower, upper = best_coupled_box(conflicts, lower0, upper0, args.coupled_step, keep_lo, keep_hi)
+        lower, upper = np.ceil(lower * 100 - 1e-6) / 100, np.floor(upper * 100 + 1e-6) / 100
+        result = certify(checker, lower, upper, args.clearance)
         if result["ok"]:
             break
-        q = result["argmin"]
-        # Shrink the bound nearest to the offending configuration (relative to the box size).
-        rel = np.concatenate([(q - lower), (upper - q)]) / np.tile(upper - lower, 2)
-        k = int(np.argmin(rel))
-        if k < 4:
-            lower[k] = min(q[k] + args.step, STAND[k] - args.stand_margin)
-        else:
-            upper[k - 4] = max(q[k - 4] - args.step, STAND[k - 4] + args.stand_margin)
-        print(f"step 3: {result['pair']} at {np.round(q, 3).tolist()} ({1e3 * result['min_seen']:.1f} mm): "
-              f"{'lower' if k < 4 else 'upper'} bound of {checker.joint_names[k % 4]} shrunk")
+        conflicts = np.vstack([conflicts, result["argmin"]])
+        print(f"  branch and bound: {result['pair']} at {np.round(result['argmin'], 3).tolist()}, "
+              f"{1e3 * result['min_seen']:.1f} mm: one more conflict")
+    print(f"step 3 (front against hind): {len(conflicts)} conflicts on the {args.coupled_step} rad grid, "
+          f"{time.perf_counter() - t0:.1f} s")
 
-    lower, upper = np.ceil(lower * 100 - 1e-6) / 100, np.floor(upper * 100 + 1e-6) / 100
-    describe("derived box (rounded inwards to 0.01 rad)", checker, lower, upper, args.samples, args.certify)
+    describe("derived box (rounded inwards to 0.01 rad)", checker, lower, upper, args.samples, args.clearance)
     describe("paper-like box", checker, *PAPER_LIKE, args.samples, 0.0)
     print("\nCOLLISION_FREE_LOWER =", tuple(float(x) for x in lower))
     print("COLLISION_FREE_UPPER =", tuple(float(x) for x in upper))
+    print(f"total {time.perf_counter() - t_start:.0f} s")
 
 
 if __name__ == "__main__":
