@@ -34,6 +34,29 @@ def compiler() -> str | None:
     return None
 
 
+def compiled_library(source: Path, name: str, flags: tuple[str, ...] = ("-O1",)) -> Path:
+    """Compile a generated C file to a shared library in the cache; return its path.
+
+    The library is named by the hash of the source, flags and compiler, and is
+    written atomically, so concurrent or interrupted builds never leave a broken file.
+
+    Raises:
+        FileNotFoundError: no C compiler is on the PATH.
+    """
+    cc = compiler()
+    if cc is None:
+        raise FileNotFoundError("no C compiler (gcc or cc) on the PATH")
+    digest = hashlib.sha256((source.read_text() + " ".join(flags) + cc).encode()).hexdigest()[:16]
+    library = cache_dir() / f"{name}_{digest}.so"
+    if not library.is_file():
+        library.parent.mkdir(parents=True, exist_ok=True)
+        partial = library.with_suffix(f".{os.getpid()}.tmp")
+        subprocess.run([cc, *flags, "-fPIC", "-shared", str(source), "-o", str(partial)],
+                       check=True, capture_output=True)
+        partial.replace(library)
+    return library
+
+
 def compile_functions(functions: list[ca.Function], name: str, flags: tuple[str, ...] = ("-O1",)) -> list[ca.Function]:
     """Return the Functions compiled to C (loaded from the cache when already built).
 
@@ -45,22 +68,12 @@ def compile_functions(functions: list[ca.Function], name: str, flags: tuple[str,
     Returns:
         External Functions in the same order, or the inputs when no compiler exists.
     """
-    cc = compiler()
-    if cc is None:
+    if compiler() is None:
         warnings.warn("no C compiler found: CasADi Functions run in the virtual machine (slower)", stacklevel=2)
         return functions
     generator = ca.CodeGenerator(f"{name}.c", {"with_header": False})
     for function in functions:
         generator.add(function)
     with tempfile.TemporaryDirectory() as tmp:
-        source = Path(generator.generate(tmp + os.sep))
-        text = source.read_text()
-        digest = hashlib.sha256((text + " ".join(flags) + cc).encode()).hexdigest()[:16]
-        library = cache_dir() / f"{name}_{digest}.so"
-        if not library.is_file():
-            library.parent.mkdir(parents=True, exist_ok=True)
-            partial = library.with_suffix(f".{os.getpid()}.tmp")
-            subprocess.run([cc, *flags, "-fPIC", "-shared", str(source), "-o", str(partial)],
-                           check=True, capture_output=True)
-            partial.replace(library)
+        library = compiled_library(Path(generator.generate(tmp + os.sep)), name, flags)
     return [ca.external(function.name(), str(library)) for function in functions]

@@ -10,13 +10,17 @@ Function, mapped over the horizon: the graph is one step long, whatever N.
 
 from __future__ import annotations
 
+import contextlib
+import tempfile
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Literal
 
 import casadi as ca
 import numpy as np
 
+from cheetah_ocp.codegen import compiled_library, compiler
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.ocp_functions import OcpFunctions, build_ocp_functions
 from cheetah_ocp.problem import Problem
@@ -94,8 +98,10 @@ class ShootingNLP:
         lbw, ubw: variable bounds (stage-wise layout).
     """
 
-    def __init__(self, problem: Problem, functions: OcpFunctions | None = None, threads: int = 1) -> None:
+    def __init__(self, problem: Problem, functions: OcpFunctions | None = None, threads: int = 1,
+                 compiled: bool = False) -> None:
         self.problem = problem
+        self._compiled = compiled
         self.functions = functions if functions is not None else build_ocp_functions(problem)
         fns = self.functions
         nx, nu, N = problem.nx, problem.nu, problem.N
@@ -220,7 +226,14 @@ class ShootingNLP:
                 "print_time": options.verbose,
             }
             opts.update({f"fatrop.{k}": v for k, v in options.extra.items()})
-            return ca.nlpsol("falling_cat_fatrop", "fatrop", self.nlp, opts)
+            solver = ca.nlpsol("falling_cat_fatrop", "fatrop", self.nlp, opts)
+            if not self._compiled or compiler() is None:
+                return solver
+            # FATROP derives its own derivatives from the NLP graph: compile them all.
+            with tempfile.TemporaryDirectory() as tmp, contextlib.chdir(tmp):
+                solver.generate_dependencies("falling_cat_fatrop.c")  # a bare name: CasADi writes to cwd
+                library = compiled_library(Path(tmp) / "falling_cat_fatrop.c", "cheetah_ocp_fatrop_nlp")
+            return ca.nlpsol("falling_cat_fatrop", "fatrop", str(library), opts)
         raise SolverError(f"unknown backend '{options.backend}' (expected ipopt or fatrop)")
 
     def cold_start(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -304,7 +317,8 @@ def shooting_nlp(problem: Problem, compiled: bool = True, threads: int = 1) -> S
     """
     key = (problem.fingerprint(), compiled, threads)
     if key not in _NLP_CACHE:
-        _NLP_CACHE[key] = ShootingNLP(problem, build_ocp_functions(problem, compiled=compiled), threads=threads)
+        _NLP_CACHE[key] = ShootingNLP(problem, build_ocp_functions(problem, compiled=compiled), threads=threads,
+                                      compiled=compiled)
     return _NLP_CACHE[key]
 
 
