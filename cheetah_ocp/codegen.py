@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import platform
 import shutil
 import subprocess
 import tempfile
@@ -34,7 +35,22 @@ def compiler() -> str | None:
     return None
 
 
-def compiled_library(source: Path, name: str, flags: tuple[str, ...] = ("-O1",)) -> Path:
+#: Measured on the stage Hessian (500 stages): -O1 117 ms, -O2 -march=native 53 ms,
+#: -O3 -march=native 27 ms per evaluation; compile 25-50 s.
+DEFAULT_FLAGS = ("-O3", "-march=native")
+
+
+def _machine_id() -> str:
+    """The processor model and flags: libraries built with -march=native run only there."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return platform.machine() + platform.processor()
+    lines = [line for line in text.splitlines() if line.startswith(("model name", "flags"))]
+    return platform.machine() + "".join(sorted(set(lines)))
+
+
+def compiled_library(source: Path, name: str, flags: tuple[str, ...] = DEFAULT_FLAGS) -> Path:
     """Compile a generated C file to a shared library in the cache; return its path.
 
     The library is named by the hash of the source, flags and compiler, and is
@@ -46,7 +62,8 @@ def compiled_library(source: Path, name: str, flags: tuple[str, ...] = ("-O1",))
     cc = compiler()
     if cc is None:
         raise FileNotFoundError("no C compiler (gcc or cc) on the PATH")
-    digest = hashlib.sha256((source.read_text() + " ".join(flags) + cc).encode()).hexdigest()[:16]
+    key = "\n".join([source.read_text(), " ".join(flags), cc, _machine_id()])
+    digest = hashlib.sha256(key.encode()).hexdigest()[:16]
     library = cache_dir() / f"{name}_{digest}.so"
     if not library.is_file():
         library.parent.mkdir(parents=True, exist_ok=True)
@@ -57,7 +74,8 @@ def compiled_library(source: Path, name: str, flags: tuple[str, ...] = ("-O1",))
     return library
 
 
-def compile_functions(functions: list[ca.Function], name: str, flags: tuple[str, ...] = ("-O1",)) -> list[ca.Function]:
+def compile_functions(functions: list[ca.Function], name: str,
+                      flags: tuple[str, ...] = DEFAULT_FLAGS) -> list[ca.Function]:
     """Return the Functions compiled to C (loaded from the cache when already built).
 
     Args:

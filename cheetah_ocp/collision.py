@@ -19,6 +19,7 @@ every hip module, and every link of one leg against every link of the others
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +30,42 @@ from cheetah_ocp.model import DEFAULT_URDF, MINI_CHEETAH, SagittalSpec, load_rob
 
 #: Link names as reported in a pair: ``(link, link)``, in the geometry's order.
 LinkPair = tuple[str, str]
+
+#: Default joint box of the optimizer [rad], in the order (front_hip, front_knee, hind_hip,
+#: hind_knee): the box that ``tools/derive_joint_box.py`` derives from the URDF's collision
+#: geometry (largest 4D volume free of self-collision that holds the standing pose
+#: (0.778, -1.578) with 0.3 rad on every side, inside the mechanical +-2.6 rad less 0.1 rad,
+#: knees kept bent below -0.2 rad). Its smallest distance between non-adjacent links is
+#: 7.9 mm (certified >= 7.4 mm); ``tests/test_collision.py`` checks >= ``CLEARANCE``.
+COLLISION_FREE_LOWER: tuple[float, float, float, float] = (-2.5, -2.5, 0.45, -2.46)
+COLLISION_FREE_UPPER: tuple[float, float, float, float] = (1.11, -1.1, 2.5, -0.2)
+#: Clearance that the default box keeps between non-adjacent links everywhere [m].
+CLEARANCE = 0.005
+
+
+@dataclass(frozen=True)
+class BoxCertificate:
+    """Verdict of ``SelfCollisionChecker.certify_box`` on a box of joint angles.
+
+    Attributes:
+        free: the whole box keeps the clearance (proved, not sampled).
+        decided: False when the search stopped (cell or budget limit) without a verdict;
+            ``free`` is then False too.
+        lower_bound: a certified lower bound of the distance in the box when ``free`` [m], else -inf.
+        closest_distance: smallest distance evaluated [m]; when the box is decided and not
+            free, a configuration that violates the clearance.
+        closest_pair: the links of ``closest_distance``.
+        closest_joints: the joint angles of ``closest_distance`` [rad].
+        cells: number of boxes evaluated.
+    """
+
+    free: bool
+    decided: bool
+    lower_bound: float
+    closest_distance: float
+    closest_pair: LinkPair
+    closest_joints: np.ndarray
+    cells: int
 
 
 class SelfCollisionChecker:
@@ -221,3 +258,63 @@ class SelfCollisionChecker:
         hits = {tuple(sorted(pair)) for pair, result in zip(self._pairs, self._geom_data.collisionResults,
                                                                strict=True) if result.isCollision()}
         return sorted(hits)  # type: ignore[arg-type]
+
+    def certify_box(self, lower: np.ndarray, upper: np.ndarray, clearance: float = 0.0,
+                    min_half_width: float = 1e-3, max_cells: int = 400_000) -> BoxCertificate:
+        """Prove that every configuration in a box keeps a clearance, by branch and bound.
+
+        A box whose centre has pair distances ``d`` is free of contact closer than
+        ``d - rate_bounds @ half_widths`` (see ``rate_bounds``); boxes that this does not
+        settle are halved along the joint that matters most, until each is settled,
+        or one has a centre closer than ``clearance`` (a violation: the search stops);
+        a box that cannot be split further leaves the verdict undecided.
+
+        Args:
+            lower: lower joint angles of the box [rad], shape (n_joints,).
+            upper: upper joint angles of the box [rad], shape (n_joints,), >= lower.
+            clearance: distance to keep between non-adjacent links [m].
+            min_half_width: smallest half-width of a box along a joint [rad].
+            max_cells: budget of boxes to evaluate.
+
+        Returns:
+            The verdict, with the closest configuration seen.
+
+        Raises:
+            ValueError: the bounds are malformed.
+        """
+        lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+        if lower.shape != upper.shape or np.any(upper < lower):
+            raise ValueError(f"need lower <= upper of equal shapes, got {lower!r} and {upper!r}")
+        stack = [(lower, upper)]
+        closest: tuple[float, LinkPair, np.ndarray] = (np.inf, ("", ""), lower)
+        bound, cells, unsettled = np.inf, 0, False
+
+        def verdict(free: bool, decided: bool) -> BoxCertificate:
+            return BoxCertificate(free, decided, bound if free else -np.inf, closest[0], closest[1], closest[2], cells)
+
+        while stack:
+            lo, hi = stack.pop()
+            centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+            d = self.distances(centre)
+            cells += 1
+            k = int(np.argmin(d))
+            if d[k] < closest[0]:
+                closest = (float(d[k]), self._pairs[k], centre)
+            if d[k] < clearance:
+                return verdict(False, True)
+            lower_bounds = d - self._rates @ half
+            worst = int(np.argmin(lower_bounds))
+            if lower_bounds[worst] >= clearance:
+                bound = min(bound, float(lower_bounds[worst]))
+                continue
+            if cells >= max_cells:
+                return verdict(False, False)
+            axis = int(np.argmax(self._rates[worst] * half))
+            if half[axis] < min_half_width:
+                unsettled = True  # go on: another box may still show a violation
+                continue
+            first_hi, second_lo = hi.copy(), lo.copy()
+            first_hi[axis] = second_lo[axis] = centre[axis]
+            stack += [(lo, first_hi), (second_lo, hi)]
+        return verdict(not unsettled, not unsettled)
+

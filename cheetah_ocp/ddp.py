@@ -71,6 +71,9 @@ class DDPOptions:
         reg_min, reg_max: its bounds; the solve stops when it exceeds ``reg_max``.
         reg_factor: its increase on a non-positive ``Q_uu`` or a failed line
             search, and its decrease on an accepted step.
+        exact_reg_max: with ``hessian="exact"``, an iteration that would need more
+            regularisation than this drops the dynamics' curvature (Gauss-Newton)
+            and restarts from the regularisation it began with.
         alpha_min: smallest line-search step; steps are halved from 1.
         armijo: a step is accepted when the actual decrease is at least this
             fraction of the predicted one.
@@ -83,11 +86,11 @@ class DDPOptions:
     """
 
     max_iter: int = 500
-    tol: float = 1e-9
+    tol: float = 1e-8
     defect_tol: float = 1e-8
     mu_init: float = 1e-1
     mu_warm: float = 1e-4
-    mu_final: float = 1e-6
+    mu_final: float = 1e-8
     mu_factor: float = 0.2
     mu_kappa: float = 10.0
     barrier_delta: float = 1e-2
@@ -96,6 +99,7 @@ class DDPOptions:
     reg_min: float = 1e-9
     reg_max: float = 1e6
     reg_factor: float = 10.0
+    exact_reg_max: float = 1e-3
     alpha_min: float = 1e-3
     armijo: float = 1e-4
     accept_increase: float = 2.0
@@ -138,6 +142,20 @@ def relaxed_log_barrier(d: np.ndarray, delta: float) -> tuple[np.ndarray, np.nda
     return value, grad, hess
 
 
+def bound_distances(problem: Problem, xs: np.ndarray) -> np.ndarray:
+    """Distances of the joint angles to their bounds, (N+1, 8): lower bounds first, then upper [rad]."""
+    q = xs[:, _JOINTS]
+    lim = problem.limits
+    return np.hstack([q - lim.joint_lower, lim.joint_upper - q])
+
+
+def barrier_weights(problem: Problem, n_nodes: int) -> np.ndarray:
+    """Weights of the barrier at the nodes, (n_nodes, 1): dt [s], and 1 at the terminal node."""
+    weights = np.full((n_nodes, 1), problem.dt)
+    weights[-1] = 1.0
+    return weights
+
+
 def joint_barrier(problem: Problem, xs: np.ndarray, mu: float, delta: float) -> tuple[float, np.ndarray, np.ndarray]:
     """The barrier term of the joint limits along a trajectory, with its derivatives.
 
@@ -152,16 +170,13 @@ def joint_barrier(problem: Problem, xs: np.ndarray, mu: float, delta: float) -> 
         delta: threshold of the quadratic extension [rad].
 
     Returns:
-        The value, its gradient (N+1, 4) and its (diagonal) Hessian (N+1, 4) w.r.t.
-        the joint angles of each node.
+        The value, its gradient (N+1, 4) and its diagonal Hessian (N+1, 4) w.r.t. the
+        joint angles of each node.
     """
-    lim = problem.limits
-    q = xs[:, _JOINTS]
-    b_lo, g_lo, h_lo = relaxed_log_barrier(q - lim.joint_lower, delta)
-    b_hi, g_hi, h_hi = relaxed_log_barrier(lim.joint_upper - q, delta)
-    scale = np.full((len(xs), 1), problem.dt * mu)
-    scale[-1] = mu
-    return float(np.sum(scale * (b_lo + b_hi))), scale * (g_lo - g_hi), scale * (h_lo + h_hi)
+    d = bound_distances(problem, xs)
+    b, g, h = relaxed_log_barrier(d, delta)
+    scale = mu * barrier_weights(problem, len(xs))
+    return float(np.sum(scale * b)), scale * (g[:, :4] - g[:, 4:]), scale * (h[:, :4] + h[:, 4:])
 
 
 def task_cost(problem: Problem, xs: np.ndarray, us: np.ndarray) -> float:
@@ -320,7 +335,7 @@ class _DDPSolver:
         self._triu = (rows[order], cols[order])
         self.torque = problem.limits.torque
         self.timers = {"derivatives": 0.0, "backward": 0.0, "forward": 0.0, "model": 0.0}
-        self.counts = {"backward_passes": 0, "rollouts": 0, "box_qps": 0, "mu_updates": 0}
+        self.counts = {"backward_passes": 0, "rollouts": 0, "box_qps": 0, "mu_updates": 0, "gauss_newton_fallbacks": 0}
 
     def linearise(self, xs: np.ndarray, us: np.ndarray, lam: np.ndarray | None = None) -> _Iterate:
         """Gaps and dynamics Jacobians of all stages in one mapped call; Hessians of ``lam' F`` if given."""
@@ -341,8 +356,11 @@ class _DDPSolver:
         """Cost plus barrier."""
         return task + joint_barrier(self.problem, xs, mu, self.options.barrier_delta * mu)[0]
 
-    def backward(self, it: _Iterate, mu: float, reg: float, k_prev: np.ndarray) -> _Policy | None:
-        """Riccati recursion with box-QP feedforwards; None when a ``Q_uu`` is not positive definite."""
+    def backward(self, it: _Iterate, mu: float, reg: float, k_prev: np.ndarray, curvature: bool) -> _Policy | None:
+        """Riccati recursion with box-QP feedforwards; None when a ``Q_uu`` is not positive definite.
+
+        The dynamics' curvature ``it.hess`` enters when ``curvature`` is set.
+        """
         start = time.perf_counter()
         self.counts["backward_passes"] += 1
         problem, fns = self.problem, self.functions
@@ -353,7 +371,7 @@ class _DDPSolver:
         lz[:, joints] += bar_grad[:-1]
         # [Hzz | lz] per stage: the cost's quadratic model, with the dynamics' curvature if exact.
         H_aug = np.zeros((N, nz, nz + 1))
-        H_aug[:, :, :nz] = fns.running_hess if it.hess is None else fns.running_hess + it.hess
+        H_aug[:, :, :nz] = fns.running_hess + it.hess if curvature and it.hess is not None else fns.running_hess
         H_aug[:, joints, joints] += bar_hess[:-1]
         H_aug[:, :, nz] = lz
         lx_final = fns.terminal_grad(it.xs[-1])
@@ -422,9 +440,9 @@ class _DDPSolver:
             s = dz[t, :nx]
             dz[t, nx:] = k[t] + K[t] @ s
             dz[t + 1, :nx] = dz[t] @ jac_t[t] + gaps[t]
-        s_final, dz = dz[N, :nx], dz[:N]
-        g1 = float(np.sum(policy.lz * dz) + policy.lx_final @ s_final)
-        g2 = float(np.einsum("ti,tij,tj->", dz, policy.Hzz, dz) + s_final @ policy.Hxx_final @ s_final)
+        s_final, stages = dz[N, :nx], dz[:N]
+        g1 = float(np.sum(policy.lz * stages) + policy.lx_final @ s_final)
+        g2 = float(np.einsum("ti,tij,tj->", stages, policy.Hzz, stages) + s_final @ policy.Hxx_final @ s_final)
         self.timers["model"] += time.perf_counter() - start
         return g1, g2
 
@@ -449,11 +467,12 @@ class _DDPSolver:
         self.timers["forward"] += time.perf_counter() - start
         return xs, us
 
-    def costate(self, it: _Iterate, policy: _Policy, xs: np.ndarray, alpha: float) -> np.ndarray:
-        """The LQ model's costates at a new trajectory: the gradient of each next value function
-        at the step's prediction ``F(x_k, u_k) = x_{k+1} + (1 - alpha) f_k``, (N, nx).
+    def costate(self, policy: _Policy, predicted: np.ndarray) -> np.ndarray:
+        """The LQ model's costates at a new trajectory, (N, nx).
+
+        The gradient of each next value function at the step's prediction of the
+        next state, given as its change from the old one (N, nx).
         """
-        predicted = xs[1:] + (1.0 - alpha) * it.gaps - it.xs[1:]
         return policy.Vx[1:] + np.einsum("tij,tj->ti", policy.Vxx[1:], predicted)
 
 
@@ -506,7 +525,8 @@ def solve_ddp(
     solver = _DDPSolver(problem, functions, options)
     it = solver.linearise(xs, us)
     merit = solver.merit(it.xs, it.task, mu)
-    reg = options.reg_init
+    reg = reg_start = options.reg_init  # reg_start: the regularisation at the start of this iteration
+    curvature = options.hessian == "exact"  # this iteration uses the dynamics' curvature
     k_prev = np.zeros((N, nu))
     duality = 2 * nu * (problem.horizon + 1.0)  # weighted count of bounds
     status, converged, iterations = "max_iter", False, 0
@@ -515,10 +535,13 @@ def solve_ddp(
         if not np.isfinite(merit):
             status = "non_finite"
             break
-        policy = solver.backward(it, mu, reg, k_prev)
+        policy = solver.backward(it, mu, reg, k_prev, curvature)
         if policy is None:
             reg = reg * options.reg_factor
-            if reg > options.reg_max:
+            if curvature and reg > options.exact_reg_max:
+                curvature, reg = False, reg_start
+                solver.counts["gauss_newton_fallbacks"] += 1
+            elif reg > options.reg_max:
                 status = "regularisation_limit"
                 break
             continue
@@ -541,16 +564,14 @@ def solve_ddp(
         iterations += 1
         alpha, accepted = 1.0, False
         while alpha >= options.alpha_min:
-            xs_try, us_try = solver.rollout(it, policy, alpha)
-            task_try = task_cost(problem, xs_try, us_try)
-            merit_try = solver.merit(xs_try, task_try, mu)
             predicted = alpha * g1 + 0.5 * alpha * alpha * g2
+            xs_try, us_try = solver.rollout(it, policy, alpha)
+            merit_try = solver.merit(xs_try, task_cost(problem, xs_try, us_try), mu)
             change = merit_try - merit
-            if np.isfinite(merit_try) and (
+            accepted = bool(np.isfinite(merit_try)) and (
                 (predicted < 0 and change <= options.armijo * predicted)
-                or (predicted >= 0 and not feasible and change <= options.accept_increase * predicted)
-            ):
-                accepted = True
+                or (predicted >= 0 and not feasible and change <= options.accept_increase * predicted))
+            if accepted:
                 break
             alpha *= 0.5
         if options.verbose:
@@ -558,13 +579,19 @@ def solve_ddp(
                   f"mu {mu:.1e}  reg {reg:.0e}  alpha {alpha if accepted else 0.0:.3g}")
         if accepted:
             k_prev = policy.k
-            lam = solver.costate(it, policy, xs_try, alpha) if options.hessian == "exact" else None
+            lam = None
+            if options.hessian == "exact":
+                lam = solver.costate(policy, xs_try[1:] + (1.0 - alpha) * it.gaps - it.xs[1:])
             it = solver.linearise(xs_try, us_try, lam)
             merit = merit_try
-            reg = max(options.reg_min, reg / options.reg_factor)
+            reg = reg_start = max(options.reg_min, reg / options.reg_factor)
+            curvature = options.hessian == "exact"
         else:
             reg = reg * options.reg_factor
-            if reg > options.reg_max:
+            if curvature and reg > options.exact_reg_max:
+                curvature, reg = False, reg_start
+                solver.counts["gauss_newton_fallbacks"] += 1
+            elif reg > options.reg_max:
                 status = "line_search_failed"
                 break
     solve_time = time.perf_counter() - start

@@ -20,6 +20,7 @@ from typing import Literal
 
 import numpy as np
 
+from cheetah_ocp.collision import COLLISION_FREE_LOWER, COLLISION_FREE_UPPER
 from cheetah_ocp.exceptions import ProblemError
 from cheetah_ocp.model import PlanarModel, load_planar_model
 
@@ -44,13 +45,14 @@ WEIGHT_READINGS: dict[str, tuple[float, float, float, float]] = {
 }
 
 JointBox = Literal["collision_free", "paper"]
-#: Joint-angle boxes [rad]: (hip lower, hip upper, knee lower, knee upper), the same for
-#: front and hind pairs. ``collision_free`` is derived from the URDF's collision geometry
-#: by ``tools/derive_joint_box.py`` and proven in ``tests/test_collision.py``;
-#: ``paper`` is a paper-like conservative box.
-JOINT_BOXES: dict[str, tuple[float, float, float, float]] = {
-    "collision_free": (-1.5, 1.5, -2.6, -0.4),
-    "paper": (-1.5, 1.5, -2.6, -0.4),
+#: Joint-angle boxes [rad]: (lower, upper), each ordered front hip, front knee, hind
+#: hip, hind knee. ``collision_free`` is derived from the URDF's collision geometry by
+#: ``tools/derive_joint_box.py`` and proven free of self-collision (>= 5 mm clearance)
+#: in ``tests/test_collision.py``; ``paper`` is a paper-like conservative box
+#: (hip +-1.5, knee [-2.6, -0.4]), which is NOT collision-free with this geometry.
+JOINT_BOXES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
+    "collision_free": (COLLISION_FREE_LOWER, COLLISION_FREE_UPPER),
+    "paper": ((-1.5, -2.6, -1.5, -2.6), (1.5, -0.4, 1.5, -0.4)),
 }
 
 
@@ -126,9 +128,9 @@ class Limits:
         """
         if box not in JOINT_BOXES:
             raise ProblemError(f"unknown joint box '{box}' (expected one of: {', '.join(JOINT_BOXES)})")
-        hip_lo, hip_hi, knee_lo, knee_hi = JOINT_BOXES[box]
-        lower = np.maximum([hip_lo, knee_lo, hip_lo, knee_lo], model.joint_lower)
-        upper = np.minimum([hip_hi, knee_hi, hip_hi, knee_hi], model.joint_upper)
+        box_lower, box_upper = JOINT_BOXES[box]
+        lower = np.maximum(box_lower, model.joint_lower)
+        upper = np.minimum(box_upper, model.joint_upper)
         return cls(joint_lower=lower, joint_upper=upper, torque=model.pair_torque_limit)
 
 

@@ -10,24 +10,29 @@ differ), in the sagittal joint angles of ``cheetah_ocp.model`` [rad]. Steps:
 2. Per leg pair, the box of largest area (rad^2) whose grid points all keep the
    clearance, and that holds the standing pose with ``--stand-margin`` on every side.
 3. The product of the two boxes (4D: the front legs can meet the hind legs) is
-   certified by branch and bound: a cell of the joint space whose centre has
-   distance d is free down to d - rate_bounds @ half_widths; cells are split until
-   each is certified to keep ``--certify`` metres, or one is found that does not.
+   certified by branch and bound (``SelfCollisionChecker.certify_box``: a cell of
+   the joint space whose centre has distance d is free down to
+   d - rate_bounds @ half_widths; cells are split until each is certified to keep
+   ``--clearance`` metres, or one is found that does not).
    The 4D check first finds, on a grid, the front-hind conflicts (a capsule bound
    prunes the pairs of leg poses that are far apart), then cuts the box to the
    largest 4D volume without conflicts (see ``best_coupled_box``); a conflict that
    the branch and bound finds between grid points is added, and so on.
-4. The same for the paper-like conservative box (hip [-1.5, 1.5], knee [-2.6, -0.4]),
-   for comparison, and distance statistics of random samples in both boxes.
+4. Each bound is pushed out again by 0.01 rad while the added slab is certified
+   (the 4D cut was on a coarser grid).
+5. The paper-like conservative box (hip [-1.5, 1.5], knee [-2.6, -0.4]) for
+   comparison, and distance statistics of random samples in both boxes.
 
 Run from the repository root: ``python tools/derive_joint_box.py``. The numbers it
 prints are the defaults in ``cheetah_ocp.collision`` (``COLLISION_FREE_LOWER`` and
-``COLLISION_FREE_UPPER``), rounded inwards to 0.01 rad.
+``COLLISION_FREE_UPPER``), on a 0.01 rad grid. About two minutes.
 """
 
 from __future__ import annotations
 
 import argparse
+import heapq
+import itertools
 import sys
 import time
 from pathlib import Path
@@ -187,41 +192,66 @@ def best_coupled_box(conflicts: np.ndarray, lower: np.ndarray, upper: np.ndarray
     return box
 
 
-def certify(checker: SelfCollisionChecker, lower: np.ndarray, upper: np.ndarray, threshold: float,
-            min_width: float = 1e-3, max_cells: int = 400_000) -> dict:
-    """Branch and bound: is the distance >= threshold [m] everywhere in the box [rad]?
+def regrow(checker: SelfCollisionChecker, lower: np.ndarray, upper: np.ndarray, domain_lo: np.ndarray,
+           domain_hi: np.ndarray, step: float, clearance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Push each bound out by ``step`` [rad] while the added slab is certified to keep ``clearance`` [m]."""
+    lower, upper = lower.copy(), upper.copy()
+    grown = True
+    while grown:
+        grown = False
+        for bound in range(8):
+            axis, is_upper = bound % 4, bound >= 4
+            current = upper[axis] if is_upper else lower[axis]
+            new = min(current + step, domain_hi[axis]) if is_upper else max(current - step, domain_lo[axis])
+            if abs(new - current) < 1e-9:
+                continue
+            slab_lo, slab_hi = lower.copy(), upper.copy()
+            if is_upper:
+                slab_lo[axis], slab_hi[axis] = current, new
+            else:
+                slab_lo[axis], slab_hi[axis] = new, current
+            if checker.certify_box(slab_lo, slab_hi, clearance, max_cells=50_000).free:
+                (upper if is_upper else lower)[axis] = new
+                grown = True
+    return lower, upper
 
-    Returns a dict with ``ok``, the smallest distance seen (``min_seen`` [m], with its
-    ``argmin`` joints and ``pair``), the certified lower bound (``bound`` [m]) and the
-    number of cells evaluated. When ``ok`` is False, ``argmin`` violates the threshold.
+
+def global_min(checker: SelfCollisionChecker, lower: np.ndarray, upper: np.ndarray, tol: float = 5e-4,
+               max_cells: int = 400_000) -> dict:
+    """Branch and bound for the smallest distance [m] in a box [rad], to within ``tol`` [m].
+
+    Returns ``value`` (the smallest distance found, at ``argmin``, between links ``pair``),
+    ``bound`` (a certified lower bound: the true minimum is in [bound, value]) and ``cells``.
     """
     rates = checker.rate_bounds
-    stack = [(lower.astype(float), upper.astype(float))]
-    seen, arg, pair, bound, cells = np.inf, None, None, np.inf, 0
-    while stack:
-        lo, hi = stack.pop()
+    counter = itertools.count()
+    best = {"value": np.inf, "argmin": None, "pair": None}
+
+    def push(heap: list, lo: np.ndarray, hi: np.ndarray) -> None:
         centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
         d = checker.distances(centre)
-        cells += 1
         k = int(np.argmin(d))
-        if d[k] < seen:
-            seen, arg, pair = float(d[k]), centre, checker.pairs[k]
-        if d[k] < threshold:
-            return {"ok": False, "min_seen": seen, "argmin": arg, "pair": pair, "bound": -np.inf, "cells": cells}
-        lower_bounds = d - rates @ half
-        worst = int(np.argmin(lower_bounds))
-        if lower_bounds[worst] >= threshold:
-            bound = min(bound, float(lower_bounds[worst]))
-            continue
+        if d[k] < best["value"]:
+            best.update(value=float(d[k]), argmin=centre, pair=checker.pairs[k])
+        bounds = d - rates @ half
+        worst = int(np.argmin(bounds))
+        heapq.heappush(heap, (float(bounds[worst]), next(counter), lo, hi, worst))
+
+    heap: list = []
+    push(heap, lower.astype(float), upper.astype(float))
+    cells = 1
+    while heap and heap[0][0] < best["value"] - tol and cells < max_cells:
+        _, _, lo, hi, worst = heapq.heappop(heap)
+        half = 0.5 * (hi - lo)
         axis = int(np.argmax(rates[worst] * half))
-        if half[axis] < min_width or cells > max_cells:
-            return {"ok": False, "min_seen": seen, "argmin": centre, "pair": checker.pairs[worst],
-                    "bound": float(lower_bounds[worst]), "cells": cells, "undecided": True}
-        mid = centre[axis]
+        mid = 0.5 * (lo[axis] + hi[axis])
         a_hi, b_lo = hi.copy(), lo.copy()
         a_hi[axis], b_lo[axis] = mid, mid
-        stack += [(lo, a_hi), (b_lo, hi)]
-    return {"ok": True, "min_seen": seen, "argmin": arg, "pair": pair, "bound": bound, "cells": cells}
+        push(heap, lo, a_hi)
+        push(heap, b_lo, hi)
+        cells += 2
+    bound = min(heap[0][0], best["value"]) if heap else best["value"]
+    return {**best, "bound": bound, "cells": cells}
 
 
 def sample_box(lower: np.ndarray, upper: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -253,12 +283,10 @@ def describe(name: str, checker: SelfCollisionChecker, lower: np.ndarray, upper:
     if (dmin <= threshold).any():
         return
     t0 = time.perf_counter()
-    result = certify(checker, lower, upper, threshold)
-    verdict = "certified" if result["ok"] else ("undecided" if result.get("undecided") else "VIOLATED")
-    print(f"  branch and bound (distance >= {1e3 * threshold:.1f} mm): {verdict}, {result['cells']} cells, "
-          f"{time.perf_counter() - t0:.1f} s; smallest distance seen {1e3 * result['min_seen']:.2f} mm "
-          f"({result['pair'][0]} - {result['pair'][1]}) at {np.round(result['argmin'], 3).tolist()}"
-          + (f"; certified lower bound {1e3 * result['bound']:.2f} mm" if result["ok"] else ""))
+    result = global_min(checker, lower, upper)
+    print(f"  branch and bound: smallest distance in the whole box {1e3 * result['value']:.2f} mm "
+          f"(certified >= {1e3 * result['bound']:.2f} mm), {result['pair'][0]} - {result['pair'][1]} at "
+          f"{np.round(result['argmin'], 3).tolist()}; {result['cells']} cells, {time.perf_counter() - t0:.1f} s")
 
 
 def main() -> None:
@@ -299,16 +327,25 @@ def main() -> None:
     while True:
         lower, upper = best_coupled_box(conflicts, lower0, upper0, args.coupled_step, keep_lo, keep_hi)
         lower, upper = np.ceil(lower * 100 - 1e-6) / 100, np.floor(upper * 100 + 1e-6) / 100
-        result = certify(checker, lower, upper, args.clearance)
-        if result["ok"]:
+        result = checker.certify_box(lower, upper, args.clearance)
+        if result.free:
             break
-        conflicts = np.vstack([conflicts, result["argmin"]])
-        print(f"  branch and bound: {result['pair']} at {np.round(result['argmin'], 3).tolist()}, "
-              f"{1e3 * result['min_seen']:.1f} mm: one more conflict")
+        conflicts = np.vstack([conflicts, result.closest_joints])
+        print(f"  branch and bound: {result.closest_pair} at {np.round(result.closest_joints, 3).tolist()}, "
+              f"{1e3 * result.closest_distance:.1f} mm: one more conflict")
     print(f"step 3 (front against hind): {len(conflicts)} conflicts on the {args.coupled_step} rad grid, "
           f"{time.perf_counter() - t0:.1f} s")
+    t0 = time.perf_counter()
+    domain_lo = np.array([-limit, -limit, -limit, -limit])
+    domain_hi = np.array([limit, args.knee_max, limit, args.knee_max])
+    lower, upper = regrow(checker, lower, upper, domain_lo, domain_hi, 0.01, grid_clearance)
+    lower, upper = np.round(lower, 2), np.round(upper, 2)
+    print(f"step 4 (regrow by 0.01 rad while certified): {time.perf_counter() - t0:.1f} s")
+    for name, lo, hi, dlo, dhi in zip(checker.joint_names, lower, upper, domain_lo, domain_hi, strict=True):
+        print(f"  {name:<11} [{lo:+.2f}, {hi:+.2f}]" + ("  lower at the search limit" if lo <= dlo + 1e-9 else "")
+              + ("  upper at the search limit" if hi >= dhi - 1e-9 else ""))
 
-    describe("derived box (rounded inwards to 0.01 rad)", checker, lower, upper, args.samples, args.clearance)
+    describe("derived box", checker, lower, upper, args.samples, args.clearance)
     describe("paper-like box", checker, *PAPER_LIKE, args.samples, 0.0)
     print("\nCOLLISION_FREE_LOWER =", tuple(float(x) for x in lower))
     print("COLLISION_FREE_UPPER =", tuple(float(x) for x in upper))
