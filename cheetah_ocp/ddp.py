@@ -35,8 +35,8 @@ from typing import Literal
 
 import casadi as ca
 import numpy as np
-from scipy.linalg import lapack
 
+from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.ocp_functions import OcpFunctions, build_ocp_functions
 from cheetah_ocp.problem import Problem
@@ -71,16 +71,14 @@ class DDPOptions:
         reg_min, reg_max: its bounds; the solve stops when it exceeds ``reg_max``.
         reg_factor: its increase on a non-positive ``Q_uu`` or a failed line
             search, and its decrease on an accepted step.
-        exact_reg_max: with ``hessian="exact"``, an iteration that would need more
-            regularisation than this drops the dynamics' curvature (Gauss-Newton)
-            and restarts from the regularisation it began with.
         alpha_min: smallest line-search step; steps are halved from 1.
         armijo: a step is accepted when the actual decrease is at least this
             fraction of the predicted one.
         accept_increase: while gaps remain, a step predicted to increase the
             cost is accepted when the increase is below this multiple of the
             prediction.
-        box_qp_iter: iteration cap of each stage's projected-Newton box QP.
+        box_qp_iter: projected-Newton iterations of each stage's box QP (a fixed
+            number: the backward pass is one compiled sweep).
         threads: threads over which the stage Jacobians are evaluated.
         verbose: print one line per iteration.
     """
@@ -95,15 +93,14 @@ class DDPOptions:
     mu_kappa: float = 10.0
     barrier_delta: float = 1e-2
     hessian: Hessian = "gauss_newton"
-    reg_init: float = 1e-6
+    reg_init: float = 1e-2
     reg_min: float = 1e-9
     reg_max: float = 1e6
     reg_factor: float = 10.0
-    exact_reg_max: float = 1e-3
     alpha_min: float = 1e-3
     armijo: float = 1e-4
     accept_increase: float = 2.0
-    box_qp_iter: int = 30
+    box_qp_iter: int = 6
     threads: int = 1
     verbose: bool = False
 
@@ -211,63 +208,157 @@ def cold_start(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
     return np.tile(problem.x0, (problem.N + 1, 1)), np.zeros((problem.N, problem.nu))
 
 
-def box_qp(
-    H: np.ndarray, g: np.ndarray, lower: np.ndarray, upper: np.ndarray, x: np.ndarray, max_iter: int = 30
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Minimise ``x' H x / 2 + g' x`` subject to ``lower <= x <= upper`` by projected Newton.
+def _cholesky(M: ca.SX) -> tuple[ca.SX, list[ca.SX]]:
+    """Lower Cholesky factor of a small symmetric SX matrix, and its pivots (positive iff M is definite)."""
+    n = M.shape[0]
+    L = ca.SX.zeros(n, n)
+    pivots = []
+    for j in range(n):
+        pivot = M[j, j] - sum((L[j, m] ** 2 for m in range(j)), ca.SX(0))
+        pivots.append(pivot)
+        L[j, j] = ca.sqrt(pivot)
+        for i in range(j + 1, n):
+            L[i, j] = (M[i, j] - sum((L[i, m] * L[j, m] for m in range(j)), ca.SX(0))) / L[j, j]
+    return L, pivots
 
-    Tassa, Mansard and Todorov (2014), Algorithm 3: Newton steps on the free
-    variables (those not at a bound with the gradient pushing outwards), with an
-    Armijo search along the projected arc.
+
+def _cholesky_solve(L: ca.SX, B: ca.SX) -> ca.SX:
+    """Solve ``L L' X = B`` by substitution, L lower triangular."""
+    n = L.shape[0]
+    Y = ca.SX.zeros(B.shape)
+    for i in range(n):
+        Y[i, :] = (B[i, :] - sum((L[i, m] * Y[m, :] for m in range(i)), ca.SX.zeros(1, B.shape[1]))) / L[i, i]
+    X = ca.SX.zeros(B.shape)
+    for i in reversed(range(n)):
+        X[i, :] = (Y[i, :] - sum((L[m, i] * X[m, :] for m in range(i + 1, n)), ca.SX.zeros(1, B.shape[1]))) / L[i, i]
+    return X
+
+
+def _free_set(x: ca.SX, grad: ca.SX, lower: ca.SX, upper: ca.SX) -> ca.SX:
+    """1 for the variables of a box QP not held at a bound by their gradient, 0 for the clamped ones."""
+    clamped = ca.logic_or(ca.logic_and(x <= lower, grad > 0), ca.logic_and(x >= upper, grad < 0))
+    return 1 - clamped
+
+
+def _masked(H: ca.SX, free: ca.SX) -> ca.SX:
+    """``H`` restricted to the free variables, identity on the clamped ones (definite when H is)."""
+    return (free @ free.T) * H + ca.diag(1 - free)
+
+
+def _projected_newton_step(H: ca.SX, g: ca.SX, lower: ca.SX, upper: ca.SX, x: ca.SX, steps: int) -> ca.SX:
+    """One iteration of the projected-Newton box QP (Tassa, Mansard and Todorov 2014, Algorithm 3).
+
+    A Newton step on the free variables, then an Armijo search along the projected
+    arc over the step lengths 1, 1/2, ..., 2^(1 - steps): the longest acceptable wins.
+    """
+    grad = g + H @ x
+    free = _free_set(x, grad, lower, upper)
+    L, _ = _cholesky(_masked(H, free))
+    step = -_cholesky_solve(L, free * grad)
+    value = 0.5 * ca.dot(x, H @ x) + ca.dot(g, x)
+    chosen = x
+    for j in reversed(range(steps)):
+        candidate = ca.fmin(ca.fmax(x + 0.5**j * step, lower), upper)
+        candidate_value = 0.5 * ca.dot(candidate, H @ candidate) + ca.dot(g, candidate)
+        chosen = ca.if_else(candidate_value - value <= 0.1 * ca.dot(grad, candidate - x), candidate, chosen)
+    return chosen
+
+
+def riccati_stage(nx: int, nu: int, box_iter: int, line_steps: int = 10) -> ca.Function:
+    """One stage of the backward pass, as an SX Function to map backwards over the horizon.
+
+    Inputs: ``V = [V_x'; vec(V_xx')]`` of the next node (nx + nx^2), the dynamics
+    Jacobian ``F = dF/dz`` (nx, nz), the gap f (nx), the cost gradient ``l_z`` (nz),
+    the diagonal of the cost and barrier Hessian (nz), the upper triangle of the
+    dynamics' curvature ``lam' d2F/dz2`` (column-major, zeros for Gauss-Newton), the
+    feedforward's box ``[lower; upper]`` (2 nu) [N m] and the regularisation of ``Q_uu``.
+
+    Outputs: V of this node; the feedforward k (nu) and feedback K (nu, nx) of the
+    box-QP policy, K zero on clamped rows; ``[min pivot of Q_uu + reg I, largest free
+    gradient left in the box QP]``.
 
     Args:
-        H: symmetric positive definite Hessian (n, n).
-        g: gradient (n,).
-        lower, upper: bounds (n,), ``lower <= upper``.
-        x: starting point (n,), projected onto the box.
-        max_iter: Newton iteration cap.
-
-    Returns:
-        The minimiser, the mask of its free variables and the upper Cholesky factor
-        of ``H`` restricted to them, or None in its place when that block is not
-        positive definite.
+        nx, nu: state and input dimensions.
+        box_iter: projected-Newton iterations of the box QP, from the unconstrained
+            solution clipped to the box.
+        line_steps: step lengths tried in each iteration's projected line search.
     """
-    x = np.minimum(np.maximum(x, lower), upper)
-    value = 0.5 * x @ H @ x + g @ x
-    tolerance = 1e-20 * max(1.0, g @ g)
-    for iteration in range(max_iter + 1):
-        grad = g + H @ x
-        free = ~(((x <= lower) & (grad > 0)) | ((x >= upper) & (grad < 0)))
-        if not free.any():
-            return x, free, np.empty((0, 0))
-        index = np.flatnonzero(free)
-        factor, info = lapack.dpotrf(H[index[:, None], index])
-        if info != 0:
-            return x, free, None
-        grad_free = grad[index]
-        if grad_free @ grad_free <= tolerance or iteration == max_iter:
-            return x, free, factor
-        step = np.zeros_like(x)
-        step[index] = -lapack.dpotrs(factor, grad_free)[0]
-        alpha = 1.0
-        while True:
-            candidate = np.minimum(np.maximum(x + alpha * step, lower), upper)
-            candidate_value = 0.5 * candidate @ H @ candidate + g @ candidate
-            if candidate_value - value <= 0.1 * grad @ (candidate - x) or alpha < 1e-10:
-                break
-            alpha *= 0.5
-        decrease = value - candidate_value
-        x, value = candidate, candidate_value
-        if decrease <= 1e-14 * (1.0 + abs(value)):
-            tolerance = np.inf  # no progress left: return at the next gradient evaluation
-    raise AssertionError("unreachable")  # pragma: no cover
+    nz = nx + nu
+    V = ca.SX.sym("V", nx + nx * nx)
+    F = ca.SX.sym("F", nx, nz)
+    gap = ca.SX.sym("f", nx)
+    lz = ca.SX.sym("lz", nz)
+    h_diag = ca.SX.sym("h_diag", nz)
+    h_upper = ca.SX.sym("h_upper", nz * (nz + 1) // 2)
+    box = ca.SX.sym("box", 2 * nu)
+    reg = ca.SX.sym("reg")
+    Vx, Vxx = V[:nx], ca.reshape(V[nx:], nx, nx)
+    curvature = ca.SX.zeros(nz, nz)
+    index = 0
+    for col in range(nz):
+        for row in range(col + 1):
+            curvature[row, col] = h_upper[index]
+            curvature[col, row] = h_upper[index]
+            index += 1
+    lam = Vx + Vxx @ gap
+    Qzz = ca.diag(h_diag) + curvature + F.T @ (Vxx @ F)
+    Qz = lz + F.T @ lam
+    Qxx, Qux, Quu = Qzz[:nx, :nx], Qzz[nx:, :nx], Qzz[nx:, nx:]
+    Qx, Qu = Qz[:nx], Qz[nx:]
+    H = Quu + reg * ca.SX.eye(nu)
+    L, pivots = _cholesky(H)
+    lower, upper = box[:nu], box[nu:]
+    k = ca.fmin(ca.fmax(-_cholesky_solve(L, Qu), lower), upper)
+    for _ in range(box_iter):
+        k = _projected_newton_step(H, Qu, lower, upper, k, line_steps)
+    grad = Qu + H @ k
+    free = _free_set(k, grad, lower, upper)
+    L_free, _ = _cholesky(_masked(H, free))
+    K = -_cholesky_solve(L_free, free * Qux)  # rows of clamped inputs: zero
+    Vx_new = Qx + K.T @ (Quu @ k) + K.T @ Qu + Qux.T @ k
+    Vxx_new = Qxx + K.T @ Quu @ K + K.T @ Qux + Qux.T @ K
+    Vxx_new = 0.5 * (Vxx_new + Vxx_new.T)
+    flags = ca.vertcat(ca.mmin(ca.vertcat(*pivots)), ca.mmax(ca.fabs(free * grad)))
+    return ca.Function("ddp_riccati", [V, F, gap, lz, h_diag, h_upper, box, reg],
+                       [ca.vertcat(Vx_new, ca.vec(Vxx_new)), k, K, flags],
+                       ["V", "F", "f", "lz", "h_diag", "h_upper", "box", "reg"], ["V_prev", "k", "K", "flags"])
+
+
+def rollout_stage(problem: Problem, functions: OcpFunctions) -> ca.Function:
+    """One stage of the forward pass, as an SX Function to map forwards over the horizon.
+
+    ``u = clip(u_ref + k + K (x - x_ref))`` to the torque box, then
+    ``x_next = F(x, u) - keep``: inputs ``(x, x_ref, u_ref, k, K, keep)``, outputs
+    ``(x_next, u)``. The forward pass passes ``alpha k`` and ``keep = (1 - alpha) f``.
+    """
+    nx, nu = problem.nx, problem.nu
+    x, x_ref, keep = ca.SX.sym("x", nx), ca.SX.sym("x_ref", nx), ca.SX.sym("keep", nx)
+    u_ref, k, K = ca.SX.sym("u_ref", nu), ca.SX.sym("k", nu), ca.SX.sym("K", nu, nx)
+    torque = ca.DM(problem.limits.torque)
+    u = ca.fmin(ca.fmax(u_ref + k + K @ (x - x_ref), -torque), torque)
+    x_next = functions.dynamics.step(x, u, problem.dt) - keep
+    return ca.Function("ddp_rollout", [x, x_ref, u_ref, k, K, keep], [x_next, u],
+                       ["x", "x_ref", "u_ref", "k", "K", "keep"], ["x_next", "u"])
+
+
+def model_stage(nx: int, nu: int) -> ca.Function:
+    """One stage of the LQ model's step: ``du = k + K s``, ``s_next = F [s; du] + f``.
+
+    Inputs ``(s, F, k, K, f)``, outputs ``(s_next, du)``; mapped forwards from ``s_0 = 0``.
+    """
+    s, gap, k = ca.SX.sym("s", nx), ca.SX.sym("f", nx), ca.SX.sym("k", nu)
+    F, K = ca.SX.sym("F", nx, nx + nu), ca.SX.sym("K", nu, nx)
+    du = k + K @ s
+    return ca.Function("ddp_model", [s, F, k, K, gap], [F @ ca.vertcat(s, du) + gap, du],
+                       ["s", "F", "k", "K", "f"], ["s_next", "du"])
 
 
 class _Buffered:
     """A CasADi Function evaluated in place on numpy arrays through ``Function.buffer``.
 
     A few microseconds of overhead per call, against tens for a regular call.
-    Inputs and outputs are C-ordered views of CasADi's column-major storage.
+    Arrays are C-ordered: an (n, m) CasADi matrix horizontally repeated over N
+    stages is an (N, m, n) array, each stage's matrix transposed.
     """
 
     def __init__(self, function: ca.Function, inputs: list[tuple[int, ...]], outputs: list[tuple[int, ...]]) -> None:
@@ -275,10 +366,12 @@ class _Buffered:
         self.inputs = [np.zeros(shape) for shape in inputs]
         self.outputs = [np.zeros(shape) for shape in outputs]
         for i, array in enumerate(self.inputs):
-            assert array.size == function.nnz_in(i)
+            if array.size != function.nnz_in(i):
+                raise SolverError(f"{function.name()}: input {i} has {function.nnz_in(i)} entries, not {array.size}")
             self._buffer.set_arg(i, memoryview(array))
         for i, array in enumerate(self.outputs):
-            assert array.size == function.nnz_out(i)
+            if array.size != function.nnz_out(i):
+                raise SolverError(f"{function.name()}: output {i} has {function.nnz_out(i)} entries, not {array.size}")
             self._buffer.set_res(i, memoryview(array))
 
     def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
@@ -297,7 +390,7 @@ class _Iterate:
     gaps: np.ndarray  # (N, nx): F(x_k, u_k) - x_{k+1}
     jac_t: np.ndarray  # (N, nz, nx): dF/dz transposed
     task: float  # cost without barrier
-    hess: np.ndarray | None = None  # (N, nz, nz): Hessian of lam' F, exact mode only
+    hess: np.ndarray | None = None  # (N, nz (nz + 1) / 2): curvature of lam' F, exact mode only
 
 
 @dataclass
@@ -305,50 +398,71 @@ class _Policy:
     """The backward pass's result: gains, value function and the LQ model's cost terms."""
 
     k: np.ndarray  # (N, nu)
-    K: np.ndarray  # (N, nu, nx)
+    K_t: np.ndarray  # (N, nx, nu): feedback gains transposed
     Vx: np.ndarray  # (N+1, nx)
     Vxx: np.ndarray  # (N+1, nx, nx)
     lz: np.ndarray  # (N, nz) cost gradients
-    Hzz: np.ndarray  # (N, nz, nz) model Hessians (cost, barrier and, if exact, dynamics)
+    h_diag: np.ndarray  # (N, nz) diagonal of the cost and barrier Hessian
+    hess: np.ndarray | None  # (N, nz (nz + 1) / 2) dynamics' curvature used, or None
     lx_final: np.ndarray
     Hxx_final: np.ndarray
+    box_residual: float  # largest free gradient left by the box QPs
+
+
+_STAGES: dict[tuple, list[ca.Function]] = {}
+
+
+def _sweep_stages(problem: Problem, functions: OcpFunctions, box_iter: int, compiled: bool) -> list[ca.Function]:
+    """The riccati, rollout and model stages of a problem's structure, built (and compiled) once per process."""
+    key = (problem.fingerprint(), box_iter, compiled)
+    if key not in _STAGES:
+        stages = [riccati_stage(problem.nx, problem.nu, box_iter), rollout_stage(problem, functions),
+                  model_stage(problem.nx, problem.nu)]
+        _STAGES[key] = compile_functions(stages, "cheetah_ocp_ddp") if compiled else stages
+    return _STAGES[key]
 
 
 class _DDPSolver:
-    """Evaluations and passes of one DDP solve."""
+    """Evaluations and passes of one DDP solve: mapped CasADi Functions, numpy glue."""
 
-    def __init__(self, problem: Problem, functions: OcpFunctions, options: DDPOptions) -> None:
+    def __init__(self, problem: Problem, functions: OcpFunctions, options: DDPOptions, compiled: bool) -> None:
         self.problem, self.functions, self.options = problem, functions, options
         N = problem.N
         self.nx, self.nu = nx, nu = problem.nx, problem.nu
         self.nz = nz = nx + nu
+        n_upper = nz * (nz + 1) // 2
 
         def mapped(function: ca.Function) -> ca.Function:
             return function.map(N, "thread", options.threads) if options.threads > 1 else function.map(N)
 
         self._jac = _Buffered(mapped(functions.step_jac), [(N, nx), (N, nu)], [(N, nx), (N, nz, nx)])
-        self._hess = (_Buffered(mapped(functions.step_hess), [(N, nx), (N, nu), (N, nx)], [(N, nz * (nz + 1) // 2)])
+        self._hess = (_Buffered(mapped(functions.step_hess), [(N, nx), (N, nu), (N, nx)], [(N, n_upper)])
                       if options.hessian == "exact" else None)
-        self._step = _Buffered(functions.step, [(nx,), (nu,)], [(nx,)])
+        riccati, rollout, model = (stage.mapaccum(N) for stage in
+                                   _sweep_stages(problem, functions, options.box_qp_iter, compiled))
+        self._riccati = _Buffered(
+            riccati, [(nx + nx * nx,), (N, nz, nx), (N, nx), (N, nz), (N, nz), (N, n_upper), (N, 2 * nu), (N,)],
+            [(N, nx + nx * nx), (N, nu), (N, nx, nu), (N, 2)])
+        self._rollout = _Buffered(rollout, [(nx,), (N, nx), (N, nu), (N, nu), (N, nx, nu), (N, nx)],
+                                  [(N, nx), (N, nu)])
+        self._model = _Buffered(model, [(nx,), (N, nz, nx), (N, nu), (N, nx, nu), (N, nx)], [(N, nx), (N, nu)])
+        self._zero_curvature = np.zeros((N, n_upper))
+        self._diag = np.arange(nz)
         rows, cols = np.triu_indices(nz)
         order = np.lexsort((rows, cols))  # column-major upper triangle, as step_hess returns it
-        self._triu = (rows[order], cols[order])
+        self._upper = (rows[order], cols[order])
+        self._upper_weight = np.where(rows[order] == cols[order], 1.0, 2.0)  # off-diagonal entries count twice
         self.torque = problem.limits.torque
         self.timers = {"derivatives": 0.0, "backward": 0.0, "forward": 0.0, "model": 0.0}
-        self.counts = {"backward_passes": 0, "rollouts": 0, "box_qps": 0, "mu_updates": 0, "gauss_newton_fallbacks": 0}
+        self.counts = {"backward_passes": 0, "rollouts": 0, "mu_updates": 0, "gauss_newton_fallbacks": 0}
 
     def linearise(self, xs: np.ndarray, us: np.ndarray, lam: np.ndarray | None = None) -> _Iterate:
-        """Gaps and dynamics Jacobians of all stages in one mapped call; Hessians of ``lam' F`` if given."""
+        """Gaps and dynamics Jacobians of all stages in one mapped call; the curvature of ``lam' F`` if given."""
         start = time.perf_counter()
         x_next, jac_t = self._jac(xs[:-1], us)
         it = _Iterate(xs=xs, us=us, gaps=x_next - xs[1:], jac_t=jac_t.copy(), task=task_cost(self.problem, xs, us))
         if self._hess is not None and lam is not None:
-            (upper,) = self._hess(xs[:-1], us, lam)
-            hess = np.empty((self.problem.N, self.nz, self.nz))
-            rows, cols = self._triu
-            hess[:, rows, cols] = upper
-            hess[:, cols, rows] = upper
-            it.hess = hess
+            it.hess = self._hess(xs[:-1], us, lam)[0].copy()
         self.timers["derivatives"] += time.perf_counter() - start
         return it
 
@@ -356,71 +470,39 @@ class _DDPSolver:
         """Cost plus barrier."""
         return task + joint_barrier(self.problem, xs, mu, self.options.barrier_delta * mu)[0]
 
-    def backward(self, it: _Iterate, mu: float, reg: float, k_prev: np.ndarray, curvature: bool) -> _Policy | None:
-        """Riccati recursion with box-QP feedforwards; None when a ``Q_uu`` is not positive definite.
+    def backward(self, it: _Iterate, mu: float, reg: float, curvature: bool) -> _Policy | None:
+        """The Riccati recursion with box-QP feedforwards, in one call; None when a ``Q_uu`` is not definite.
 
         The dynamics' curvature ``it.hess`` enters when ``curvature`` is set.
         """
         start = time.perf_counter()
         self.counts["backward_passes"] += 1
         problem, fns = self.problem, self.functions
-        N, nx, nu, nz = problem.N, self.nx, self.nu, self.nz
+        N, nx = problem.N, self.nx
         _, bar_grad, bar_hess = joint_barrier(problem, it.xs, mu, self.options.barrier_delta * mu)
-        joints = np.arange(2, 6)
         lz = fns.running_grad(it.xs[:-1], it.us)
-        lz[:, joints] += bar_grad[:-1]
-        # [Hzz | lz] per stage: the cost's quadratic model, with the dynamics' curvature if exact.
-        H_aug = np.zeros((N, nz, nz + 1))
-        H_aug[:, :, :nz] = fns.running_hess + it.hess if curvature and it.hess is not None else fns.running_hess
-        H_aug[:, joints, joints] += bar_hess[:-1]
-        H_aug[:, :, nz] = lz
+        lz[:, _JOINTS] += bar_grad[:-1]
+        h_diag = np.tile(np.diag(fns.running_hess), (N, 1))
+        h_diag[:, _JOINTS] += bar_hess[:-1]
         lx_final = fns.terminal_grad(it.xs[-1])
-        lx_final[joints] += bar_grad[-1]
+        lx_final[_JOINTS] += bar_grad[-1]
         Hxx_final = fns.terminal_hess.copy()
-        Hxx_final[joints, joints] += bar_hess[-1]
-
+        Hxx_final[self._diag[_JOINTS], self._diag[_JOINTS]] += bar_hess[-1]
+        hess = it.hess if curvature else None
+        box = np.hstack([-self.torque - it.us, self.torque - it.us])
+        V_rev, k_rev, K_rev, flags = self._riccati(
+            np.concatenate([lx_final, Hxx_final.ravel()]), it.jac_t[::-1], it.gaps[::-1], lz[::-1], h_diag[::-1],
+            self._zero_curvature if hess is None else hess[::-1], box[::-1], reg)
+        self.timers["backward"] += time.perf_counter() - start
+        if not np.all(flags[:, 0] > 0) or not np.all(np.isfinite(V_rev)):
+            return None
         Vx = np.empty((N + 1, nx))
         Vxx = np.empty((N + 1, nx, nx))
         Vx[N], Vxx[N] = lx_final, Hxx_final
-        k = np.empty((N, nu))
-        K = np.empty((N, nu, nx))
-        reg_eye = reg * np.eye(nu)
-        lower_all, upper_all = -self.torque - it.us, self.torque - it.us
-        W = np.empty((nx, nz + 1))  # [V_xx' F_z' | V_x' + V_xx' f]
-        jac_t, gaps = it.jac_t, it.gaps
-        for t in range(N - 1, -1, -1):
-            vxx = Vxx[t + 1]
-            F_t = jac_t[t]
-            np.matmul(vxx, F_t.T, out=W[:, :nz])
-            np.matmul(vxx, gaps[t], out=W[:, nz])
-            W[:, nz] += Vx[t + 1]
-            Q = H_aug[t] + F_t @ W  # [Qzz | Qz]
-            Quu = Q[nx:, nx:nz] + reg_eye
-            factor, info = lapack.dpotrf(Quu)
-            if info != 0:
-                self.timers["backward"] += time.perf_counter() - start
-                return None
-            X = lapack.dpotrs(factor, Q[nx:])[0]
-            kt, Kt = -X[:, nz], -X[:, :nx]
-            lower, upper = lower_all[t], upper_all[t]
-            if ((kt < lower) | (kt > upper)).any():
-                self.counts["box_qps"] += 1
-                kt, free, factor = box_qp(Quu, Q[nx:, nz], lower, upper, k_prev[t], self.options.box_qp_iter)
-                if factor is None:
-                    self.timers["backward"] += time.perf_counter() - start
-                    return None
-                Kt = np.zeros((nu, nx))
-                if free.any():
-                    Kt[free] = -lapack.dpotrs(factor, Q[nx:][free, :nx])[0]
-            k[t], K[t] = kt, Kt
-            Qux_t = Q[nx:, :nx].T
-            Vx[t] = Q[:nx, nz] + Qux_t @ kt
-            v = Q[:nx, :nx] + Qux_t @ Kt
-            np.add(v, v.T, out=Vxx[t])
-            Vxx[t] *= 0.5
-        self.timers["backward"] += time.perf_counter() - start
-        return _Policy(k=k, K=K, Vx=Vx, Vxx=Vxx, lz=lz, Hzz=H_aug[:, :, :nz], lx_final=lx_final,
-                       Hxx_final=Hxx_final)
+        Vx[:N] = V_rev[::-1, :nx]
+        Vxx[:N] = V_rev[::-1, nx:].reshape(N, nx, nx)
+        return _Policy(k=k_rev[::-1].copy(), K_t=K_rev[::-1].copy(), Vx=Vx, Vxx=Vxx, lz=lz, h_diag=h_diag,
+                       hess=hess, lx_final=lx_final, Hxx_final=Hxx_final, box_residual=float(flags[:, 1].max()))
 
     def model(self, it: _Iterate, policy: _Policy) -> tuple[float, float]:
         """The LQ model's change of cost along the step of length alpha: ``alpha g1 + alpha^2 g2 / 2``.
@@ -432,40 +514,28 @@ class _DDPSolver:
             ``(g1, g2)``.
         """
         start = time.perf_counter()
-        N, nx = self.problem.N, self.nx
-        dz = np.empty((N + 1, self.nz))
-        dz[0, :nx] = 0.0
-        k, K, jac_t, gaps = policy.k, policy.K, it.jac_t, it.gaps
-        for t in range(N):
-            s = dz[t, :nx]
-            dz[t, nx:] = k[t] + K[t] @ s
-            dz[t + 1, :nx] = dz[t] @ jac_t[t] + gaps[t]
-        s_final, stages = dz[N, :nx], dz[:N]
-        g1 = float(np.sum(policy.lz * stages) + policy.lx_final @ s_final)
-        g2 = float(np.einsum("ti,tij,tj->", stages, policy.Hzz, stages) + s_final @ policy.Hxx_final @ s_final)
+        nx = self.nx
+        s_next, du = self._model(np.zeros(nx), it.jac_t, policy.k, policy.K_t, it.gaps)
+        dz = np.hstack([np.vstack([np.zeros((1, nx)), s_next[:-1]]), du])
+        s_final = s_next[-1]
+        g1 = float(np.sum(policy.lz * dz) + policy.lx_final @ s_final)
+        g2 = float(np.sum(policy.h_diag * dz * dz) + s_final @ policy.Hxx_final @ s_final)
+        if policy.hess is not None:
+            rows, cols = self._upper
+            g2 += float(np.sum(policy.hess * (dz[:, rows] * dz[:, cols]) * self._upper_weight))
         self.timers["model"] += time.perf_counter() - start
         return g1, g2
 
     def rollout(self, it: _Iterate, policy: _Policy, alpha: float) -> tuple[np.ndarray, np.ndarray]:
-        """Nonlinear rollout of the policy, the gaps closed by ``alpha``."""
+        """Nonlinear rollout of the policy, the gaps closed by ``alpha``, in one call."""
         start = time.perf_counter()
         self.counts["rollouts"] += 1
-        xs = np.empty_like(it.xs)
-        us = it.us + alpha * policy.k
-        xs[0] = it.xs[0]
-        keep = (1.0 - alpha) * it.gaps
-        lo, hi = -self.torque, self.torque
-        K, step = policy.K, self._step
-        (x_next,) = step.outputs
         with np.errstate(over="ignore", invalid="ignore"):
-            for t in range(self.problem.N):
-                u = us[t]
-                u += K[t] @ (xs[t] - it.xs[t])
-                np.minimum(np.maximum(u, lo, out=u), hi, out=u)
-                step(xs[t], u)
-                np.subtract(x_next, keep[t], out=xs[t + 1])
+            x_next, us = self._rollout(it.xs[0], it.xs[:-1], it.us, alpha * policy.k, policy.K_t,
+                                       (1.0 - alpha) * it.gaps)
+        xs = np.vstack([it.xs[:1], x_next])
         self.timers["forward"] += time.perf_counter() - start
-        return xs, us
+        return xs, us.copy()
 
     def costate(self, policy: _Policy, predicted: np.ndarray) -> np.ndarray:
         """The LQ model's costates at a new trajectory, (N, nx).
@@ -496,7 +566,8 @@ def solve_ddp(
             from (a previous solution, a neighbour's); ``cold_start`` when None. The
             first state is replaced by x0 and torques are clipped to their box.
         functions: the stage functions; built (and compiled, if asked) when None.
-        compiled: compile the stage functions to C when they are built here.
+        compiled: compile to C (cached on disk) the DDP's own sweeps and, when they
+            are built here, the stage functions.
 
     Returns:
         The ``Solution``: ``cost`` is the task cost without the barrier; ``converged``
@@ -521,31 +592,32 @@ def solve_ddp(
     xs[0] = problem.x0
     us = np.clip(us, -problem.limits.torque, problem.limits.torque)
 
+    solver = _DDPSolver(problem, functions, options, compiled)
     start = time.perf_counter()
-    solver = _DDPSolver(problem, functions, options)
     it = solver.linearise(xs, us)
     merit = solver.merit(it.xs, it.task, mu)
-    reg = reg_start = options.reg_init  # reg_start: the regularisation at the start of this iteration
+    reg = options.reg_init
     curvature = options.hessian == "exact"  # this iteration uses the dynamics' curvature
-    k_prev = np.zeros((N, nu))
     duality = 2 * nu * (problem.horizon + 1.0)  # weighted count of bounds
     status, converged, iterations = "max_iter", False, 0
-    decrement, max_gap, alpha = float("nan"), float("nan"), 0.0
+    decrement, max_gap, alpha, box_residual = float("nan"), float("nan"), 0.0, float("nan")
     while True:
         if not np.isfinite(merit):
             status = "non_finite"
             break
-        policy = solver.backward(it, mu, reg, k_prev, curvature)
+        policy = solver.backward(it, mu, reg, curvature and it.hess is not None)
         if policy is None:
-            reg = reg * options.reg_factor
-            if curvature and reg > options.exact_reg_max:
-                curvature, reg = False, reg_start
+            if curvature and it.hess is not None:  # the curvature made Q_uu indefinite: Gauss-Newton instead
+                curvature = False
                 solver.counts["gauss_newton_fallbacks"] += 1
-            elif reg > options.reg_max:
+                continue
+            reg = reg * options.reg_factor
+            if reg > options.reg_max:
                 status = "regularisation_limit"
                 break
             continue
         g1, g2 = solver.model(it, policy)
+        box_residual = policy.box_residual
         decrement = -(g1 + 0.5 * g2)
         max_gap = float(np.abs(it.gaps).max(initial=0.0))
         feasible = max_gap <= options.defect_tol
@@ -578,20 +650,19 @@ def solve_ddp(
             print(f"ddp {iterations:4d}  merit {merit:.8e}  decrement {decrement:.2e}  gap {max_gap:.1e}  "
                   f"mu {mu:.1e}  reg {reg:.0e}  alpha {alpha if accepted else 0.0:.3g}")
         if accepted:
-            k_prev = policy.k
             lam = None
             if options.hessian == "exact":
                 lam = solver.costate(policy, xs_try[1:] + (1.0 - alpha) * it.gaps - it.xs[1:])
             it = solver.linearise(xs_try, us_try, lam)
             merit = merit_try
-            reg = reg_start = max(options.reg_min, reg / options.reg_factor)
+            reg = max(options.reg_min, reg / options.reg_factor)
             curvature = options.hessian == "exact"
+        elif curvature and it.hess is not None:  # no acceptable step with the curvature: Gauss-Newton instead
+            curvature = False
+            solver.counts["gauss_newton_fallbacks"] += 1
         else:
             reg = reg * options.reg_factor
-            if curvature and reg > options.exact_reg_max:
-                curvature, reg = False, reg_start
-                solver.counts["gauss_newton_fallbacks"] += 1
-            elif reg > options.reg_max:
+            if reg > options.reg_max:
                 status = "line_search_failed"
                 break
     solve_time = time.perf_counter() - start
@@ -605,6 +676,7 @@ def solve_ddp(
         "merit": float(merit),
         "barrier": float(merit - it.task),
         "last_alpha": float(alpha),
+        "box_qp_residual": float(box_residual),
         **{f"time_{name}_s": float(value) for name, value in solver.timers.items()},
         **{name: int(value) for name, value in solver.counts.items()},
     }
