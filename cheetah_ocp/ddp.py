@@ -6,25 +6,35 @@ paper's solver (Li et al.'s multiple-shooting DDP with a relaxed barrier):
 - States and torques are both iterates. The gaps ``f_k = F(x_k, u_k) - x_{k+1}``
   enter the backward pass (the next value's gradient is taken at the predicted
   state, ``V_x' + V_xx' f_k``) and the forward pass closes them by a factor
-  ``1 - alpha`` (Crocoddyl's FDDP rule): ``x_{k+1} = F(x_k, u_k) - (1 - alpha) f_k``.
-  A full step leaves a dynamically feasible trajectory.
+  ``1 - alpha`` (Crocoddyl's FDDP rule): ``x_{k+1} = F(x_k, u_k) - (1 - alpha) f_k``,
+  so a full step leaves a dynamically feasible trajectory.
 - Joint limits: a relaxed log barrier on each bound, ``-mu log d`` for
-  ``d >= delta``, its C2 quadratic extension below ``delta`` (Hauser; Feller and
-  Ebenbauer), weighted by dt at every node. ``mu`` follows a decreasing schedule;
-  ``delta`` shrinks with it, so that the final iterate may cross a bound only by a
-  negligible amount and sits within ``mu`` of the constrained optimum.
+  ``d >= delta``, its C2 quadratic extension below ``delta`` (Hauser and Saccon;
+  Feller and Ebenbauer), weighted like the cost (dt at every node, 1 at the last).
+  ``mu`` decreases from ``mu_init`` to ``mu_final`` (Fiacco-McCormick: when the
+  expected decrease falls below ``mu_kappa`` times the barrier's duality measure);
+  ``delta = barrier_delta * mu`` shrinks with it, so that the final iterate crosses
+  a bound by at most a negligible amount.
 - Torque limits: Box-DDP (Tassa, Mansard and Todorov 2014): each stage's feedforward
   solves the box QP of its ``Q_uu`` by projected Newton; the feedback rows of
-  clamped torques are zero. The forward pass clips torques to the box.
-- Second order of the dynamics: Gauss-Newton (iLQR) by default; ``hessian="exact"``
-  adds the Hessian of ``lambda' F`` with ``lambda = V_x' + V_xx' f_k``, evaluated at
-  each stage of the backward pass (true DDP).
-- Levenberg-Marquardt regularisation of ``Q_uu``, backtracking line search on the
-  cost plus barrier, accepted against the model's prediction.
+  clamped torques are zero; the forward pass clips torques to the box.
+- Second order of the dynamics: Gauss-Newton (iLQR) by default. ``hessian="exact"``
+  adds the curvature of ``lambda' F`` at every stage, with ``lambda`` the LQ model's
+  costate ``V_x' + V_xx' dx'`` at the new trajectory, i.e. DDP's ``V_x'`` carried from
+  the previous backward pass so that all stages are evaluated in one mapped call;
+  an iteration whose curvature makes a ``Q_uu`` indefinite, or leaves no acceptable
+  step, falls back to Gauss-Newton.
+- Levenberg-Marquardt regularisation of ``Q_uu`` (up on failure, down on success);
+  backtracking line search on cost plus barrier, with Armijo's test against the LQ
+  model's prediction (Crocoddyl's test for steps that close gaps).
+- Stops when the gaps are below ``defect_tol``, the barrier weight is at its final
+  value and the model's expected decrease of a full step is below ``tol``.
 
-The dynamics Jacobians of all stages come from one mapped CasADi call per
-iteration; the per-stage calls of the forward pass (and of the exact Hessian) go
-through CasADi's low-overhead ``Function.buffer`` interface.
+Where the time goes: the dynamics Jacobians (and curvatures) of all stages come
+from one mapped CasADi call per iteration; the Riccati sweep, the nonlinear
+rollout and the LQ model's rollout are each one ``mapaccum`` of an SX stage
+Function, compiled to C with the stage functions (``compiled=True``), so no
+Python runs per stage. ``stats`` reports the split.
 """
 
 from __future__ import annotations
@@ -61,13 +71,18 @@ class DDPOptions:
         mu_factor: linear factor of the barrier decrease; the update is
             ``mu <- max(mu_final, min(mu_factor mu, mu^1.5))``.
         mu_kappa: the barrier weight is decreased once the expected decrease is
-            below ``mu_kappa`` times the barrier's duality measure (``mu`` times the
-            number of bounds times the horizon).
+            below ``mu_kappa`` times the barrier's duality measure, ``mu`` times the
+            weighted number of bounds ``8 (T + 1)``.
         barrier_delta: the barrier is quadratic below ``delta = barrier_delta * mu``
             [rad per (cost / s)].
+        bound_push: a guess's joint angles are moved at least this far inside their
+            bounds [rad] (as Ipopt's bound push): the barrier's curvature at a
+            bound would otherwise take many iterations to leave it.
         hessian: ``"gauss_newton"`` (iLQR) or ``"exact"`` (DDP, with the dynamics'
-            second-order term).
-        reg_init: initial Levenberg-Marquardt regularisation of ``Q_uu``.
+            second-order term; an iteration where it fails falls back to Gauss-Newton).
+        reg_init: initial Levenberg-Marquardt regularisation of ``Q_uu``
+            [cost / (N m)^2]; large (``Q_uu`` is about ``2 dt R``) so that the first
+            steps are damped: on the measured drops it led to the better local optima.
         reg_min, reg_max: its bounds; the solve stops when it exceeds ``reg_max``.
         reg_factor: its increase on a non-positive ``Q_uu`` or a failed line
             search, and its decrease on an accepted step.
@@ -92,6 +107,7 @@ class DDPOptions:
     mu_factor: float = 0.2
     mu_kappa: float = 10.0
     barrier_delta: float = 1e-2
+    bound_push: float = 1e-5
     hessian: Hessian = "gauss_newton"
     reg_init: float = 1e-2
     reg_min: float = 1e-9
@@ -139,20 +155,6 @@ def relaxed_log_barrier(d: np.ndarray, delta: float) -> tuple[np.ndarray, np.nda
     return value, grad, hess
 
 
-def bound_distances(problem: Problem, xs: np.ndarray) -> np.ndarray:
-    """Distances of the joint angles to their bounds, (N+1, 8): lower bounds first, then upper [rad]."""
-    q = xs[:, _JOINTS]
-    lim = problem.limits
-    return np.hstack([q - lim.joint_lower, lim.joint_upper - q])
-
-
-def barrier_weights(problem: Problem, n_nodes: int) -> np.ndarray:
-    """Weights of the barrier at the nodes, (n_nodes, 1): dt [s], and 1 at the terminal node."""
-    weights = np.full((n_nodes, 1), problem.dt)
-    weights[-1] = 1.0
-    return weights
-
-
 def joint_barrier(problem: Problem, xs: np.ndarray, mu: float, delta: float) -> tuple[float, np.ndarray, np.ndarray]:
     """The barrier term of the joint limits along a trajectory, with its derivatives.
 
@@ -170,10 +172,12 @@ def joint_barrier(problem: Problem, xs: np.ndarray, mu: float, delta: float) -> 
         The value, its gradient (N+1, 4) and its diagonal Hessian (N+1, 4) w.r.t. the
         joint angles of each node.
     """
-    d = bound_distances(problem, xs)
-    b, g, h = relaxed_log_barrier(d, delta)
-    scale = mu * barrier_weights(problem, len(xs))
-    return float(np.sum(scale * b)), scale * (g[:, :4] - g[:, 4:]), scale * (h[:, :4] + h[:, 4:])
+    q, lim = xs[:, _JOINTS], problem.limits
+    b_lo, g_lo, h_lo = relaxed_log_barrier(q - lim.joint_lower, delta)
+    b_hi, g_hi, h_hi = relaxed_log_barrier(lim.joint_upper - q, delta)
+    scale = np.full((len(xs), 1), mu * problem.dt)
+    scale[-1] = mu
+    return float(np.sum(scale * (b_lo + b_hi))), scale * (g_lo - g_hi), scale * (h_lo + h_hi)
 
 
 def task_cost(problem: Problem, xs: np.ndarray, us: np.ndarray) -> float:
@@ -191,21 +195,6 @@ def task_cost(problem: Problem, xs: np.ndarray, us: np.ndarray) -> float:
     dx = xs - problem.x_des
     running = np.sum(dx[:-1] ** 2 @ w.Q) + np.sum(us**2 @ w.R)
     return float(problem.dt * running + dx[-1] ** 2 @ w.Qf)
-
-
-def cold_start(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
-    """The from-scratch guess: zero torques, and the states they give, x0 throughout.
-
-    In free fall, gravity does not act on the shape and the attitude, so the
-    robot dropped at rest stays at x0 without torques: the guess is feasible.
-
-    Args:
-        problem: the problem.
-
-    Returns:
-        States (N+1, 10) [rad, rad/s] and pair torques (N, 4) [N m].
-    """
-    return np.tile(problem.x0, (problem.N + 1, 1)), np.zeros((problem.N, problem.nu))
 
 
 def _cholesky(M: ca.SX) -> tuple[ca.SX, list[ca.SX]]:
@@ -447,7 +436,7 @@ class _DDPSolver:
                                   [(N, nx), (N, nu)])
         self._model = _Buffered(model, [(nx,), (N, nz, nx), (N, nu), (N, nx, nu), (N, nx)], [(N, nx), (N, nu)])
         self._zero_curvature = np.zeros((N, n_upper))
-        self._diag = np.arange(nz)
+        self._joints = np.arange(nx)[_JOINTS]
         rows, cols = np.triu_indices(nz)
         order = np.lexsort((rows, cols))  # column-major upper triangle, as step_hess returns it
         self._upper = (rows[order], cols[order])
@@ -487,7 +476,7 @@ class _DDPSolver:
         lx_final = fns.terminal_grad(it.xs[-1])
         lx_final[_JOINTS] += bar_grad[-1]
         Hxx_final = fns.terminal_hess.copy()
-        Hxx_final[self._diag[_JOINTS], self._diag[_JOINTS]] += bar_hess[-1]
+        Hxx_final[self._joints, self._joints] += bar_hess[-1]
         hess = it.hess if curvature else None
         box = np.hstack([-self.torque - it.us, self.torque - it.us])
         V_rev, k_rev, K_rev, flags = self._riccati(
@@ -530,9 +519,7 @@ class _DDPSolver:
         """Nonlinear rollout of the policy, the gaps closed by ``alpha``, in one call."""
         start = time.perf_counter()
         self.counts["rollouts"] += 1
-        with np.errstate(over="ignore", invalid="ignore"):
-            x_next, us = self._rollout(it.xs[0], it.xs[:-1], it.us, alpha * policy.k, policy.K_t,
-                                       (1.0 - alpha) * it.gaps)
+        x_next, us = self._rollout(it.xs[0], it.xs[:-1], it.us, alpha * policy.k, policy.K_t, (1.0 - alpha) * it.gaps)
         xs = np.vstack([it.xs[:1], x_next])
         self.timers["forward"] += time.perf_counter() - start
         return xs, us.copy()
@@ -563,8 +550,9 @@ def solve_ddp(
         problem: the problem (its x0 is the drop).
         options: iteration, barrier, regularisation and line-search settings.
         guess: states (N+1, 10) [rad, rad/s] and pair torques (N, 4) [N m] to start
-            from (a previous solution, a neighbour's); ``cold_start`` when None. The
-            first state is replaced by x0 and torques are clipped to their box.
+            from (a previous solution, a neighbour's); ``Problem.cold_start_guess`` when None. The
+            first state is replaced by x0, joint angles are pushed inside their
+            bounds by ``options.bound_push`` and torques are clipped to their box.
         functions: the stage functions; built (and compiled, if asked) when None.
         compiled: compile to C (cached on disk) the DDP's own sweeps and, when they
             are built here, the stage functions.
@@ -581,7 +569,7 @@ def solve_ddp(
         functions = build_ocp_functions(problem, compiled=compiled)
     N, nx, nu = problem.N, problem.nx, problem.nu
     if guess is None:
-        xs, us = cold_start(problem)
+        xs, us = problem.cold_start_guess()
         mu = options.mu_init
     else:
         xs, us = (np.array(a, dtype=float) for a in guess)
@@ -589,6 +577,8 @@ def solve_ddp(
             raise SolverError(f"warm start must be xs ({N + 1}, {nx}) and us ({N}, {nu}), "
                               f"got {xs.shape} and {us.shape}")
         mu = options.mu_warm
+        lim, push = problem.limits, options.bound_push
+        xs[:, _JOINTS] = np.clip(xs[:, _JOINTS], lim.joint_lower + push, lim.joint_upper - push)
     xs[0] = problem.x0
     us = np.clip(us, -problem.limits.torque, problem.limits.torque)
 
@@ -638,7 +628,8 @@ def solve_ddp(
         while alpha >= options.alpha_min:
             predicted = alpha * g1 + 0.5 * alpha * alpha * g2
             xs_try, us_try = solver.rollout(it, policy, alpha)
-            merit_try = solver.merit(xs_try, task_cost(problem, xs_try, us_try), mu)
+            with np.errstate(over="ignore", invalid="ignore"):  # a diverging rollout is rejected, not reported
+                merit_try = solver.merit(xs_try, task_cost(problem, xs_try, us_try), mu)
             change = merit_try - merit
             accepted = bool(np.isfinite(merit_try)) and (
                 (predicted < 0 and change <= options.armijo * predicted)

@@ -220,6 +220,19 @@ class Problem:
         """Return a copy dropped from the standing pose at pitch [rad], pitch rate [rad/s]."""
         return self.with_initial_state(standing_state(pitch, pitch_rate))
 
+    def cold_start_guess(self) -> tuple[np.ndarray, np.ndarray]:
+        """The from-scratch guess of every solver: zero torques and x0 held.
+
+        In free fall gravity does not act on the shape and attitude, so the robot
+        dropped at rest stays at x0 without torques: the guess is dynamically
+        feasible. (Interpolating the states toward x_des took Ipopt 2-3 times more
+        iterations on the +-90 deg drops.)
+
+        Returns:
+            States (N+1, 10) [rad, rad/s] and pair torques (N, 4) [N m].
+        """
+        return np.tile(self.x0, (self.N + 1, 1)), np.zeros((self.N, NU))
+
     def to_dict(self) -> dict:
         """Every parameter of the problem, as JSON-ready values."""
         return {

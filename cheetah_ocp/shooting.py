@@ -236,14 +236,6 @@ class ShootingNLP:
             return ca.nlpsol("falling_cat_fatrop", "fatrop", str(library), opts)
         raise SolverError(f"unknown backend '{options.backend}' (expected ipopt or fatrop)")
 
-    def cold_start(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Initial guess from scratch: the initial state held, zero torques.
-
-        (Interpolating the states from x0 to x_des took 2-3 times more Ipopt
-        iterations on the +-90 deg drops.)
-        """
-        return np.tile(x0, (self.problem.N + 1, 1)), np.zeros((self.problem.N, self.problem.nu))
-
     def solve(
         self,
         x0: np.ndarray,
@@ -256,13 +248,14 @@ class ShootingNLP:
         Args:
             x0: initial state [rad, rad/s].
             options: backend and tolerances.
-            guess: states (N+1, 10) and inputs (N, 4) to start from; ``cold_start`` when None.
+            guess: states (N+1, 10) and inputs (N, 4) to start from;
+                ``Problem.cold_start_guess`` when None.
             duals: (lam_g, lam_x) of an earlier solve, for an Ipopt warm start.
 
         Returns:
             The raw result; ``converged`` is the backend's success flag.
         """
-        xs, us = guess if guess is not None else self.cold_start(x0)
+        xs, us = guess if guess is not None else self.problem.with_initial_state(x0).cold_start_guess()
         N, nx, nu = self.problem.N, self.problem.nx, self.problem.nu
         if np.shape(xs) != (N + 1, nx) or np.shape(us) != (N, nu):
             raise SolverError(f"warm start must be xs ({N + 1}, {nx}) and us ({N}, {nu}), "
