@@ -93,7 +93,7 @@ def human_report(solution: Solution) -> str:
             f"{name} {tau:.1f}/{lim:.0f}" for name, tau, lim in
             zip(solution.problem.model.joint_names, r["max_motor_torque_nm"], r["motor_torque_limit_nm"],
                 strict=True)),
-        f"smallest joint-limit margin: {r['joint_limit_margin_rad']:.4f} rad",
+        f"smallest joint-limit margin: {r['joint_limit_margin_rad']:.2e} rad (negative: past a bound)",
         f"checks: constraint violation {r['max_constraint_violation']:.1e}, re-simulation gap "
         f"{r['resimulation_gap_deg']:.1e} deg, angular momentum drift {r['angular_momentum_drift']:.1e} kg m^2/s",
     ]
