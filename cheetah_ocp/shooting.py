@@ -260,6 +260,11 @@ class ShootingNLP:
         if np.shape(xs) != (N + 1, nx) or np.shape(us) != (N, nu):
             raise SolverError(f"warm start must be xs ({N + 1}, {nx}) and us ({N}, {nu}), "
                               f"got {np.shape(xs)} and {np.shape(us)}")
+        if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
+            raise SolverError("warm start holds non-finite values")
+        if duals is not None and (np.shape(duals[0]) != (nx * (N + 1),) or np.shape(duals[1]) != (self._nw,)):
+            raise SolverError(f"duals must be lam_g ({nx * (N + 1)},) and lam_x ({self._nw},), "
+                              f"got {np.shape(duals[0])} and {np.shape(duals[1])}")
         w0 = np.clip(self.pack(np.asarray(xs, float), np.asarray(us, float)), self.lbw, self.ubw)
         args = {"x0": w0, "p": x0, "lbx": self.lbw, "ubx": self.ubw, "lbg": 0.0, "ubg": 0.0}
         solver_options = options
