@@ -17,6 +17,8 @@ sum of its two motors' torques.
 from __future__ import annotations
 
 import argparse
+import functools
+import hashlib
 import json
 import os
 import sys
@@ -388,9 +390,10 @@ class PlanarModel:
         """Total mass [kg]."""
         return float(pin.computeTotalMass(self.model))
 
-    def full_configuration(self, pitch: float, joints: np.ndarray) -> np.ndarray:
-        """Return q (nq,) with the root at the origin, for pitch [rad] and joint angles [rad]."""
-        return np.concatenate([[0.0, 0.0, pitch], joints])
+    @functools.cached_property
+    def urdf_sha256(self) -> str:
+        """SHA-256 of the URDF file's bytes, read once."""
+        return hashlib.sha256(self.urdf.read_bytes()).hexdigest()
 
     def summary(self) -> dict:
         """Return masses [kg], inertias [kg m^2] of the merged bodies, limits and variant."""

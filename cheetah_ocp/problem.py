@@ -257,7 +257,7 @@ class Problem:
         """Hash of everything but the initial state: solutions of one fingerprint are comparable."""
         spec = self.to_dict()
         spec.pop("x0")
-        spec["model"]["urdf_sha256"] = hashlib.sha256(self.model.urdf.read_bytes()).hexdigest()
+        spec["model"]["urdf_sha256"] = self.model.urdf_sha256
         return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
 
 
