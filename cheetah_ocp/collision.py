@@ -164,6 +164,16 @@ class SelfCollisionChecker:
     # -- queries --------------------------------------------------------------------------
 
     @property
+    def model(self) -> pin.Model:
+        """The 3D Pinocchio model (free-flyer root) whose geometry is checked."""
+        return self._model
+
+    @property
+    def geometry(self) -> pin.GeometryModel:
+        """The collision geometry, with the checked pairs."""
+        return self._geom
+
+    @property
     def joint_names(self) -> tuple[str, ...]:
         """Sagittal joint names, in the order of the ``joints`` argument."""
         return self._joint_names

@@ -440,6 +440,14 @@ class _DDPSolver:
         rows, cols = np.triu_indices(nz)
         order = np.lexsort((rows, cols))  # column-major upper triangle, as step_hess returns it
         self._upper = (rows[order], cols[order])
+        joint_entries = (rows[order] >= _JOINTS.start) & (rows[order] < _JOINTS.stop) & (cols[order] < _JOINTS.stop)
+        self._joint_upper = (np.flatnonzero(joint_entries), rows[order][joint_entries] - _JOINTS.start,
+                             cols[order][joint_entries] - _JOINTS.start)
+        nc = functions.nc
+        self._collision = (_Buffered(functions.collision_jac.map(N + 1), [(N + 1, nu)], [(N + 1, nc), (N + 1, nu, nc)])
+                           if nc else None)
+        self._node_weight = np.full(N + 1, problem.dt)
+        self._node_weight[-1] = 1.0
         self._upper_weight = np.where(rows[order] == cols[order], 1.0, 2.0)  # off-diagonal entries count twice
         self.torque = problem.limits.torque
         self.timers = {"derivatives": 0.0, "backward": 0.0, "forward": 0.0, "model": 0.0}
@@ -456,8 +464,26 @@ class _DDPSolver:
         return it
 
     def merit(self, xs: np.ndarray, task: float, mu: float) -> float:
-        """Cost plus barrier."""
-        return task + joint_barrier(self.problem, xs, mu, self.options.barrier_delta * mu)[0]
+        """Cost plus barriers."""
+        delta = self.options.barrier_delta * mu
+        return task + joint_barrier(self.problem, xs, mu, delta)[0] + self.collision_barrier(xs, mu)[0]
+
+    def collision_barrier(self, xs: np.ndarray, mu: float) -> tuple[float, np.ndarray, np.ndarray]:
+        """The relaxed log barrier of the self-collision margins at every node, weighted like the cost.
+
+        Returns:
+            The value, its gradient (N+1, 4) w.r.t. the joint angles of each node and the
+            Gauss-Newton part of its Hessian (N+1, 4, 4), ``B'' grad m grad m'`` (the
+            curvature of the margins is left out: it would make the model indefinite).
+        """
+        nodes = len(xs)
+        if self._collision is None:
+            return 0.0, np.zeros((nodes, self.nu)), np.zeros((nodes, self.nu, self.nu))
+        margin, jac_t = self._collision(xs[:, _JOINTS])
+        value, grad, hess = relaxed_log_barrier(margin, self.options.barrier_delta * mu)
+        scale = mu * self._node_weight[:, None]
+        return (float(np.sum(scale * value)), np.einsum("kjc,kc->kj", jac_t, scale * grad),
+                np.einsum("kic,kc,kjc->kij", jac_t, scale * hess, jac_t))
 
     def backward(self, it: _Iterate, mu: float, reg: float, curvature: bool) -> _Policy | None:
         """The Riccati recursion with box-QP feedforwards, in one call; None when a ``Q_uu`` is not definite.
@@ -469,15 +495,21 @@ class _DDPSolver:
         problem, fns = self.problem, self.functions
         N, nx = problem.N, self.nx
         _, bar_grad, bar_hess = joint_barrier(problem, it.xs, mu, self.options.barrier_delta * mu)
+        _, col_grad, col_hess = self.collision_barrier(it.xs, mu)
         lz = fns.running_grad(it.xs[:-1], it.us)
-        lz[:, _JOINTS] += bar_grad[:-1]
+        lz[:, _JOINTS] += bar_grad[:-1] + col_grad[:-1]
         h_diag = np.tile(np.diag(fns.running_hess), (N, 1))
         h_diag[:, _JOINTS] += bar_hess[:-1]
         lx_final = fns.terminal_grad(it.xs[-1])
-        lx_final[_JOINTS] += bar_grad[-1]
+        lx_final[_JOINTS] += bar_grad[-1] + col_grad[-1]
         Hxx_final = fns.terminal_hess.copy()
         Hxx_final[self._joints, self._joints] += bar_hess[-1]
+        Hxx_final[_JOINTS, _JOINTS] += col_hess[-1]
         hess = it.hess if curvature else None
+        if self._collision is not None:  # the margins' curvature couples the joints: off the diagonal
+            entries, rows, cols = self._joint_upper
+            hess = (self._zero_curvature if hess is None else hess).copy()
+            hess[:, entries] += col_hess[:-1, rows, cols]
         box = np.hstack([-self.torque - it.us, self.torque - it.us])
         V_rev, k_rev, K_rev, flags = self._riccati(
             np.concatenate([lx_final, Hxx_final.ravel()]), it.jac_t[::-1], it.gaps[::-1], lz[::-1], h_diag[::-1],
@@ -588,7 +620,7 @@ def solve_ddp(
     merit = solver.merit(it.xs, it.task, mu)
     reg = options.reg_init
     curvature = options.hessian == "exact"  # this iteration uses the dynamics' curvature
-    duality = 2 * nu * (problem.horizon + 1.0)  # weighted count of bounds
+    duality = (2 * nu + functions.nc) * (problem.horizon + 1.0)  # weighted count of bounds
     status, converged, iterations = "max_iter", False, 0
     decrement, max_gap, alpha, box_residual = float("nan"), float("nan"), 0.0, float("nan")
     while True:

@@ -14,6 +14,7 @@ import casadi as ca
 import numpy as np
 
 from cheetah_ocp.codegen import compile_functions
+from cheetah_ocp.collision_constraints import CollisionConstraints
 from cheetah_ocp.dynamics import FallingCatDynamics, falling_cat_dynamics, rk4
 from cheetah_ocp.problem import Problem
 
@@ -35,6 +36,13 @@ class OcpFunctions:
         running_hess: constant Hessian of ``running`` w.r.t. z, (nz, nz).
         terminal_hess: constant Hessian of ``terminal``, (nx, nx).
         x_des: the desired state (nx,).
+        collision: ``joints (4) -> margins (nc)``, the self-collision lower bounds less
+            the clearance [m], to keep >= 0; None when the problem has no such constraint.
+        collision_graph: the same margins, never compiled (differentiable by CasADi).
+        collision_jac: ``joints -> (margins, d margins / d joints (nc, 4))``.
+        collision_hess: ``(joints, mu) -> h``, upper triangle (column-major) of the
+            Hessian of ``mu' margins`` w.r.t. the joints, 10 numbers.
+        collision_pairs: the pairs of bodies behind the margins.
     """
 
     dynamics: FallingCatDynamics
@@ -47,6 +55,11 @@ class OcpFunctions:
     running_hess: np.ndarray
     terminal_hess: np.ndarray
     x_des: np.ndarray
+    collision: ca.Function | None = None
+    collision_graph: ca.Function | None = None
+    collision_jac: ca.Function | None = None
+    collision_hess: ca.Function | None = None
+    collision_pairs: tuple[tuple[str, str], ...] = ()
 
     @property
     def nx(self) -> int:
@@ -57,6 +70,11 @@ class OcpFunctions:
     def nu(self) -> int:
         """Input dimension."""
         return self.step.size1_in(1)
+
+    @property
+    def nc(self) -> int:
+        """Number of self-collision constraints per node (0 without them)."""
+        return 0 if self.collision is None else self.collision.size1_out(0)
 
     def running_grad(self, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
         """Gradients of the running cost at each stage, (N, nz), for states (N, nx), inputs (N, nu)."""
@@ -94,6 +112,7 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
     step_graph = ca.Function("cat_step_graph", [xm, um], [x_next], ["x", "u"], ["x_next"])
     if compiled:
         step, step_jac, step_hess = compile_functions([step, step_jac, step_hess], "cheetah_ocp_stage")
+    collision = _collision_functions(problem, compiled)
 
     dx = x - ca.DM(problem.x_des)
     w = problem.weights
@@ -111,4 +130,33 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
         running_hess=np.diag(2.0 * problem.dt * np.concatenate([w.Q, w.R])),
         terminal_hess=np.diag(2.0 * w.Qf),
         x_des=np.asarray(problem.x_des),
+        **collision,
     )
+
+
+def _collision_functions(problem: Problem, compiled: bool) -> dict:
+    """The self-collision margins of the problem's clearance and their derivatives (or nothing).
+
+    Compiled into a library of their own, so that the dynamics library is shared by
+    problems with and without the constraint.
+    """
+    clearance = problem.limits.self_collision_clearance
+    if clearance is None:
+        return {}
+    bounds = CollisionConstraints(problem.model.urdf, clearance=clearance)
+    joints = ca.SX.sym("joints", problem.nu)
+    mu = ca.SX.sym("mu", bounds.distance.size1_out(0))
+    margin = bounds.distance(joints) - clearance
+    hess = ca.densify(ca.hessian(ca.dot(mu, margin), joints)[0])
+    functions = [
+        ca.Function("collision", [joints], [margin], ["joints"], ["margin"]),
+        ca.Function("collision_jac", [joints], [margin, ca.densify(ca.jacobian(margin, joints))],
+                    ["joints"], ["margin", "jac"]),
+        ca.Function("collision_hess", [joints, mu], [ca.vertcat(*[hess[: j + 1, j] for j in range(problem.nu)])],
+                    ["joints", "mu"], ["hess_upper"]),
+    ]
+    graph = functions[0]
+    if compiled:
+        functions = compile_functions(functions, "cheetah_ocp_collision")
+    return {"collision": functions[0], "collision_graph": graph, "collision_jac": functions[1],
+            "collision_hess": functions[2], "collision_pairs": bounds.pairs}

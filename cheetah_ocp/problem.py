@@ -20,7 +20,7 @@ from typing import Literal
 
 import numpy as np
 
-from cheetah_ocp.collision import COLLISION_FREE_LOWER, COLLISION_FREE_UPPER
+from cheetah_ocp.collision import CLEARANCE, COLLISION_FREE_LOWER, COLLISION_FREE_UPPER
 from cheetah_ocp.exceptions import ProblemError
 from cheetah_ocp.model import PlanarModel, load_planar_model
 
@@ -44,16 +44,21 @@ WEIGHT_READINGS: dict[str, tuple[float, float, float, float]] = {
     "printed": (0.1, 10.0, 0.1, 10.0),
 }
 
-JointBox = Literal["collision_free", "paper"]
+JointBox = Literal["wide", "collision_free", "paper"]
 #: Joint-angle boxes [rad]: (lower, upper), each ordered front hip, front knee, hind
 #: hip, hind knee. ``collision_free`` is derived from the URDF's collision geometry by
 #: ``tools/derive_joint_box.py`` and proven free of self-collision (>= 5 mm clearance)
-#: in ``tests/test_collision.py``; ``paper`` is a paper-like conservative box
-#: (hip +-1.5, knee [-2.6, -0.4]), which is NOT collision-free with this geometry.
+#: in ``tests/test_collision.py``; ``wide`` is the mechanical range less 0.1 rad, knees
+#: kept bent (<= -0.2 rad), and ``paper`` a paper-like box (hip +-1.5, knee [-2.6, -0.4]):
+#: neither is collision-free, so they come with the self-collision constraint.
 JOINT_BOXES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
+    "wide": ((-2.5, -2.5, -2.5, -2.5), (2.5, -0.2, 2.5, -0.2)),
     "collision_free": (COLLISION_FREE_LOWER, COLLISION_FREE_UPPER),
     "paper": ((-1.5, -2.6, -1.5, -2.6), (1.5, -0.4, 1.5, -0.4)),
 }
+#: Boxes whose every configuration is free of self-collision, proven in the tests.
+SELF_COLLISION_FREE_BOXES: tuple[str, ...] = ("collision_free",)
+DEFAULT_BOX: JointBox = "wide"
 
 
 def _vector(name: str, value, size: int) -> np.ndarray:
@@ -105,11 +110,20 @@ class Weights:
 
 @dataclass(frozen=True, eq=False)
 class Limits:
-    """Joint-angle bounds [rad] and pair-torque bounds [N m], each of shape (4,)."""
+    """Joint-angle bounds [rad], pair-torque bounds [N m] and the self-collision constraint.
+
+    Attributes:
+        joint_lower, joint_upper: joint-angle bounds, each (4,) [rad].
+        torque: pair-torque bounds (4,) [N m].
+        self_collision_clearance: when set, every node of the trajectory keeps at least
+            this distance between non-adjacent links [m], through the smooth lower bounds
+            of ``collision_constraints``; None leaves self-collision to the joint box.
+    """
 
     joint_lower: np.ndarray
     joint_upper: np.ndarray
     torque: np.ndarray
+    self_collision_clearance: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("joint_lower", "joint_upper", "torque"):
@@ -118,20 +132,27 @@ class Limits:
             raise ProblemError("limits.joint_lower must be below limits.joint_upper")
         if np.any(self.torque <= 0):
             raise ProblemError(f"limits.torque must be positive, got {self.torque.tolist()}")
+        clearance = self.self_collision_clearance
+        if clearance is not None and not (isinstance(clearance, int | float) and 0.0 <= clearance < 0.1):
+            raise ProblemError(f"limits.self_collision_clearance must be None or in [0, 0.1) m, got {clearance!r}")
 
     @classmethod
-    def for_model(cls, model: PlanarModel, box: JointBox = "collision_free") -> Limits:
+    def for_model(cls, model: PlanarModel, box: JointBox = DEFAULT_BOX) -> Limits:
         """Limits of a named joint box and the model's pair torque bounds.
 
         The box is clipped to the model's mechanical range; pair torque bounds are
-        twice the per-motor bound [N m].
+        twice the per-motor bound [N m]. Boxes that are not free of self-collision on
+        their own (see ``JOINT_BOXES``) come with the self-collision constraint at
+        ``CLEARANCE``.
         """
         if box not in JOINT_BOXES:
             raise ProblemError(f"unknown joint box '{box}' (expected one of: {', '.join(JOINT_BOXES)})")
         box_lower, box_upper = JOINT_BOXES[box]
         lower = np.maximum(box_lower, model.joint_lower)
         upper = np.minimum(box_upper, model.joint_upper)
-        return cls(joint_lower=lower, joint_upper=upper, torque=model.pair_torque_limit)
+        clearance = None if box in SELF_COLLISION_FREE_BOXES else CLEARANCE
+        return cls(joint_lower=lower, joint_upper=upper, torque=model.pair_torque_limit,
+                   self_collision_clearance=clearance)
 
 
 def standing_state(pitch: float = 0.0, pitch_rate: float = 0.0) -> np.ndarray:
@@ -250,7 +271,8 @@ class Problem:
                         "Qf": self.weights.Qf.tolist()},
             "limits": {"joint_lower_rad": self.limits.joint_lower.tolist(),
                        "joint_upper_rad": self.limits.joint_upper.tolist(),
-                       "pair_torque_nm": self.limits.torque.tolist()},
+                       "pair_torque_nm": self.limits.torque.tolist(),
+                       "self_collision_clearance_m": self.limits.self_collision_clearance},
         }
 
     def fingerprint(self) -> str:
@@ -286,7 +308,8 @@ def problem_from_dict(spec: dict, model: PlanarModel | None = None) -> Problem:
             weights=Weights(Q=np.asarray(weights["Q"]), R=np.asarray(weights["R"]), Qf=np.asarray(weights["Qf"])),
             limits=Limits(joint_lower=np.asarray(limits["joint_lower_rad"]),
                           joint_upper=np.asarray(limits["joint_upper_rad"]),
-                          torque=np.asarray(limits["pair_torque_nm"])),
+                          torque=np.asarray(limits["pair_torque_nm"]),
+                          self_collision_clearance=limits.get("self_collision_clearance_m")),
         )
     except (KeyError, TypeError) as exc:
         raise ProblemError(f"problem description lacks or garbles field {exc}") from None

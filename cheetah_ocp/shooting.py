@@ -27,6 +27,7 @@ from cheetah_ocp.problem import Problem
 from cheetah_ocp.trajectory import Solution, evaluate
 
 Backend = Literal["ipopt", "fatrop"]
+_JOINTS = slice(2, 6)  # joint angles in the state
 
 
 @dataclass(frozen=True)
@@ -105,12 +106,14 @@ class ShootingNLP:
         self.functions = functions if functions is not None else build_ocp_functions(problem)
         fns = self.functions
         nx, nu, N = problem.nx, problem.nu, problem.N
-        nz = nx + nu
+        nz, nc = nx + nu, fns.nc
         self._nw = nz * N + nx
+        stride = nx + nc  # constraints of one node: its dynamics gap, then its margins
+        self._ng = nx + stride * N
         w = ca.MX.sym("w", self._nw)
         p = ca.MX.sym("x0", nx)
         lam_f = ca.MX.sym("lam_f")
-        lam_g = ca.MX.sym("lam_g", nx * (N + 1))
+        lam_g = ca.MX.sym("lam_g", self._ng)
         Z = ca.reshape(w[: nz * N], nz, N)
         X = ca.horzcat(Z[:nx, :], w[nz * N:])
         U = Z[nx:, :]
@@ -120,23 +123,40 @@ class ShootingNLP:
 
         # The NLP's own g uses the differentiable step graph (FATROP differentiates
         # it; Ipopt gets the derivative functions below, built on the fast ones).
-        g = ca.vertcat(X[:, 0] - p, ca.vec(X[:, 1:] - mapped(fns.step_graph)(X[:, :-1], U)))
+        # Node k = 1..N: x_k - F(x_{k-1}, u_{k-1}) = 0, then its self-collision margins >= 0.
+        joints = X[_JOINTS, 1:]
+
+        def constraints(gaps: ca.MX, margins: ca.MX | None) -> ca.MX:
+            return ca.vertcat(X[:, 0] - p, ca.vec(gaps if margins is None else ca.vertcat(gaps, margins)))
+
+        g = constraints(X[:, 1:] - mapped(fns.step_graph)(X[:, :-1], U),
+                        fns.collision_graph.map(N)(joints) if nc else None)
         f = ca.sum2(fns.running.map(N)(X[:, :-1], U)) + fns.terminal(X[:, -1])
         self.nlp = {"x": w, "p": p, "f": f, "g": g}
         x_next, jac = mapped(fns.step_jac)(X[:, :-1], U)
-        g_fast = ca.vertcat(X[:, 0] - p, ca.vec(X[:, 1:] - x_next))
+        rows, cols, values = [], [], []
+        margin = None
+        if nc:
+            margin, col_jac = fns.collision_jac.map(N)(joints)
+            # Entry (c, j) of node k's block, k = 1..N, stored as col_jac[c, nu * (k-1) + j].
+            kk, cc_, jj = np.meshgrid(np.arange(1, N + 1), np.arange(nc), np.arange(nu), indexing="ij")
+            order = np.lexsort((cc_.ravel(), jj.ravel(), kk.ravel()))  # column-major within each block
+            rows.append((nx + stride * (kk - 1) + nx + cc_).ravel()[order])
+            cols.append((nz * kk + _JOINTS.start + jj).ravel()[order])
+            values.append(ca.vec(col_jac))
+        g_fast = constraints(X[:, 1:] - x_next, margin)
 
         # Jacobian of g: identity at x_0, then per interval -dF/dz_k and +I at x_{k+1}.
         k = np.arange(N)
         i, j = np.meshgrid(np.arange(nx), np.arange(nz), indexing="ij")  # entry (i, j) of a block
-        block_rows = (nx * (k[:, None, None] + 1) + i[None]).transpose(0, 2, 1).ravel()
+        block_rows = (nx + stride * k[:, None, None] + i[None]).transpose(0, 2, 1).ravel()
         block_cols = (nz * k[:, None, None] + j[None]).transpose(0, 2, 1).ravel()
-        eye_rows = np.arange(nx * (N + 1))
+        eye_rows = np.concatenate([np.arange(nx), (nx + stride * k[:, None] + np.arange(nx)).ravel()])
         eye_cols = (nz * np.repeat(np.arange(N + 1), nx) + np.tile(np.arange(nx), N + 1))
         jac_g = _sparse_from_triplets(
-            nx * (N + 1), self._nw,
-            np.concatenate([block_rows, eye_rows]), np.concatenate([block_cols, eye_cols]),
-            ca.vertcat(-ca.vec(jac), ca.DM.ones(nx * (N + 1))),
+            self._ng, self._nw,
+            np.concatenate([block_rows, eye_rows, *rows]), np.concatenate([block_cols, eye_cols, *cols]),
+            ca.vertcat(-ca.vec(jac), ca.DM.ones(nx * (N + 1)), *values),
         )
         jac_g_fun = ca.Function("nlp_jac_g", [w, p], [g_fast, jac_g], ["x", "p"], ["g", "jac_g_x"])
 
@@ -151,16 +171,32 @@ class ShootingNLP:
         order = np.lexsort((triu_r, triu_c))
         triu_r, triu_c = triu_r[order], triu_c[order]  # column-major, as step_hess returns it
         running_triu = ca.DM(fns.running_hess[triu_r, triu_c])
-        lam_next = ca.reshape(lam_g[nx:], nx, N)
+        lam_nodes = ca.reshape(lam_g[nx:], stride, N)
+        lam_next = lam_nodes[:nx, :]
         stage_blocks = lam_f * ca.repmat(running_triu, 1, N) - mapped(fns.step_hess)(X[:, :-1], U, lam_next)
         tr_r, tr_c = np.triu_indices(nx)
         order_t = np.lexsort((tr_r, tr_c))
         tr_r, tr_c = tr_r[order_t], tr_c[order_t]
+        terminal_block = lam_f * ca.DM(fns.terminal_hess[tr_r, tr_c])
+        if nc:
+            # mu' d2(margins) of node k lands on the joint entries of block k (k = N: terminal).
+            col_hess = fns.collision_hess.map(N)(joints, lam_nodes[nx:, :])
+            jr, jc = np.triu_indices(nu)
+            order_j = np.lexsort((jr, jc))
+            jr, jc = jr[order_j] + _JOINTS.start, jc[order_j] + _JOINTS.start
+            to_stage = ca.DM(ca.Sparsity.triplet(len(triu_r), len(jr), [
+                int(np.flatnonzero((triu_r == r) & (triu_c == c))[0]) for r, c in zip(jr, jc, strict=True)],
+                list(range(len(jr)))), 1.0)
+            to_terminal = ca.DM(ca.Sparsity.triplet(len(tr_r), len(jr), [
+                int(np.flatnonzero((tr_r == r) & (tr_c == c))[0]) for r, c in zip(jr, jc, strict=True)],
+                list(range(len(jr)))), 1.0)
+            stage_blocks = stage_blocks + ca.horzcat(ca.MX.zeros(len(triu_r), 1), to_stage @ col_hess[:, :-1])
+            terminal_block = terminal_block + to_terminal @ col_hess[:, -1]
         hess = _sparse_from_triplets(
             self._nw, self._nw,
             np.concatenate([(nz * k[:, None] + triu_r[None]).ravel(), nz * N + tr_r]),
             np.concatenate([(nz * k[:, None] + triu_c[None]).ravel(), nz * N + tr_c]),
-            ca.vertcat(ca.vec(stage_blocks), lam_f * ca.DM(fns.terminal_hess[tr_r, tr_c])),
+            ca.vertcat(ca.vec(stage_blocks), terminal_block),
         )
         hess_fun = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [hess],
                                ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
@@ -174,6 +210,9 @@ class ShootingNLP:
         ub_stage = np.concatenate([np.full(2, np.inf), lim.joint_upper, np.full(4, np.inf), lim.torque])
         self.lbw = np.concatenate([np.tile(lb_stage, N), lb_stage[:nx]])
         self.ubw = np.concatenate([np.tile(ub_stage, N), ub_stage[:nx]])
+        self._equality = np.concatenate([np.ones(nx, bool), np.tile(np.arange(stride) < nx, N)])
+        self.lbg = np.zeros(self._ng)
+        self.ubg = np.where(self._equality, 0.0, np.inf)
         self._solvers: dict[tuple, ca.Function] = {}
 
     def pack(self, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
@@ -217,9 +256,14 @@ class ShootingNLP:
             opts.update({f"ipopt.{k}": v for k, v in options.extra.items()})
             return ca.nlpsol("falling_cat_ipopt", "ipopt", self.nlp, opts)
         if options.backend == "fatrop":
+            if self.functions.nc:
+                # Measured: CasADi 3.8.2's structure detection rejects every ordering of
+                # nonlinear path inequalities tried (before or after the dynamics gaps).
+                raise SolverError("the fatrop backend does not handle the self-collision constraint: use "
+                                  "ipopt, or a joint box without it (Limits.for_model(model, 'collision_free'))")
             opts = {
                 "structure_detection": "auto",
-                "equality": [True] * self.nlp["g"].shape[0],
+                "equality": self._equality.tolist(),
                 "fatrop.tol": options.tol,
                 "fatrop.max_iter": options.max_iter,
                 "fatrop.print_level": 10 if options.verbose else 0,
@@ -262,11 +306,11 @@ class ShootingNLP:
                               f"got {np.shape(xs)} and {np.shape(us)}")
         if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
             raise SolverError("warm start holds non-finite values")
-        if duals is not None and (np.shape(duals[0]) != (nx * (N + 1),) or np.shape(duals[1]) != (self._nw,)):
-            raise SolverError(f"duals must be lam_g ({nx * (N + 1)},) and lam_x ({self._nw},), "
+        if duals is not None and (np.shape(duals[0]) != (self._ng,) or np.shape(duals[1]) != (self._nw,)):
+            raise SolverError(f"duals must be lam_g ({self._ng},) and lam_x ({self._nw},), "
                               f"got {np.shape(duals[0])} and {np.shape(duals[1])}")
         w0 = np.clip(self.pack(np.asarray(xs, float), np.asarray(us, float)), self.lbw, self.ubw)
-        args = {"x0": w0, "p": x0, "lbx": self.lbw, "ubx": self.ubw, "lbg": 0.0, "ubg": 0.0}
+        args = {"x0": w0, "p": x0, "lbx": self.lbw, "ubx": self.ubw, "lbg": self.lbg, "ubg": self.ubg}
         solver_options = options
         if duals is not None and options.backend == "ipopt":
             args["lam_g0"], args["lam_x0"] = duals

@@ -17,7 +17,7 @@ import numpy as np
 
 from cheetah_ocp.exceptions import CheetahOcpError
 from cheetah_ocp.model import VARIANTS, load_planar_model
-from cheetah_ocp.problem import Problem, standing_state
+from cheetah_ocp.problem import DEFAULT_BOX, JOINT_BOXES, SELF_COLLISION_FREE_BOXES, Limits, Problem, standing_state
 from cheetah_ocp.trajectory import Solution, save_solution
 
 SOLVERS = ("ipopt", "fatrop", "ddp")
@@ -51,6 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--pitch-rate", type=_finite, default=0.0, help="initial pitch rate [deg/s]")
     parser.add_argument("--solver", default="ipopt", help=f"one of {', '.join(SOLVERS)}")
     parser.add_argument("--model", default="hardware", help=f"model variant, one of {', '.join(VARIANTS)}")
+    parser.add_argument("--box", default=DEFAULT_BOX,
+                        help=f"joint box, one of {', '.join(JOINT_BOXES)} (all but "
+                             f"{', '.join(SELF_COLLISION_FREE_BOXES)} add the self-collision constraint)")
     parser.add_argument("--horizon", type=_finite, default=0.5, help="horizon [s]")
     parser.add_argument("--dt", type=_finite, default=1e-3, help="RK4 step [s]")
     parser.add_argument("--out", type=Path, help="write the solution to FILE.npz")
@@ -94,10 +97,17 @@ def human_report(solution: Solution) -> str:
             zip(solution.problem.model.joint_names, r["max_motor_torque_nm"], r["motor_torque_limit_nm"],
                 strict=True)),
         f"smallest joint-limit margin: {r['joint_limit_margin_rad']:.2e} rad (negative: past a bound)",
+        f"self-collision: closest links {' / '.join(r['closest_links'])} at {1e3 * r['min_link_distance_m']:.2f} mm "
+        f"(coal; constraint: {_clearance_text(solution)})",
         f"checks: constraint violation {r['max_constraint_violation']:.1e}, re-simulation gap "
         f"{r['resimulation_gap_deg']:.1e} deg, angular momentum drift {r['angular_momentum_drift']:.1e} kg m^2/s",
     ]
     return "\n".join(lines)
+
+
+def _clearance_text(solution: Solution) -> str:
+    clearance = solution.problem.limits.self_collision_clearance
+    return "none, the joint box" if clearance is None else f"keep {1e3 * clearance:g} mm"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -110,10 +120,14 @@ def main(argv: list[str] | None = None) -> int:
             raise _InputError(f"unknown --solver '{args.solver}' (expected one of: {', '.join(SOLVERS)})")
         if args.model not in VARIANTS:
             raise _InputError(f"unknown --model '{args.model}' (expected one of: {', '.join(VARIANTS)})")
+        if args.box not in JOINT_BOXES:
+            raise _InputError(f"unknown --box '{args.box}' (expected one of: {', '.join(JOINT_BOXES)})")
         _check_writable(args.out, "--out")
         _check_writable(args.plot, "--plot")
+        model = load_planar_model(args.model)
         problem = Problem(
-            model=load_planar_model(args.model),
+            model=model,
+            limits=Limits.for_model(model, args.box),
             horizon=args.horizon,
             dt=args.dt,
             x0=standing_state(np.deg2rad(args.pitch), np.deg2rad(args.pitch_rate)),

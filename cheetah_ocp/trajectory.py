@@ -9,6 +9,7 @@ drift of the centroidal angular momentum. The file format is documented in
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import tempfile
@@ -18,12 +19,18 @@ from pathlib import Path
 
 import numpy as np
 
+from cheetah_ocp.collision import SelfCollisionChecker
 from cheetah_ocp.exceptions import CheetahOcpError, TrajectoryFileError
 from cheetah_ocp.model import COORDINATES
 from cheetah_ocp.problem import Problem, problem_from_dict
 from cheetah_ocp.simulation import angular_momentum, full_trajectory, rollout
 
 FORMAT_VERSION = 1
+
+
+@functools.lru_cache(maxsize=4)
+def _collision_checker(urdf: str) -> SelfCollisionChecker:
+    return SelfCollisionChecker(urdf)
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,6 +49,10 @@ class Solution:
             between xs and the torques rolled out through numeric Pinocchio.
         angular_momentum_drift: max |L(t) - L(0)| of the centroidal angular
             momentum along the solution [kg m^2/s].
+        min_link_distance: smallest distance between non-adjacent links over the
+            nodes, measured by coal on the URDF's collision geometry [m]; negative
+            when links overlap.
+        closest_links: the two links of ``min_link_distance``.
         stats: further solver statistics (JSON-ready).
         duals: multipliers ``(lam_g, lam_x)`` of the shooting NLP, for warm starts.
     """
@@ -60,6 +71,8 @@ class Solution:
     max_constraint_violation: float
     resimulation_gap_deg: float
     angular_momentum_drift: float
+    min_link_distance: float = float("nan")
+    closest_links: tuple[str, str] = ("", "")
     stats: dict = field(default_factory=dict)
     duals: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -102,6 +115,8 @@ class Solution:
             "max_constraint_violation": self.max_constraint_violation,
             "angular_momentum_drift": self.angular_momentum_drift,
             "resimulation_gap_deg": self.resimulation_gap_deg,
+            "min_link_distance_m": self.min_link_distance,
+            "closest_links": list(self.closest_links),
         }
 
 
@@ -130,11 +145,15 @@ def evaluate(problem: Problem, xs: np.ndarray, us: np.ndarray, step, **report) -
     q_sim, _ = rollout(problem.model, q[0], v[0], us, problem.dt)
     gap = np.rad2deg(np.abs(q_sim[:, 2:] - q[:, 2:]).max())
     momentum = angular_momentum(problem.model, q, v)["total"]
+    checker = _collision_checker(str(problem.model.urdf))
+    closest = min((checker.closest_pair(x[2:6]) for x in xs), key=lambda pair: pair[1])
     return Solution(
         problem=problem, xs=xs, us=us, q=q, v=v,
         max_constraint_violation=float(max(gaps, bound, x0_gap)),
         resimulation_gap_deg=float(gap),
         angular_momentum_drift=float(np.abs(momentum - momentum[0]).max()),
+        min_link_distance=closest[1],
+        closest_links=closest[0],
         **report,
     )
 
@@ -217,5 +236,7 @@ def load_solution(path: str | Path) -> Solution:
         iterations=int(solver["iterations"]), solve_time=float(solver["solve_time_s"]),
         solver=str(solver["solver"]), max_constraint_violation=float(solver["max_constraint_violation"]),
         resimulation_gap_deg=float(solver["resimulation_gap_deg"]),
-        angular_momentum_drift=float(solver["angular_momentum_drift"]), stats=dict(solver.get("stats", {})),
+        angular_momentum_drift=float(solver["angular_momentum_drift"]),
+        min_link_distance=float(solver.get("min_link_distance_m", float("nan"))),
+        closest_links=tuple(solver.get("closest_links", ("", ""))), stats=dict(solver.get("stats", {})),
     )

@@ -1,8 +1,11 @@
+import dataclasses
+
 import casadi as ca
 import numpy as np
 import pytest
 
 from cheetah_ocp.exceptions import SolverError, TrajectoryFileError
+from cheetah_ocp.problem import Limits
 from cheetah_ocp.shooting import ShootingNLP, ShootingOptions, solve_shooting
 from cheetah_ocp.trajectory import load_solution, save_solution
 
@@ -90,11 +93,14 @@ def test_warm_start_converges_quickly(small_problem, solution):
     assert warm.cost == pytest.approx(cold.cost, rel=1e-6)
 
 
-def test_fatrop_agrees_with_ipopt(small_problem, solution):
-    fatrop = solve_shooting(small_problem, ShootingOptions(backend="fatrop"), compiled=False)
-    assert fatrop.converged, fatrop.status
-    assert fatrop.cost == pytest.approx(solution.cost, rel=1e-5)
-    np.testing.assert_allclose(fatrop.us, solution.us, atol=1e-3)
+def test_fatrop_agrees_with_ipopt(small_problem):
+    """On the collision-free box (FATROP does not take the self-collision constraint)."""
+    boxed = dataclasses.replace(small_problem, limits=Limits.for_model(small_problem.model, "collision_free"))
+    ipopt = solve_shooting(boxed, compiled=False)
+    fatrop = solve_shooting(boxed, ShootingOptions(backend="fatrop"), compiled=False)
+    assert ipopt.converged and fatrop.converged, fatrop.status
+    assert fatrop.cost == pytest.approx(ipopt.cost, rel=1e-5)
+    np.testing.assert_allclose(fatrop.us, ipopt.us, atol=1e-3)
 
 
 def test_not_converged_is_reported(small_problem, tmp_path):
@@ -110,7 +116,7 @@ def test_bad_warm_start_and_backend(small_problem):
         solve_shooting(small_problem, guess=(np.zeros((3, 10)), np.zeros((2, 4))), compiled=False)
     with pytest.raises(SolverError, match="warm start holds non-finite values"):
         solve_shooting(small_problem, guess=(np.full((41, 10), np.nan), np.zeros((40, 4))), compiled=False)
-    with pytest.raises(SolverError, match=r"duals must be lam_g \(410,\)"):
+    with pytest.raises(SolverError, match=r"duals must be lam_g \(650,\)"):
         solve_shooting(small_problem, duals=(np.zeros(3), np.zeros(3)), compiled=False)
     with pytest.raises(SolverError, match="unknown backend 'snopt'"):
         solve_shooting(small_problem, ShootingOptions(backend="snopt"), compiled=False)

@@ -1,0 +1,261 @@
+"""Self-collision as smooth constraints on the sagittal joint angles, in CasADi.
+
+The optimizer cannot call coal, so this module builds, from the same URDF
+collision geometry that ``collision.SelfCollisionChecker`` checks, CasADi
+expressions that bound the distances between links from below. The bounds are
+conservative by construction, so a trajectory that keeps them positive keeps the
+real shapes apart:
+
+1. Every link moves in the sagittal (x, z) plane and keeps its y extent, so a
+   shape is replaced by the prism along y over its section: boxes and cylinders
+   about the y axis stay as they are, a cylinder across y becomes the box around
+   it, a sphere the cylinder around it. Prisms whose y intervals overlap are as
+   far apart as their sections; prisms that do not overlap in y never touch.
+2. Of each pair of sections, the one that needs fewer is covered by discs (a
+   rectangle by a row of discs along its long axis, at most ``max_excess``
+   outside it), and the bound is the smallest signed distance from the other
+   section (a rectangle, or a disc) to these discs.
+3. The terms of all shape pairs between two bodies (trunk, front thigh, front
+   lower leg, hind thigh, hind lower leg) become one number by a soft minimum,
+   which lies below the true minimum (by at most ``log(terms) / sharpness``).
+
+Bodies that share a joint (the trunk and a thigh, a thigh and its lower leg) are
+not constrained, as in the checker. Left and right legs have the same section,
+so the right side adds no constraint. ``tests/test_collision_constraints.py``
+checks the kinematics against Pinocchio, the bounds against coal, and their
+derivatives against finite differences.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import coal
+import numpy as np
+import pinocchio as pin
+
+from cheetah_ocp.exceptions import ModelError
+from cheetah_ocp.model import DEFAULT_URDF, MINI_CHEETAH, SagittalSpec, load_robot_model
+
+#: Guard of the square roots at zero distance [m]: the bound is lowered by at most this.
+_EPS = 1e-6
+
+
+@dataclass(frozen=True)
+class _Section:
+    """Sagittal section of one collision shape, in its joint's frame.
+
+    ``half`` = half sizes along the frame's x and z after rotating by ``angle``
+    about y [m] ((0, 0) for a disc), ``radius`` rounds it (a disc's radius) [m].
+    """
+
+    body: int  # index into the body names
+    joint: int  # Pinocchio joint id the shape hangs from
+    centre: tuple[float, float]
+    angle: float
+    half: tuple[float, float]
+    radius: float
+    y: tuple[float, float]  # y interval in the trunk frame [m]
+
+    def planar(self) -> tuple:
+        """What the constraint sees of the section (left and right legs coincide)."""
+        return self.body, self.centre, self.angle, self.half, self.radius
+
+
+def _angle_about_y(rotation: np.ndarray, what: str) -> float:
+    if not np.allclose(rotation[:, 1], [0.0, 1.0, 0.0], atol=1e-9):
+        raise ModelError(f"{what} is not a rotation about the sagittal normal y")
+    return math.atan2(rotation[0, 2], rotation[0, 0])
+
+
+def _section(obj: pin.GeometryObject, body: int, y0: float) -> _Section:
+    """Planar section of a box, cylinder or sphere and its y interval."""
+    shape, placement = obj.geometry, obj.placement
+    rotation, t = placement.rotation, placement.translation
+    centre = (float(t[0]), float(t[2]))
+    if isinstance(shape, coal.Sphere):
+        return _Section(body, obj.parentJoint, centre, 0.0, (0.0, 0.0), shape.radius,
+                        (y0 + t[1] - shape.radius, y0 + t[1] + shape.radius))
+    if isinstance(shape, coal.Box):
+        hx, hy, hz = shape.halfSide
+        angle = _angle_about_y(rotation, f"box '{obj.name}'")
+        return _Section(body, obj.parentJoint, centre, angle, (hx, hz), 0.0, (y0 + t[1] - hy, y0 + t[1] + hy))
+    if isinstance(shape, coal.Cylinder):
+        axis = rotation[:, 2]
+        r, h = shape.radius, shape.halfLength
+        if abs(abs(axis[1]) - 1.0) < 1e-9:  # about y: a disc
+            return _Section(body, obj.parentJoint, centre, 0.0, (0.0, 0.0), r, (y0 + t[1] - h, y0 + t[1] + h))
+        if abs(axis[1]) < 1e-9:  # across y: the box around it, long side along the axis
+            angle = math.atan2(axis[0], axis[2])
+            return _Section(body, obj.parentJoint, centre, angle, (r, h), 0.0, (y0 + t[1] - r, y0 + t[1] + r))
+    raise ModelError(f"collision shape '{obj.name}' ({type(shape).__name__}) is not supported by the "
+                     "collision constraints (boxes, spheres, cylinders along or across y are)")
+
+
+def _rotate(angle, x, z):
+    c, s = ca.cos(angle), ca.sin(angle)
+    return c * x + s * z, -s * x + c * z
+
+
+def _cover(section: _Section, max_excess: float) -> list[tuple[tuple[float, float], float]]:
+    """Discs (centre in the joint frame, radius) covering a section, at most max_excess outside it."""
+    hx, hz = section.half
+    if hx == 0.0 and hz == 0.0:
+        return [(section.centre, section.radius)]
+    short, long_ = min(hx, hz), max(hx, hz)
+    n = max(1, math.ceil(long_ / math.sqrt(2 * short * max_excess + max_excess ** 2)))
+    radius = math.hypot(short, long_ / n) + section.radius
+    discs = []
+    for i in range(n):
+        offset = -long_ + long_ / n * (2 * i + 1)
+        ox, oz = (offset, 0.0) if hx >= hz else (0.0, offset)
+        dx, dz = _rotate(section.angle, ox, oz)
+        discs.append(((section.centre[0] + float(dx), section.centre[1] + float(dz)), radius))
+    return discs
+
+
+class CollisionConstraints:
+    """Smooth lower bounds of the distances between a quadruped's bodies, per sagittal joint angles.
+
+    Args:
+        urdf: URDF with the collision geometry; the packaged Mini Cheetah when None.
+        spec: how the URDF reduces to the sagittal plane.
+        sharpness: of the soft minimum [1/m]; it lies at most log(terms)/sharpness
+            below the smallest term.
+        max_excess: how far a covering disc may reach outside its shape [m].
+
+    Attributes:
+        pairs: the constrained pairs of bodies, in the order of ``distance``'s output.
+        distance: CasADi Function ``joints (4) -> bounds (len(pairs))`` [rad] -> [m].
+        terms: number of disc-to-shape terms per pair.
+
+    Raises:
+        ModelError: the URDF is missing or malformed, has no collision geometry, or
+            has a shape or joint that does not move in the sagittal plane.
+    """
+
+    def __init__(self, urdf: str | Path | None = None, spec: SagittalSpec = MINI_CHEETAH,
+                 clearance: float = 0.005, sharpness: float = 2000.0, max_excess: float = 1.5e-3) -> None:
+        if not clearance >= 0.0:
+            raise ModelError(f"clearance must be >= 0 m, got {clearance}")
+        path = Path(urdf) if urdf is not None else DEFAULT_URDF
+        model = load_robot_model(path, "hardware", spec)
+        try:
+            geom = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.COLLISION)
+        except (RuntimeError, ValueError) as exc:
+            raise ModelError(f"{path}: cannot read the collision geometry ({exc})") from None
+        if geom.ngeoms == 0:
+            raise ModelError(f"{path}: the URDF has no collision geometry")
+        self._model = model
+        self._sagittal = {model.getJointId(j): k for k, (_, left, right) in enumerate(spec.pairs)
+                          for j in (left, right) if model.existJointName(j)}
+        if len(self._sagittal) != 2 * len(spec.pairs):
+            raise ModelError(f"{path}: the URDF lacks joints of the sagittal spec")
+        # Bodies: the trunk (root and locked joints), then one per sagittal joint.
+        self._body_of = {}
+        for jid in range(1, model.njoints):
+            parent = model.parents[jid]
+            self._body_of[jid] = self._sagittal[jid] + 1 if jid in self._sagittal else (
+                0 if jid == 1 else self._body_of[parent])
+        names = ("trunk", *(name for name, _, _ in spec.pairs))
+        parent_body = {self._sagittal[j] + 1: self._body_of[model.parents[j]] for j in self._sagittal}
+        y_of_joint = self._joint_y()
+        sections = [_section(obj, self._body_of[obj.parentJoint], y_of_joint[obj.parentJoint])
+                    for obj in geom.geometryObjects]
+
+        q = ca.SX.sym("joints", len(spec.pairs))
+        frames = self._frames(q)
+        terms: dict[tuple[int, int], list] = {}
+        seen: set = set()
+        for a, b in itertools.combinations(sections, 2):
+            if a.body == b.body or parent_body.get(a.body) == b.body or parent_body.get(b.body) == a.body:
+                continue
+            if max(a.y[0], b.y[0]) - min(a.y[1], b.y[1]) >= clearance:
+                continue  # apart along y by the clearance already
+            key = tuple(sorted((a.planar(), b.planar())))
+            if key in seen:
+                continue  # the mirror pair of the other side
+            seen.add(key)
+            exact, covered = sorted((a, b), key=lambda s: len(_cover(s, max_excess)), reverse=True)
+            pair = tuple(sorted((a.body, b.body)))
+            terms.setdefault(pair, []).extend(
+                self._signed_distance(exact, frames, self._point(covered, centre, frames)) - radius
+                for centre, radius in _cover(covered, max_excess))
+        self.pairs: tuple[tuple[str, str], ...] = tuple((names[i], names[j]) for i, j in terms)
+        self.terms: tuple[int, ...] = tuple(len(t) for t in terms.values())
+        bounds = [_soft_min(ca.vertcat(*t), sharpness) for t in terms.values()]
+        self.distance = ca.Function("collision_bounds", [q], [ca.vertcat(*bounds)], ["joints"], ["bounds"])
+        links = [model.frames[obj.parentFrame].name for obj in geom.geometryObjects]
+        placed = [(link, self._point(section, centre, frames), radius)
+                  for link, section in zip(links, sections, strict=True)
+                  for centre, radius in _cover(section, max_excess)]
+        self._disc_links = tuple(link for link, _, _ in placed)
+        self._disc_radii = np.array([radius for _, _, radius in placed])
+        self._disc_centres = ca.Function("disc_centres", [q], [ca.horzcat(*[ca.vertcat(*c) for _, c, _ in placed])])
+
+    # -- kinematics -----------------------------------------------------------------------
+
+    def _joint_y(self) -> dict[int, float]:
+        """The y coordinate of each joint's origin in the trunk frame (constant: all motion is about y)."""
+        data = self._model.createData()
+        pin.forwardKinematics(self._model, data, pin.neutral(self._model))
+        return {jid: float(data.oMi[jid].translation[1]) for jid in range(1, self._model.njoints)}
+
+    def _frames(self, q: ca.SX) -> dict[int, tuple]:
+        """Pose (x, z, angle) of each joint frame in the trunk frame, as expressions of q."""
+        frames: dict[int, tuple] = {1: (0.0, 0.0, 0.0)}
+        for jid in range(2, self._model.njoints):
+            px, pz, pa = frames[self._model.parents[jid]]
+            placement = self._model.jointPlacements[jid]
+            name = self._model.names[jid]
+            dx, dz = _rotate(pa, placement.translation[0], placement.translation[2])
+            angle = pa + _angle_about_y(placement.rotation, f"placement of joint '{name}'")
+            if jid in self._sagittal:
+                axis = self._model.joints[jid].extract()
+                if axis.shortname() != "JointModelRY":
+                    raise ModelError(f"sagittal joint '{name}' must rotate about y, it is {axis.shortname()}")
+                angle = angle + q[self._sagittal[jid]]
+            frames[jid] = (px + dx, pz + dz, angle)
+        return frames
+
+    @staticmethod
+    def _point(section: _Section, local: tuple[float, float], frames: dict) -> tuple:
+        px, pz, pa = frames[section.joint]
+        dx, dz = _rotate(pa, local[0], local[1])
+        return px + dx, pz + dz
+
+    @staticmethod
+    def _signed_distance(section: _Section, frames: dict, point: tuple):
+        """Signed distance from a section (rounded rectangle) to a point [m], negative inside."""
+        px, pz, pa = frames[section.joint]
+        cx, cz = _rotate(pa, *section.centre)
+        angle = pa + section.angle
+        lx, lz = _rotate(-angle, point[0] - (px + cx), point[1] - (pz + cz))
+        qx, qz = ca.fabs(lx) - section.half[0], ca.fabs(lz) - section.half[1]
+        outside = ca.sqrt(ca.fmax(qx, 0) ** 2 + ca.fmax(qz, 0) ** 2 + _EPS ** 2) - _EPS
+        return outside + ca.fmin(ca.fmax(qx, qz), 0) - section.radius
+
+    # -- queries --------------------------------------------------------------------------
+
+    def discs(self, joints: np.ndarray) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+        """The discs that cover every collision shape, placed at the given joint angles.
+
+        Args:
+            joints: sagittal joint angles [rad], shape (4,).
+
+        Returns:
+            The link of each disc, centres (n, 2) as (x, z) in the trunk frame [m], radii (n,) [m].
+        """
+        return self._disc_links, np.asarray(self._disc_centres(joints)).T, self._disc_radii.copy()
+
+
+def _soft_min(values: ca.SX, sharpness: float) -> ca.SX:
+    """Smooth lower bound of min(values): -log(sum(exp(-s v))) / s, computed shifted."""
+    if values.numel() == 1:
+        return values
+    low = ca.mmin(values)
+    return low - ca.log(ca.sum1(ca.exp(-sharpness * (values - low)))) / sharpness

@@ -1,0 +1,182 @@
+"""The self-collision constraints: kinematics against Pinocchio, bounds against coal,
+derivatives against finite differences, and an optimum that they stop at the clearance."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from cheetah_ocp.collision import CLEARANCE, SelfCollisionChecker
+from cheetah_ocp.collision_constraints import CollisionConstraints
+from cheetah_ocp.exceptions import ModelError, SolverError
+from cheetah_ocp.ocp_functions import build_ocp_functions
+from cheetah_ocp.problem import JOINT_BOXES, Limits, Problem, standing_state
+from cheetah_ocp.shooting import ShootingOptions, solve_shooting
+
+WIDE = (np.array(JOINT_BOXES["wide"][0]), np.array(JOINT_BOXES["wide"][1]))
+
+
+@pytest.fixture(scope="module")
+def bounds():
+    return CollisionConstraints(clearance=CLEARANCE)
+
+
+@pytest.fixture(scope="module")
+def checker():
+    return SelfCollisionChecker()
+
+
+def _samples(n, seed):
+    return np.random.default_rng(seed).uniform(*WIDE, size=(n, 4))
+
+
+def test_pairs_are_the_non_adjacent_bodies(bounds):
+    """Trunk vs lower legs and every front body vs every hind body; no adjacent pair."""
+    assert set(bounds.pairs) == {
+        ("trunk", "front_knee"), ("trunk", "hind_knee"), ("front_hip", "hind_hip"),
+        ("front_hip", "hind_knee"), ("front_knee", "hind_hip"), ("front_knee", "hind_knee")}
+    assert all(n >= 1 for n in bounds.terms)
+
+
+def test_discs_cover_the_shapes_placed_by_pinocchio(bounds, checker):
+    """Points sampled on every collision shape, placed by Pinocchio's kinematics, lie in its discs."""
+    model, geom = checker.model, checker.geometry
+    data, geom_data = model.createData(), pin.GeometryData(geom)
+    rng = np.random.default_rng(3)
+    for joints in _samples(20, 4):
+        pin.updateGeometryPlacements(model, data, geom, geom_data, checker.configuration(joints))
+        links, centres, radii = bounds.discs(joints)
+        for obj, placement in zip(geom.geometryObjects, geom_data.oMg, strict=True):
+            link = model.frames[obj.parentFrame].name
+            mine = np.array([name == link for name in links])
+            local = _surface_points(obj.geometry, rng)
+            world = (placement.rotation @ local.T).T + placement.translation
+            d = np.linalg.norm(world[:, None, [0, 2]] - centres[None, mine], axis=2) - radii[None, mine]
+            assert d.min(axis=1).max() <= 1e-9, link
+
+
+def _surface_points(shape, rng, n=200):
+    """Points on the boundary of a coal box, cylinder or sphere, in its own frame."""
+    u = rng.uniform(-1.0, 1.0, size=(n, 3))
+    name = type(shape).__name__
+    if name == "Box":
+        k = rng.integers(0, 3, n)
+        u[np.arange(n), k] = np.sign(u[np.arange(n), k])
+        return u * np.asarray(shape.halfSide)
+    if name == "Sphere":
+        return shape.radius * u / np.linalg.norm(u, axis=1, keepdims=True)
+    angle = rng.uniform(0, 2 * np.pi, n)
+    return np.column_stack([shape.radius * np.cos(angle), shape.radius * np.sin(angle), shape.halfLength * u[:, 2]])
+
+
+def test_bounds_never_exceed_the_real_distances(bounds, checker):
+    """Where every bound keeps the clearance, coal finds no pair of links closer than it."""
+    joints = _samples(2500, 5)
+    feasible, tight = 0, []
+    for q in joints:
+        b = np.asarray(bounds.distance(q)).ravel()
+        real = checker.min_distance(q)
+        if b.min() >= CLEARANCE:
+            feasible += 1
+            assert real >= CLEARANCE - 1e-9, q
+            tight.append(real - b.min())
+    # Neither vacuous nor everything-forbidden: the wide box has both kinds of configuration.
+    assert 0.2 * len(joints) < feasible < 0.95 * len(joints)
+    # And not needlessly far: where the bound is closest to the clearance it is within a few mm.
+    assert np.percentile(tight, 10) < 0.005
+
+
+def _body(link: str) -> str:
+    if link == "trunk" or link.endswith("abad_link"):
+        return "trunk"
+    return f"{'front' if link.startswith('f') else 'hind'}_{'hip' if 'thigh' in link else 'knee'}"
+
+
+def test_collisions_are_negative_bounds_of_the_right_pair(bounds, checker):
+    """Where coal finds two links overlapping, the bound of their two bodies is negative too."""
+    seen = set()
+    for q in _samples(600, 8):
+        (a, b), distance = checker.closest_pair(q)
+        if distance >= 0:
+            continue
+        pair = tuple(sorted((_body(a), _body(b)), key=("trunk", "front_hip", "front_knee", "hind_hip",
+                                                          "hind_knee").index))
+        value = dict(zip(bounds.pairs, np.asarray(bounds.distance(q)).ravel(), strict=True))[pair]
+        assert value < 0, (q, a, b)
+        seen.add(pair)
+    assert len(seen) >= 4
+
+
+def test_derivatives_match_finite_differences():
+    problem = Problem(horizon=0.004)
+    fns = build_ocp_functions(problem, compiled=False)
+    rng = np.random.default_rng(6)
+    h = 1e-6
+    for q in _samples(10, 7):
+        jac = np.asarray(fns.collision_jac(q)[1])
+        fd = np.column_stack([(np.asarray(fns.collision(q + h * e)) - np.asarray(fns.collision(q - h * e))).ravel()
+                              / (2 * h) for e in np.eye(4)])
+        np.testing.assert_allclose(jac, fd, atol=1e-6)
+        mu = rng.uniform(0, 1, fns.nc)
+        upper = np.asarray(fns.collision_hess(q, mu)).ravel()
+        rows, cols = zip(*[(i, j) for j in range(4) for i in range(j + 1)], strict=True)  # column-major
+        hess = np.zeros((4, 4))
+        hess[rows, cols] = hess[cols, rows] = upper
+        fd = np.column_stack([(mu @ np.asarray(fns.collision_jac(q + h * e)[1]) - mu @ np.asarray(
+            fns.collision_jac(q - h * e)[1])) / (2 * h) for e in np.eye(4)])
+        np.testing.assert_allclose(hess, fd, atol=1e-4)
+
+
+def test_optimum_stops_at_the_clearance(checker):
+    """Asked to bring the boots together, the optimizer stops them at the clearance."""
+    start, target = standing_state(), standing_state()
+    start[2:6] = (1.067, -1.147, 0.667, -1.547)  # 54 mm apart
+    target[2:6] = (1.283, -0.823, 0.583, -1.523)  # front boot 16 mm into the hind boot
+    base = Problem(horizon=0.06, x0=start, x_des=target)
+    free = dataclasses.replace(base, limits=dataclasses.replace(base.limits, self_collision_clearance=None))
+    unconstrained = solve_shooting(free, compiled=False)
+    constrained = solve_shooting(base, compiled=False)
+    assert unconstrained.converged and constrained.converged, constrained.status
+    assert min(checker.min_distance(x[2:6]) for x in unconstrained.xs) < 0  # it would collide
+    real = [checker.min_distance(x[2:6]) for x in constrained.xs]
+    assert min(real) >= CLEARANCE - 1e-6
+    margins = np.asarray(build_ocp_functions(base, compiled=False).collision.map(base.N)(constrained.xs[1:, 2:6].T))
+    assert margins.min() == pytest.approx(0.0, abs=1e-6)  # active: it stops at the clearance
+    assert constrained.cost > unconstrained.cost
+
+
+def test_fatrop_refuses_the_constraint():
+    with pytest.raises(SolverError, match="self-collision"):
+        solve_shooting(Problem(horizon=0.004), ShootingOptions(backend="fatrop"), compiled=False)
+
+
+def test_errors(tmp_path):
+    with pytest.raises(ModelError, match="clearance"):
+        CollisionConstraints(clearance=-1.0)
+    bad = tmp_path / "bad.urdf"
+    bad.write_text("<robot name='x'>")
+    with pytest.raises(ModelError, match=r"bad\.urdf"):
+        CollisionConstraints(bad)
+    problem = Problem(horizon=0.004)
+    with pytest.raises(Exception, match="self_collision_clearance"):
+        Limits(problem.limits.joint_lower, problem.limits.joint_upper, problem.limits.torque,
+               self_collision_clearance=float("nan"))
+
+
+def test_ddp_barrier_agrees_with_ipopt(checker):
+    """The DDP's barrier on the margins finds Ipopt's optimum where the constraint is active."""
+    from cheetah_ocp.ddp import solve_ddp
+
+    start, target = standing_state(), standing_state()
+    start[2:6] = (1.067, -1.147, 0.667, -1.547)
+    target[2:6] = (1.283, -0.823, 0.583, -1.523)
+    problem = Problem(horizon=0.06, x0=start, x_des=target)
+    ipopt = solve_shooting(problem, compiled=False)
+    ddp = solve_ddp(problem, compiled=False)
+    assert ddp.converged, ddp.status
+    assert ddp.cost == pytest.approx(ipopt.cost, rel=5e-3)
+    assert ddp.min_link_distance >= CLEARANCE - 1e-5
+    np.testing.assert_allclose(ddp.xs[:, 2:6], ipopt.xs[:, 2:6], atol=0.02)
