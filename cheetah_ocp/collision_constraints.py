@@ -10,7 +10,11 @@ real shapes apart:
    shape is replaced by the prism along y over its section: boxes and cylinders
    about the y axis stay as they are, a cylinder across y becomes the box around
    it, a sphere the cylinder around it. Prisms whose y intervals overlap are as
-   far apart as their sections; prisms that do not overlap in y never touch.
+   far apart as their sections; shapes farther apart in y than the clearance
+   need no constraint. Of a sphere or a cylinder across y only the slab within
+   the clearance of the other shape's y interval counts, so its section is the
+   widest chord over that slab (the trunk's motor housings reach the boots' y
+   by 2 mm only, where they are 29 mm high instead of 48).
 2. Of each pair of sections, the one that needs fewer is covered by discs (a
    rectangle by a row of discs along its long axis, at most ``max_excess``
    outside it), and the bound is the smallest signed distance from the other
@@ -28,6 +32,7 @@ derivatives against finite differences.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass
@@ -60,10 +65,27 @@ class _Section:
     half: tuple[float, float]
     radius: float
     y: tuple[float, float]  # y interval in the trunk frame [m]
+    round_y: tuple[float, float] | None = None  # (y of the centre, radius) of a sphere or a cylinder across y
+    anchor: tuple[float, float] = (0.0, 0.0)  # (x, z) of the joint's origin at zero angles, trunk frame [m]
+
+    def within(self, low: float, high: float) -> _Section:
+        """The section of the part of the shape between y = low and y = high.
+
+        A sphere or a cylinder across y is narrower away from its centre plane:
+        the widest chord over the slab is the section of that part.
+        """
+        if self.round_y is None:
+            return self
+        centre, radius = self.round_y
+        gap = 0.0 if low <= centre <= high else min(abs(low - centre), abs(high - centre))
+        width = math.sqrt(max(radius**2 - gap**2, 0.0))
+        if self.half == (0.0, 0.0):
+            return dataclasses.replace(self, radius=width)
+        return dataclasses.replace(self, half=(width, self.half[1]))
 
     def planar(self) -> tuple:
         """What the constraint sees of the section (left and right legs coincide)."""
-        return self.body, self.centre, self.angle, self.half, self.radius
+        return self.body, self.anchor, self.centre, self.angle, self.half, self.radius
 
 
 def _angle_about_y(rotation: np.ndarray, what: str) -> float:
@@ -79,7 +101,7 @@ def _section(obj: pin.GeometryObject, body: int, y0: float) -> _Section:
     centre = (float(t[0]), float(t[2]))
     if isinstance(shape, coal.Sphere):
         return _Section(body, obj.parentJoint, centre, 0.0, (0.0, 0.0), shape.radius,
-                        (y0 + t[1] - shape.radius, y0 + t[1] + shape.radius))
+                        (y0 + t[1] - shape.radius, y0 + t[1] + shape.radius), (y0 + t[1], shape.radius))
     if isinstance(shape, coal.Box):
         hx, hy, hz = shape.halfSide
         angle = _angle_about_y(rotation, f"box '{obj.name}'")
@@ -91,7 +113,8 @@ def _section(obj: pin.GeometryObject, body: int, y0: float) -> _Section:
             return _Section(body, obj.parentJoint, centre, 0.0, (0.0, 0.0), r, (y0 + t[1] - h, y0 + t[1] + h))
         if abs(axis[1]) < 1e-9:  # across y: the box around it, long side along the axis
             angle = math.atan2(axis[0], axis[2])
-            return _Section(body, obj.parentJoint, centre, angle, (r, h), 0.0, (y0 + t[1] - r, y0 + t[1] + r))
+            return _Section(body, obj.parentJoint, centre, angle, (r, h), 0.0, (y0 + t[1] - r, y0 + t[1] + r),
+                            (y0 + t[1], r))
     raise ModelError(f"collision shape '{obj.name}' ({type(shape).__name__}) is not supported by the "
                      "collision constraints (boxes, spheres, cylinders along or across y are)")
 
@@ -163,8 +186,9 @@ class CollisionConstraints:
                 0 if jid == 1 else self._body_of[parent])
         names = ("trunk", *(name for name, _, _ in spec.pairs))
         parent_body = {self._sagittal[j] + 1: self._body_of[model.parents[j]] for j in self._sagittal}
-        y_of_joint = self._joint_y()
-        sections = [_section(obj, self._body_of[obj.parentJoint], y_of_joint[obj.parentJoint])
+        origins = self._joint_origins()
+        sections = [dataclasses.replace(_section(obj, self._body_of[obj.parentJoint], origins[obj.parentJoint][1]),
+                                        anchor=(origins[obj.parentJoint][0], origins[obj.parentJoint][2]))
                     for obj in geom.geometryObjects]
 
         q = ca.SX.sym("joints", len(spec.pairs))
@@ -176,6 +200,8 @@ class CollisionConstraints:
                 continue
             if max(a.y[0], b.y[0]) - min(a.y[1], b.y[1]) >= clearance:
                 continue  # apart along y by the clearance already
+            # Only the parts within the clearance of the other's y interval can come closer than it.
+            a, b = a.within(b.y[0] - clearance, b.y[1] + clearance), b.within(a.y[0] - clearance, a.y[1] + clearance)
             key = tuple(sorted((a.planar(), b.planar())))
             if key in seen:
                 continue  # the mirror pair of the other side
@@ -199,11 +225,11 @@ class CollisionConstraints:
 
     # -- kinematics -----------------------------------------------------------------------
 
-    def _joint_y(self) -> dict[int, float]:
-        """The y coordinate of each joint's origin in the trunk frame (constant: all motion is about y)."""
+    def _joint_origins(self) -> dict[int, np.ndarray]:
+        """Each joint's origin in the trunk frame at zero angles (its y is constant: all motion is about y)."""
         data = self._model.createData()
         pin.forwardKinematics(self._model, data, pin.neutral(self._model))
-        return {jid: float(data.oMi[jid].translation[1]) for jid in range(1, self._model.njoints)}
+        return {jid: np.array(data.oMi[jid].translation) for jid in range(1, self._model.njoints)}
 
     def _frames(self, q: ca.SX) -> dict[int, tuple]:
         """Pose (x, z, angle) of each joint frame in the trunk frame, as expressions of q."""

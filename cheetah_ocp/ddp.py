@@ -469,18 +469,26 @@ class _DDPSolver:
         return task + joint_barrier(self.problem, xs, mu, delta)[0] + self.collision_barrier(xs, mu)[0]
 
     def collision_barrier(self, xs: np.ndarray, mu: float) -> tuple[float, np.ndarray, np.ndarray]:
-        """The relaxed log barrier of the self-collision margins at every node, weighted like the cost.
+        """The log barrier of the self-collision margins at every node, weighted like the cost.
+
+        Not relaxed, unlike the joint limits': a relaxed barrier let the iterates pass
+        through the other leg, where the margins' bounds no longer guide them out
+        (measured on the +-90 deg drops). The cold start is collision-free and the
+        line search rejects steps that are not, so every iterate is collision-free.
 
         Returns:
             The value, its gradient (N+1, 4) w.r.t. the joint angles of each node and the
             Gauss-Newton part of its Hessian (N+1, 4, 4), ``B'' grad m grad m'`` (the
-            curvature of the margins is left out: it would make the model indefinite).
+            curvature of the margins is left out: measured, adding it made the DDP stop
+            farther from Ipopt's optimum).
         """
         nodes = len(xs)
         if self._collision is None:
             return 0.0, np.zeros((nodes, self.nu)), np.zeros((nodes, self.nu, self.nu))
         margin, jac_t = self._collision(xs[:, _JOINTS])
-        value, grad, hess = relaxed_log_barrier(margin, self.options.barrier_delta * mu)
+        if not np.all(margin > 0):  # a plain log barrier: the line search keeps the iterates collision-free
+            return np.inf, np.zeros((nodes, self.nu)), np.zeros((nodes, self.nu, self.nu))
+        value, grad, hess = -np.log(margin), -1.0 / margin, 1.0 / margin**2
         scale = mu * self._node_weight[:, None]
         return (float(np.sum(scale * value)), np.einsum("kjc,kc->kj", jac_t, scale * grad),
                 np.einsum("kic,kc,kjc->kij", jac_t, scale * hess, jac_t))
@@ -617,6 +625,9 @@ def solve_ddp(
     solver = _DDPSolver(problem, functions, options, compiled)
     start = time.perf_counter()
     it = solver.linearise(xs, us)
+    if not np.isfinite(solver.collision_barrier(xs, mu)[0]):
+        raise SolverError("the guess violates the self-collision constraint: DDP keeps its iterates "
+                          "collision-free and needs a collision-free start (the cold start is)")
     merit = solver.merit(it.xs, it.task, mu)
     reg = options.reg_init
     curvature = options.hessian == "exact"  # this iteration uses the dynamics' curvature
