@@ -44,21 +44,24 @@ WEIGHT_READINGS: dict[str, tuple[float, float, float, float]] = {
     "printed": (0.1, 10.0, 0.1, 10.0),
 }
 
-JointBox = Literal["wide", "collision_free", "paper"]
+JointBox = Literal["mechanical", "collision_free", "paper"]
 #: Joint-angle boxes [rad]: (lower, upper), each ordered front hip, front knee, hind
-#: hip, hind knee. ``collision_free`` is derived from the URDF's collision geometry by
-#: ``tools/derive_joint_box.py`` and proven free of self-collision (>= 5 mm clearance)
-#: in ``tests/test_collision.py``; ``wide`` is the mechanical range less 0.1 rad, knees
-#: kept bent (<= -0.2 rad), and ``paper`` a paper-like box (hip +-1.5, knee [-2.6, -0.4]):
-#: neither is collision-free, so they come with the self-collision constraint.
+#: hip, hind knee, clipped to the model's mechanical range when used.
+#: ``mechanical`` (the default) is the URDF's mechanical range, +-2.6 rad; it is not
+#: collision-free, so it comes with the self-collision constraint, which keeps every node
+#: of the trajectory at least ``CLEARANCE`` from self-collision. ``collision_free`` is
+#: derived from the URDF's collision geometry by ``tools/derive_joint_box.py`` and proven
+#: free of self-collision (>= 5 mm clearance) in ``tests/test_collision.py``: no
+#: constraint needed, but it lands the +-90 deg drops about 19 deg off level. ``paper`` is
+#: a paper-like box (hip +-1.5, knee [-2.6, -0.4]), not collision-free either.
 JOINT_BOXES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
-    "wide": ((-2.5, -2.5, -2.5, -2.5), (2.5, -0.2, 2.5, -0.2)),
+    "mechanical": ((-2.6, -2.6, -2.6, -2.6), (2.6, 2.6, 2.6, 2.6)),
     "collision_free": (COLLISION_FREE_LOWER, COLLISION_FREE_UPPER),
     "paper": ((-1.5, -2.6, -1.5, -2.6), (1.5, -0.4, 1.5, -0.4)),
 }
 #: Boxes whose every configuration is free of self-collision, proven in the tests.
 SELF_COLLISION_FREE_BOXES: tuple[str, ...] = ("collision_free",)
-DEFAULT_BOX: JointBox = "wide"
+DEFAULT_BOX: JointBox = "mechanical"
 
 
 def _vector(name: str, value, size: int) -> np.ndarray:

@@ -11,6 +11,7 @@ Function, mapped over the horizon: the graph is one step long, whatever N.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -23,10 +24,11 @@ import numpy as np
 from cheetah_ocp.codegen import compiled_library, compiler
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.ocp_functions import OcpFunctions, build_ocp_functions
-from cheetah_ocp.problem import Problem
+from cheetah_ocp.problem import JOINT_BOXES, Problem
 from cheetah_ocp.trajectory import Solution, evaluate
 
 Backend = Literal["ipopt", "fatrop"]
+Start = Literal["collision_free_box", "rest"]
 _JOINTS = slice(2, 6)  # joint angles in the state
 
 
@@ -41,6 +43,12 @@ class ShootingOptions:
         threads: threads over which the horizon's stages are evaluated.
         verbose: print the solver's iteration log.
         extra: further solver options, passed as they are.
+        start: how a solve without a guess starts when the problem has the
+            self-collision constraint: ``"collision_free_box"`` first solves the problem
+            in the joint box that is free of self-collision (no constraint needed,
+            ``problem.JOINT_BOXES``) and starts from its optimum; ``"rest"`` from
+            ``Problem.cold_start_guess``. Measured on the +-90 deg drops, the first
+            reached lower optima (cost 1585 and 1314 against 1704 and 1382).
     """
 
     backend: Backend = "ipopt"
@@ -49,6 +57,7 @@ class ShootingOptions:
     threads: int = 1
     verbose: bool = False
     extra: dict = field(default_factory=dict)
+    start: Start = "collision_free_box"
 
 
 @dataclass(frozen=True)
@@ -130,14 +139,14 @@ class ShootingNLP:
             return ca.vertcat(X[:, 0] - p, ca.vec(gaps if margins is None else ca.vertcat(gaps, margins)))
 
         g = constraints(X[:, 1:] - mapped(fns.step_graph)(X[:, :-1], U),
-                        fns.collision_graph.map(N)(joints) if nc else None)
+                        mapped(fns.collision_graph)(joints) if nc else None)
         f = ca.sum2(fns.running.map(N)(X[:, :-1], U)) + fns.terminal(X[:, -1])
         self.nlp = {"x": w, "p": p, "f": f, "g": g}
         x_next, jac = mapped(fns.step_jac)(X[:, :-1], U)
         rows, cols, values = [], [], []
         margin = None
         if nc:
-            margin, col_jac = fns.collision_jac.map(N)(joints)
+            margin, col_jac = mapped(fns.collision_jac)(joints)
             # Entry (c, j) of node k's block, k = 1..N, stored as col_jac[c, nu * (k-1) + j].
             kk, cc_, jj = np.meshgrid(np.arange(1, N + 1), np.arange(nc), np.arange(nu), indexing="ij")
             order = np.lexsort((cc_.ravel(), jj.ravel(), kk.ravel()))  # column-major within each block
@@ -180,7 +189,7 @@ class ShootingNLP:
         terminal_block = lam_f * ca.DM(fns.terminal_hess[tr_r, tr_c])
         if nc:
             # mu' d2(margins) of node k lands on the joint entries of block k (k = N: terminal).
-            col_hess = fns.collision_hess.map(N)(joints, lam_nodes[nx:, :])
+            col_hess = mapped(fns.collision_hess)(joints, lam_nodes[nx:, :])
             jr, jc = np.triu_indices(nu)
             order_j = np.lexsort((jr, jc))
             jr, jc = jr[order_j] + _JOINTS.start, jc[order_j] + _JOINTS.start
@@ -377,18 +386,41 @@ def solve_shooting(
         problem: the problem (its x0 is the drop).
         options: backend (Ipopt or FATROP), tolerance, iterations, threads.
         guess: states (N+1, 10) and torques (N, 4) to start from (a previous
-            solution, a network's prediction); from scratch when None.
+            solution, a network's prediction); from scratch when None, as
+            ``options.start`` says (its iterations and time are counted in the result's).
         duals: ``(lam_g, lam_x)``, ``Solution.duals`` of a neighbouring solve.
         compiled: compile the stage functions to C (cached on disk).
 
     Returns:
         The ``Solution``; ``converged`` is False when the backend did not succeed.
     """
+    stats: dict = {}
+    iterations, solve_time = 0, 0.0
+    inner = _inner_problem(problem) if guess is None and options.start == "collision_free_box" else None
+    if inner is not None:
+        first = shooting_nlp(inner, compiled=compiled, threads=options.threads).solve(inner.x0, options)
+        guess, iterations, solve_time = (first.xs, first.us), first.iterations, first.solve_time
+        stats["start"] = {"box": "collision_free", "status": first.status, "iterations": first.iterations,
+                          "solve_time_s": first.solve_time, "cost": first.cost}
     nlp = shooting_nlp(problem, compiled=compiled, threads=options.threads)
     raw = nlp.solve(problem.x0, options, guess=guess, duals=duals)
+    stats["timings_s"] = raw.timings
     return evaluate(
         problem, raw.xs, raw.us, nlp.functions.step,
-        cost=raw.cost, status=raw.status, converged=raw.converged, iterations=raw.iterations,
-        solve_time=raw.solve_time, solver=options.backend,
-        stats={"timings_s": raw.timings}, duals=(raw.lam_g, raw.lam_x),
+        cost=raw.cost, status=raw.status, converged=raw.converged, iterations=iterations + raw.iterations,
+        solve_time=solve_time + raw.solve_time, solver=options.backend, stats=stats, duals=(raw.lam_g, raw.lam_x),
     )
+
+
+def _inner_problem(problem: Problem) -> Problem | None:
+    """The problem in the collision-free box (within the problem's own), if it has the constraint and x0 fits."""
+    if problem.limits.self_collision_clearance is None:
+        return None
+    lower, upper = (np.asarray(bound) for bound in JOINT_BOXES["collision_free"])
+    lower = np.maximum(lower, problem.limits.joint_lower)
+    upper = np.minimum(upper, problem.limits.joint_upper)
+    joints = problem.x0[_JOINTS]
+    if np.any(lower >= upper) or np.any(joints < lower) or np.any(joints > upper):
+        return None
+    limits = dataclasses.replace(problem.limits, joint_lower=lower, joint_upper=upper, self_collision_clearance=None)
+    return dataclasses.replace(problem, limits=limits)

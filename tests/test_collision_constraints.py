@@ -16,7 +16,7 @@ from cheetah_ocp.ocp_functions import build_ocp_functions
 from cheetah_ocp.problem import JOINT_BOXES, Limits, Problem, standing_state
 from cheetah_ocp.shooting import ShootingOptions, solve_shooting
 
-WIDE = (np.array(JOINT_BOXES["wide"][0]), np.array(JOINT_BOXES["wide"][1]))
+BOX = (np.array(JOINT_BOXES["mechanical"][0]), np.array(JOINT_BOXES["mechanical"][1]))
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +30,7 @@ def checker():
 
 
 def _samples(n, seed):
-    return np.random.default_rng(seed).uniform(*WIDE, size=(n, 4))
+    return np.random.default_rng(seed).uniform(*BOX, size=(n, 4))
 
 
 def test_pairs_are_the_non_adjacent_bodies(bounds):
@@ -83,7 +83,7 @@ def test_bounds_never_exceed_the_real_distances(bounds, checker):
             feasible += 1
             assert real >= CLEARANCE - 1e-9, q
             tight.append(real - b.min())
-    # Neither vacuous nor everything-forbidden: the wide box has both kinds of configuration.
+    # Neither vacuous nor everything-forbidden: the mechanical box has both kinds of configuration.
     assert 0.2 * len(joints) < feasible < 0.95 * len(joints)
     # And not needlessly far: where the bound is closest to the clearance it is within a few mm.
     assert np.percentile(tight, 10) < 0.005
@@ -184,3 +184,13 @@ def test_ddp_barrier_agrees_with_ipopt(checker):
     assert ipopt.cost <= ddp.cost <= 1.02 * ipopt.cost
     assert ddp.min_link_distance >= CLEARANCE - 1e-5
     np.testing.assert_allclose(ddp.xs[:, 2:6], ipopt.xs[:, 2:6], atol=0.05)
+
+
+def test_ddp_refuses_a_colliding_guess():
+    from cheetah_ocp.ddp import solve_ddp
+
+    problem = Problem(horizon=0.004)
+    xs, us = problem.cold_start_guess()
+    xs[:, 2:6] = (0.78, -1.58, -1.0, -0.3)  # front thigh through the hind shank
+    with pytest.raises(SolverError, match="self-collision"):
+        solve_ddp(problem, guess=(xs, us), compiled=False)

@@ -24,8 +24,12 @@ from cheetah_ocp.shooting import solve_shooting
 
 @pytest.fixture(scope="module")
 def problem(planar_model):
-    """A 0.1 s drop from 90 deg at dt 5 ms (N = 20): the torques saturate, joints reach bounds."""
-    return Problem(model=planar_model, horizon=0.1, dt=0.005).with_initial_pitch(np.deg2rad(90.0))
+    """A 0.1 s drop from 90 deg at dt 5 ms (N = 20): the torques saturate, joints reach bounds.
+
+    In the collision-free box: the joint limits alone (the self-collision barrier is
+    tested in ``test_collision_constraints.py``)."""
+    return Problem(model=planar_model, horizon=0.1, dt=0.005,
+                   limits=Limits.for_model(planar_model, "collision_free")).with_initial_pitch(np.deg2rad(90.0))
 
 
 @pytest.fixture(scope="module")
@@ -79,7 +83,8 @@ def test_ddp_agrees_with_ipopt(problem, functions, ipopt, hessian):
 
 def test_barrier_keeps_joints_inside(planar_model):
     """A desired front knee 0.3 rad beyond its upper bound: the optimum presses on the bound, not past it."""
-    base = Problem(model=planar_model, horizon=0.1, dt=0.005)
+    base = Problem(model=planar_model, horizon=0.1, dt=0.005,
+                   limits=Limits.for_model(planar_model, "collision_free"))  # joint limits alone
     upper = base.limits.joint_upper[1]
     x_des = standing_state()
     x_des[3] = upper + 0.3

@@ -32,7 +32,7 @@ def test_named_boxes_contain_the_standing_pose(planar_model):
     ({"x0": np.zeros(9)}, "x0 must have 10 entries"),
     ({"x0": np.full(10, np.nan)}, "x0 must be finite"),
     ({"x0": np.array([4.0, 0, *STANDING_JOINTS, 0, 0, 0, 0])}, "outside [-pi, pi]"),
-    ({"x0": np.array([0.0, 0, 2.55, -1.578, 0.778, -1.578, 0, 0, 0, 0])}, "outside the joint limits: front_hip"),
+    ({"x0": np.array([0.0, 0, 2.65, -1.578, 0.778, -1.578, 0, 0, 0, 0])}, "outside the joint limits: front_hip"),
 ])
 def test_invalid_problems_are_refused(planar_model, kwargs, message):
     with pytest.raises(ProblemError, match=message.replace("[", r"\[").replace("]", r"\]")):
