@@ -1,13 +1,17 @@
 """Cold and warm solve times of the falling-cat problem, Ipopt and FATROP, N = 500, dt = 1 ms.
 
-Run: ``python benchmarks/bench_solve.py [--pitches 90 -90] [--repeats 1] [--backends ipopt fatrop]``.
-Cold: from scratch (the initial state held, zero torques). Warm: from the solution
+Run: ``python benchmarks/bench_solve.py [--pitches 90 -90] [--repeats 1] [--configs ...]``.
+Configurations (``--configs``, all by default): ``ipopt`` is the default problem (the
+mechanical joint box with the self-collision constraint), cold from the
+collision-free box's optimum (the default start, its time included); ``ipopt-rest``
+the same from rest; ``ipopt-box`` and ``fatrop-box`` the collision-free box alone
+(no constraint; FATROP does not take it). Cold: from scratch. Warm: from the solution
 of the drop 5 deg away, its states shifted by the change of x0 (primal only: with
-the neighbour's multipliers Ipopt took as many iterations or more). The first run compiles the stage functions (cached).
-Reference figures measured on this kind of machine for the same problem, from the
-project's issue: a straightforward CasADi + Ipopt implementation 36-44 s cold and
-4.5 s warm; Crocoddyl's BoxFDDP 17-23 s cold; the paper (MATLAB DDP) 45-150 s cold,
-1-2 s warm.
+the neighbour's multipliers Ipopt took as many iterations or more). The first run
+compiles the stage functions (cached). Reference figures measured on this kind of
+machine for the same problem, from the project's issue: a straightforward CasADi +
+Ipopt implementation 36-44 s cold and 4.5 s warm; Crocoddyl's BoxFDDP 17-23 s cold;
+the paper (MATLAB DDP) 45-150 s cold, 1-2 s warm.
 """
 
 from __future__ import annotations
@@ -18,25 +22,35 @@ import time
 
 import numpy as np
 
-from cheetah_ocp.problem import Problem
+from cheetah_ocp.problem import Limits, Problem
 from cheetah_ocp.shooting import ShootingOptions, shooting_nlp, solve_shooting
+
+#: name -> (backend, joint box, start of the cold solve)
+CONFIGS = {
+    "ipopt": ("ipopt", "mechanical", "collision_free_box"),
+    "ipopt-rest": ("ipopt", "mechanical", "rest"),
+    "ipopt-box": ("ipopt", "collision_free", "rest"),
+    "fatrop-box": ("fatrop", "collision_free", "rest"),
+}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pitches", type=float, nargs="+", default=[90.0, -90.0], help="drops [deg]")
     parser.add_argument("--repeats", type=int, default=1)
-    parser.add_argument("--backends", nargs="+", default=["ipopt", "fatrop"])
+    parser.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
 
-    base = Problem()
-    start = time.perf_counter()
-    shooting_nlp(base, threads=args.threads)
-    print(f"build (compile or load stage functions, assemble NLP): {time.perf_counter() - start:.1f} s")
     rows = []
-    for backend in args.backends:
-        options = ShootingOptions(backend=backend, threads=args.threads)
+    for name in args.configs:
+        backend, box, start_from = CONFIGS[name]
+        base = Problem()
+        base = Problem(model=base.model, limits=Limits.for_model(base.model, box))
+        start = time.perf_counter()
+        shooting_nlp(base, threads=args.threads)
+        print(f"{name}: build (compile or load stage functions, assemble NLP): {time.perf_counter() - start:.1f} s")
+        options = ShootingOptions(backend=backend, threads=args.threads, start=start_from)
         for pitch in args.pitches:
             problem = base.with_initial_pitch(np.deg2rad(pitch))
             neighbour = base.with_initial_pitch(np.deg2rad(pitch - np.sign(pitch or 1) * 5.0))
@@ -47,20 +61,20 @@ def main() -> None:
             for kind, runs in (("cold", colds), ("warm", warms)):
                 last = runs[-1]
                 t = statistics.median(r.solve_time for r in runs)
-                rows.append((backend, pitch, kind, last.converged, last.iterations, t,
+                rows.append((name, pitch, kind, last.converged, last.iterations, t,
                              t / max(last.iterations, 1), last.cost, np.rad2deg(last.final_pitch),
-                             last.stats.get("timings_s", {})))
-    header = (f"{'backend':<8}{'pitch':>7}{'start':>6}{'conv':>6}{'iter':>6}{'time s':>9}"
-              f"{'ms/iter':>9}{'cost':>11}{'final deg':>10}")
+                             1e3 * last.min_link_distance, last.stats.get("timings_s", {})))
+    header = (f"{'config':<12}{'pitch':>7}{'start':>6}{'conv':>6}{'iter':>6}{'time s':>9}"
+              f"{'ms/iter':>9}{'cost':>11}{'final deg':>10}{'min dist mm':>12}")
     print(header)
     print("-" * len(header))
-    for backend, pitch, kind, conv, iters, t, per, cost, final, _ in rows:
-        print(f"{backend:<8}{pitch:>7.0f}{kind:>6}{conv!s:>6}{iters:>6}{t:>9.2f}{per * 1e3:>9.1f}"
-              f"{cost:>11.3f}{final:>10.2f}")
+    for name, pitch, kind, conv, iters, t, per, cost, final, dist, _ in rows:
+        print(f"{name:<12}{pitch:>7.0f}{kind:>6}{conv!s:>6}{iters:>6}{t:>9.2f}{per * 1e3:>9.1f}"
+              f"{cost:>11.3f}{final:>10.2f}{dist:>12.1f}")
     print("\nwhere the time goes (last run of each row) [s]:")
-    for backend, pitch, kind, *_, timings in rows:
+    for config, pitch, kind, *_, timings in rows:
         parts = ", ".join(f"{name} {value:.2f}" for name, value in sorted(timings.items(), key=lambda kv: -kv[1]))
-        print(f"  {backend} {pitch:+.0f} {kind}: {parts}")
+        print(f"  {config} {pitch:+.0f} {kind}: {parts}")
     print("reference (issue, same machine kind): straightforward CasADi+Ipopt 36-44 s cold, 4.5 s warm; "
           "Crocoddyl BoxFDDP 17-23 s cold; paper 45-150 s cold, 1-2 s warm")
 

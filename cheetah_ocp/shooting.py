@@ -142,6 +142,9 @@ class ShootingNLP:
                         mapped(fns.collision_graph)(joints) if nc else None)
         f = ca.sum2(fns.running.map(N)(X[:, :-1], U)) + fns.terminal(X[:, -1])
         self.nlp = {"x": w, "p": p, "f": f, "g": g}
+        # Ipopt only evaluates g (its derivatives are given below): from the fast functions.
+        self._ipopt_nlp = {"x": w, "p": p, "f": f, "g": constraints(
+            X[:, 1:] - mapped(fns.step)(X[:, :-1], U), mapped(fns.collision)(joints) if nc else None)}
         x_next, jac = mapped(fns.step_jac)(X[:, :-1], U)
         rows, cols, values = [], [], []
         margin = None
@@ -212,7 +215,7 @@ class ShootingNLP:
         # The stage functions may be compiled (no CasADi derivatives), so every
         # derivative the solver needs is given and multipliers of p are not asked for.
         self._derivatives = {"jac_g": jac_g_fun, "grad_f": grad_f_fun, "hess_lag": hess_fun,
-                             "calc_lam_p": False}
+                             "calc_lam_p": False, "calc_lam_x": False, "no_nlp_grad": True}
 
         lim = problem.limits
         lb_stage = np.concatenate([np.full(2, -np.inf), lim.joint_lower, np.full(4, -np.inf), -lim.torque])
@@ -263,7 +266,7 @@ class ShootingNLP:
                 **self._derivatives,
             }
             opts.update({f"ipopt.{k}": v for k, v in options.extra.items()})
-            return ca.nlpsol("falling_cat_ipopt", "ipopt", self.nlp, opts)
+            return ca.nlpsol("falling_cat_ipopt", "ipopt", self._ipopt_nlp, opts)
         if options.backend == "fatrop":
             if self.functions.nc:
                 # Measured: CasADi 3.8.2's structure detection rejects every ordering of

@@ -3,19 +3,25 @@
 import numpy as np
 import pytest
 
+from cheetah_ocp.collision import CLEARANCE
 from cheetah_ocp.problem import Limits, Problem
 from cheetah_ocp.shooting import ShootingOptions, solve_shooting
 
+_SOLVED: dict = {}
+
 
 def _solve(model, pitch_deg, box):
-    problem = Problem(model=model, limits=Limits.for_model(model, box)).with_initial_pitch(np.deg2rad(pitch_deg))
-    return problem, solve_shooting(problem, ShootingOptions(threads=2))
+    key = (model.variant, pitch_deg, box)
+    if key not in _SOLVED:
+        problem = Problem(model=model, limits=Limits.for_model(model, box)).with_initial_pitch(np.deg2rad(pitch_deg))
+        _SOLVED[key] = problem, solve_shooting(problem, ShootingOptions(threads=2))
+    return _SOLVED[key]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("box", ["collision_free", "paper"])
+@pytest.mark.parametrize("box", ["mechanical", "collision_free"])
 @pytest.mark.parametrize("pitch_deg", [-90, -60, -30, 0, 30, 60, 90])
-def test_full_drop_is_optimal_and_physical(pitch_deg, box, planar_model):
+def test_full_drop_is_optimal_physical_and_collision_free(pitch_deg, box, planar_model):
     problem, s = _solve(planar_model, pitch_deg, box)
     assert s.converged, s.status
     lim = problem.limits
@@ -23,19 +29,17 @@ def test_full_drop_is_optimal_and_physical(pitch_deg, box, planar_model):
     assert np.all(s.xs[:, 2:6] >= lim.joint_lower - 1e-6) and np.all(s.xs[:, 2:6] <= lim.joint_upper + 1e-6)
     assert s.resimulation_gap_deg <= 0.01
     assert s.angular_momentum_drift <= 1e-6
+    # coal, on the URDF's collision geometry, at every node: the motion is free of self-collision
+    assert s.min_link_distance >= CLEARANCE - 1e-6, s.closest_links
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("pitch_deg", [-90, 90])
-def test_paper_box_lands_within_4_deg(pitch_deg, planar_model):
-    _, s = _solve(planar_model, pitch_deg, "paper")
-    assert abs(np.rad2deg(s.final_pitch)) <= 4.0
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known gap: with the collision-free box the +-90 deg drops end at ~19 deg "
-                                       "(docs/solver.md); needs collision constraints in the OCP")
-@pytest.mark.parametrize("pitch_deg", [-90, 90])
-def test_collision_free_box_lands_within_4_deg(pitch_deg, planar_model):
-    _, s = _solve(planar_model, pitch_deg, "collision_free")
+@pytest.mark.parametrize("pitch_deg", [
+    -90,
+    pytest.param(90, marks=pytest.mark.xfail(strict=True, reason=(
+        "known gap: the lowest-cost collision-free optimum found at +90 deg lands at +4.46 deg "
+        "(another local optimum, cost 1586.3 against 1585.0, lands at +3.31); docs/solver.md"))),
+])
+def test_default_problem_lands_within_4_deg(pitch_deg, planar_model):
+    _, s = _solve(planar_model, pitch_deg, "mechanical")
     assert abs(np.rad2deg(s.final_pitch)) <= 4.0
