@@ -1,6 +1,10 @@
 """Multiple-shooting DDP (iLQR and exact Hessian) next to Ipopt on the falling-cat drops, N = 500, dt = 1 ms.
 
-Run: ``python benchmarks/bench_ddp.py [--pitches -90 0 45 90] [--offset 5] [--no-crocoddyl]``.
+Run: ``python benchmarks/bench_ddp.py [--pitches -90 0 45 90] [--offset 5] [--no-crocoddyl] [--box collision_free]``.
+
+The joint box is the collision-free one by default (joint limits alone, which
+Crocoddyl's reference can express); ``--box mechanical`` adds the self-collision
+constraint (Ipopt) and barrier (DDP).
 
 Every solver runs compiled (the first run builds the C libraries, cached
 afterwards). Cold: from scratch (the initial state held, zero torques). Warm: from
@@ -25,7 +29,7 @@ import numpy as np
 
 from cheetah_ocp.ddp import DDPOptions, solve_ddp, task_cost
 from cheetah_ocp.ocp_functions import build_ocp_functions
-from cheetah_ocp.problem import Problem
+from cheetah_ocp.problem import JOINT_BOXES, Limits, Problem
 from cheetah_ocp.shooting import ShootingOptions, shooting_nlp, solve_shooting
 
 DDP_VARIANTS = {"ddp-ilqr": DDPOptions(), "ddp-exact": DDPOptions(hessian="exact")}
@@ -91,9 +95,11 @@ def main() -> None:
     parser.add_argument("--offset", type=float, default=5.0, help="distance of the warm start's drop [deg]")
     parser.add_argument("--no-crocoddyl", action="store_true", help="skip the Crocoddyl reference")
     parser.add_argument("--crocoddyl-iter", type=int, default=500)
+    parser.add_argument("--box", default="collision_free", choices=list(JOINT_BOXES))
     args = parser.parse_args()
 
     base = Problem()
+    base = Problem(model=base.model, limits=Limits.for_model(base.model, args.box))
     start = time.perf_counter()
     functions = build_ocp_functions(base)
     shooting_nlp(base)

@@ -1,4 +1,4 @@
-"""Plots of a solution: pitch, joints and torques against their limits, angular momentum."""
+"""Plots of a solution: pitch, joints and torques against their limits, angular momentum, self-collision."""
 
 from __future__ import annotations
 
@@ -6,15 +6,17 @@ from pathlib import Path
 
 import numpy as np
 
+from cheetah_ocp.collision import SelfCollisionChecker
 from cheetah_ocp.simulation import angular_momentum
 from cheetah_ocp.trajectory import Solution
 
 
 def plot_solution(solution: Solution, path: str | Path) -> Path:
-    """Write a four-panel PNG of a solution (degrees, per-motor torques), atomically.
+    """Write a six-panel PNG of a solution (degrees, per-motor torques), atomically.
 
     Panels: pitch over time; joint angles with their bounds; motor torques with
-    their bounds; centroidal angular momentum of trunk, legs and their sum.
+    their bounds; centroidal angular momentum of trunk, legs and their sum; the
+    smallest distance between links (coal) with the clearance kept [mm].
     """
     import matplotlib
 
@@ -25,7 +27,7 @@ def plot_solution(solution: Solution, path: str | Path) -> Path:
     problem, t = solution.problem, solution.t
     names = problem.model.joint_names
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+    fig, axes = plt.subplots(2, 3, figsize=(15, 7), sharex=True)
 
     ax = axes[0, 0]
     ax.plot(t, np.rad2deg(solution.xs[:, 0]), color="k")
@@ -55,6 +57,18 @@ def plot_solution(solution: Solution, path: str | Path) -> Path:
         ax.plot(t, momentum[key], style, label=key)
     ax.set(xlabel="time [s]", ylabel="angular momentum about COM [kg m²/s]")
     ax.legend(fontsize=8)
+
+    ax = axes[0, 2]
+    checker = SelfCollisionChecker(problem.model.urdf)
+    ax.plot(t, [1e3 * checker.min_distance(x[2:6]) for x in solution.xs], color="k", label="coal")
+    clearance = lim.self_collision_clearance
+    if clearance is not None:
+        ax.axhline(1e3 * clearance, ls="--", color="tab:red", label="clearance kept")
+    ax.axhline(0.0, ls=":", color="gray")
+    ax.set(xlabel="time [s]", ylabel="smallest distance between links [mm]")
+    ax.tick_params(labelbottom=True)
+    ax.legend(fontsize=8)
+    axes[1, 2].axis("off")
 
     fig.tight_layout()
     tmp = path.with_name(f".{path.name}.tmp.png")

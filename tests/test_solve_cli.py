@@ -31,6 +31,13 @@ def test_human_output_in_degrees(capsys):
     assert main(["--pitch", "-20", "--pitch-rate", "10", *FAST]) == 0
     text = capsys.readouterr().out
     assert "converged" in text and "-20.0 deg" in text and "max motor torque" in text
+    assert "self-collision: closest links" in text and "keep 5 mm" in text
+
+
+def test_fatrop_on_the_collision_free_box(capsys):
+    assert main(["--pitch", "20", "--solver", "fatrop", "--box", "collision_free", *FAST, "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["converged"] and report["min_link_distance_m"] >= 0.005
 
 
 def test_not_converged_exits_1(tmp_path, capsys, monkeypatch):
@@ -51,6 +58,8 @@ def test_not_converged_exits_1(tmp_path, capsys, monkeypatch):
     (["--pitch", "10", "--horizon", "0.5", "--dt", "0.003"], "does not divide the horizon"),
     (["--pitch", "10", "--solver", "snopt"], "unknown --solver 'snopt'"),
     (["--pitch", "10", "--model", "toy"], "unknown --model 'toy'"),
+    (["--pitch", "10", "--box", "huge"], "unknown --box 'huge'"),
+    (["--pitch", "10", "--solver", "fatrop", *FAST], "fatrop backend does not handle the self-collision"),
     (["--pitch", "10", "--out", "/nonexistent/dir/x.npz"], "cannot write there"),
     ([], "the following arguments are required: --pitch"),
 ])
