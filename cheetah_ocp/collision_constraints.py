@@ -147,6 +147,8 @@ class CollisionConstraints:
     Args:
         urdf: URDF with the collision geometry; the packaged Mini Cheetah when None.
         spec: how the URDF reduces to the sagittal plane.
+        clearance: the distance the optimizer will keep [m]; shape pairs farther apart
+            than this along y get no constraint.
         sharpness: of the soft minimum [1/m]; it lies at most log(terms)/sharpness
             below the smallest term.
         max_excess: how far a covering disc may reach outside its shape [m].
@@ -178,6 +180,10 @@ class CollisionConstraints:
                           for j in (left, right) if model.existJointName(j)}
         if len(self._sagittal) != 2 * len(spec.pairs):
             raise ModelError(f"{path}: the URDF lacks joints of the sagittal spec")
+        loose = [model.names[j] for j in range(2, model.njoints)
+                 if j not in self._sagittal and model.names[j] not in spec.locked]
+        if loose:
+            raise ModelError(f"{path}: joints neither sagittal nor locked by the spec: {', '.join(loose)}")
         # Bodies: the trunk (root and locked joints), then one per sagittal joint.
         self._body_of = {}
         for jid in range(1, model.njoints):

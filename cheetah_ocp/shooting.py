@@ -92,6 +92,19 @@ def _sparse_from_triplets(nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarr
     return ca.sparsity_cast(values[order.tolist()], pattern)
 
 
+def _upper_triangle(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of the upper triangle of an n x n matrix, column by column."""
+    rows, cols = np.triu_indices(n)
+    order = np.lexsort((rows, cols))
+    return rows[order], cols[order]
+
+
+def _placement(rows: np.ndarray, cols: np.ndarray, sub_rows: np.ndarray, sub_cols: np.ndarray) -> ca.DM:
+    """The 0/1 matrix that puts entry i of a list (sub_rows, sub_cols) where it is in (rows, cols)."""
+    index = [int(np.flatnonzero((rows == r) & (cols == c))[0]) for r, c in zip(sub_rows, sub_cols, strict=True)]
+    return ca.DM(ca.Sparsity.triplet(len(rows), len(index), index, list(range(len(index)))), 1.0)
+
+
 class ShootingNLP:
     """The multiple-shooting NLP of a problem's structure (x0 is a parameter).
 
@@ -179,29 +192,18 @@ class ShootingNLP:
         grad_f_fun = ca.Function("nlp_grad_f", [w, p], [f, grad_f], ["x", "p"], ["f", "grad_f_x"])
 
         # Upper triangle of the Hessian of lam_f f + lam_g' g, block diagonal.
-        triu_r, triu_c = np.triu_indices(nz)
-        order = np.lexsort((triu_r, triu_c))
-        triu_r, triu_c = triu_r[order], triu_c[order]  # column-major, as step_hess returns it
+        triu_r, triu_c = _upper_triangle(nz)  # as step_hess returns it
         running_triu = ca.DM(fns.running_hess[triu_r, triu_c])
         lam_nodes = ca.reshape(lam_g[nx:], stride, N)
         lam_next = lam_nodes[:nx, :]
         stage_blocks = lam_f * ca.repmat(running_triu, 1, N) - mapped(fns.step_hess)(X[:, :-1], U, lam_next)
-        tr_r, tr_c = np.triu_indices(nx)
-        order_t = np.lexsort((tr_r, tr_c))
-        tr_r, tr_c = tr_r[order_t], tr_c[order_t]
+        tr_r, tr_c = _upper_triangle(nx)
         terminal_block = lam_f * ca.DM(fns.terminal_hess[tr_r, tr_c])
         if nc:
             # mu' d2(margins) of node k lands on the joint entries of block k (k = N: terminal).
             col_hess = mapped(fns.collision_hess)(joints, lam_nodes[nx:, :])
-            jr, jc = np.triu_indices(nu)
-            order_j = np.lexsort((jr, jc))
-            jr, jc = jr[order_j] + _JOINTS.start, jc[order_j] + _JOINTS.start
-            to_stage = ca.DM(ca.Sparsity.triplet(len(triu_r), len(jr), [
-                int(np.flatnonzero((triu_r == r) & (triu_c == c))[0]) for r, c in zip(jr, jc, strict=True)],
-                list(range(len(jr)))), 1.0)
-            to_terminal = ca.DM(ca.Sparsity.triplet(len(tr_r), len(jr), [
-                int(np.flatnonzero((tr_r == r) & (tr_c == c))[0]) for r, c in zip(jr, jc, strict=True)],
-                list(range(len(jr)))), 1.0)
+            jr, jc = (index + _JOINTS.start for index in _upper_triangle(nu))
+            to_stage, to_terminal = _placement(triu_r, triu_c, jr, jc), _placement(tr_r, tr_c, jr, jc)
             stage_blocks = stage_blocks + ca.horzcat(ca.MX.zeros(len(triu_r), 1), to_stage @ col_hess[:, :-1])
             terminal_block = terminal_block + to_terminal @ col_hess[:, -1]
         hess = _sparse_from_triplets(
