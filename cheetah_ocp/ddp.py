@@ -72,7 +72,10 @@ class DDPOptions:
             ``mu <- max(mu_final, min(mu_factor mu, mu^1.5))``.
         mu_kappa: the barrier weight is decreased once the expected decrease is
             below ``mu_kappa`` times the barrier's duality measure, ``mu`` times the
-            weighted number of bounds ``8 (T + 1)``.
+            weighted number of bounds ``(8 + nc) (T + 1)``. None: 10 for the relaxed
+            joint barrier alone, 0.1 with the self-collision log barrier (measured:
+            with 10 the DDP stopped 1.1 % above Ipopt's optimum on a drop where the
+            constraint is active, with 0.1 it reached it).
         barrier_delta: the barrier is quadratic below ``delta = barrier_delta * mu``
             [rad per (cost / s)].
         bound_push: a guess's joint angles are moved at least this far inside their
@@ -105,7 +108,7 @@ class DDPOptions:
     mu_warm: float = 1e-4
     mu_final: float = 1e-8
     mu_factor: float = 0.2
-    mu_kappa: float = 10.0
+    mu_kappa: float | None = None
     barrier_delta: float = 1e-2
     bound_push: float = 1e-5
     hessian: Hessian = "gauss_newton"
@@ -632,6 +635,7 @@ def solve_ddp(
     reg = options.reg_init
     curvature = options.hessian == "exact"  # this iteration uses the dynamics' curvature
     duality = (2 * nu + functions.nc) * (problem.horizon + 1.0)  # weighted count of bounds
+    kappa = options.mu_kappa if options.mu_kappa is not None else (0.1 if functions.nc else 10.0)
     status, converged, iterations = "max_iter", False, 0
     decrement, max_gap, alpha, box_residual = float("nan"), float("nan"), 0.0, float("nan")
     while True:
@@ -655,7 +659,7 @@ def solve_ddp(
         max_gap = float(np.abs(it.gaps).max(initial=0.0))
         feasible = max_gap <= options.defect_tol
         stationary = feasible and abs(decrement) <= options.tol * (1.0 + abs(merit))
-        if feasible and abs(decrement) <= max(options.tol * (1.0 + abs(merit)), options.mu_kappa * mu * duality):
+        if feasible and abs(decrement) <= max(options.tol * (1.0 + abs(merit)), kappa * mu * duality):
             if mu > options.mu_final:
                 mu = _next_mu(mu, options)
                 solver.counts["mu_updates"] += 1

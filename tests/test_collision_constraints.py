@@ -167,11 +167,7 @@ def test_errors(tmp_path):
 
 
 def test_ddp_barrier_agrees_with_ipopt(checker):
-    """The DDP's barrier on the margins ends collision-free near Ipopt's optimum where the constraint is active.
-
-    Near, not at: a primal log barrier slides slowly along the active constraint, and on
-    this drop the DDP stops 1.1 % above Ipopt's cost (measured; Ipopt from there goes on
-    to its own optimum)."""
+    """The DDP's log barrier on the margins reaches Ipopt's optimum where the constraint is active."""
     from cheetah_ocp.ddp import solve_ddp
 
     start, target = standing_state(), standing_state()
@@ -181,9 +177,9 @@ def test_ddp_barrier_agrees_with_ipopt(checker):
     ipopt = solve_shooting(problem, compiled=False)
     ddp = solve_ddp(problem, compiled=False)
     assert ddp.converged, ddp.status
-    assert ipopt.cost <= ddp.cost <= 1.02 * ipopt.cost
+    assert ddp.cost == pytest.approx(ipopt.cost, rel=1e-4)
     assert ddp.min_link_distance >= CLEARANCE - 1e-5
-    np.testing.assert_allclose(ddp.xs[:, 2:6], ipopt.xs[:, 2:6], atol=0.05)
+    np.testing.assert_allclose(ddp.xs[:, 2:6], ipopt.xs[:, 2:6], atol=1e-3)
 
 
 def test_ddp_refuses_a_colliding_guess():
