@@ -3,7 +3,8 @@
 For the stage functions the solvers use (``ocp_functions``: RK4 step, its
 Jacobian w.r.t. (x, u), the exact Hessian of lambda' step, built as an MX graph of
 four calls of f) and, for contrast, the same Hessian with RK4 inlined into one
-SX graph (what to avoid): instruction counts and the median time of one stage
+SX graph (what to avoid), and the self-collision bounds with their Jacobian and
+Hessian (``collision_constraints``): instruction counts and the median time of one stage
 inside a serial ``map`` over 500 stages (what a shooting transcription pays), in
 CasADi's virtual machine (VM) and compiled to C (``codegen``, cached), next to
 pinocchio.aba and pinocchio.computeABADerivatives on the same 7-DoF model, all in
@@ -67,12 +68,16 @@ def main(argv: list[str] | None = None) -> int:
         "step Jacobian": fns.step_jac,
         "step Hessian": fns.step_hess,
         "inlined SX Hessian": inlined_hess,
+        "collision bounds": fns.collision_graph,
+        "collision Jacobian": fns.collision_jac,
+        "collision Hessian": fns.collision_hess,
     }
     compiled = {}
     compile_time = None
     if not args.no_compile:
         start = time.perf_counter()
-        names = ["f", "step", "step Jacobian", "step Hessian"]
+        names = ["f", "step", "step Jacobian", "step Hessian", "collision bounds", "collision Jacobian",
+                 "collision Hessian"]
         compiled = dict(zip(names, compile_functions([functions[n] for n in names], "bench_dynamics"),
                             strict=True))
         compile_time = time.perf_counter() - start

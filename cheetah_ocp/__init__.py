@@ -23,6 +23,7 @@ _LAZY = {
     "solve_shooting": "cheetah_ocp.shooting",
     "DDPOptions": "cheetah_ocp.ddp",
     "solve_ddp": "cheetah_ocp.ddp",
+    "solve_multistart": "cheetah_ocp.multistart",
     "Solution": "cheetah_ocp.trajectory",
     "save_solution": "cheetah_ocp.trajectory",
     "load_solution": "cheetah_ocp.trajectory",
@@ -48,6 +49,7 @@ __all__ = [
     "reduce_to_sagittal",
     "save_solution",
     "solve_ddp",
+    "solve_multistart",
     "solve_shooting",
 ]
 

@@ -54,6 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--box", default=DEFAULT_BOX,
                         help=f"joint box, one of {', '.join(JOINT_BOXES)} (all but "
                              f"{', '.join(SELF_COLLISION_FREE_BOXES)} add the self-collision constraint)")
+    parser.add_argument("--starts", type=int, default=0,
+                        help="random starts besides the default one; the lowest-cost optimum is kept "
+                             "(ipopt and fatrop)")
     parser.add_argument("--horizon", type=_finite, default=0.5, help="horizon [s]")
     parser.add_argument("--dt", type=_finite, default=1e-3, help="RK4 step [s]")
     parser.add_argument("--out", type=Path, help="write the solution to FILE.npz")
@@ -73,15 +76,18 @@ def _check_writable(path: Path | None, flag: str) -> None:
         raise _InputError(f"{flag} {path}: cannot write there")
 
 
-def _solve(problem: Problem, solver: str, compiled: bool) -> Solution:
+def _solve(problem: Problem, solver: str, compiled: bool, starts: int) -> Solution:
     if solver == "ddp":
         from cheetah_ocp.ddp import solve_ddp
 
         return solve_ddp(problem, compiled=compiled)
+    from cheetah_ocp.multistart import solve_multistart
     from cheetah_ocp.shooting import ShootingOptions, solve_shooting
 
-    return solve_shooting(problem, ShootingOptions(backend=solver, threads=min(2, os.cpu_count() or 1)),
-                          compiled=compiled)
+    options = ShootingOptions(backend=solver, threads=min(2, os.cpu_count() or 1))
+    if starts:
+        return solve_multistart(problem, starts, options=options, compiled=compiled)
+    return solve_shooting(problem, options, compiled=compiled)
 
 
 def human_report(solution: Solution) -> str:
@@ -120,6 +126,8 @@ def main(argv: list[str] | None = None) -> int:
             raise _InputError(f"unknown --solver '{args.solver}' (expected one of: {', '.join(SOLVERS)})")
         if args.model not in VARIANTS:
             raise _InputError(f"unknown --model '{args.model}' (expected one of: {', '.join(VARIANTS)})")
+        if args.starts < 0 or (args.starts and args.solver == "ddp"):
+            raise _InputError(f"--starts {args.starts}: must be >= 0, and 0 with --solver ddp")
         if args.box not in JOINT_BOXES:
             raise _InputError(f"unknown --box '{args.box}' (expected one of: {', '.join(JOINT_BOXES)})")
         _check_writable(args.out, "--out")
@@ -137,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     try:
-        solution = _solve(problem, args.solver, compiled=not args.no_compile)
+        solution = _solve(problem, args.solver, compiled=not args.no_compile, starts=args.starts)
         if args.out is not None:
             save_solution(solution, args.out)
         if args.plot is not None:

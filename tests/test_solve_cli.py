@@ -34,6 +34,13 @@ def test_human_output_in_degrees(capsys):
     assert "self-collision: closest links" in text and "keep 5 mm" in text
 
 
+def test_multistart_reports_every_start(tmp_path, capsys):
+    out = tmp_path / "best.npz"
+    assert main(["--pitch", "40", *FAST, "--starts", "2", "--json", "--out", str(out)]) == 0
+    assert json.loads(capsys.readouterr().out)["converged"]
+    assert len(load_solution(out).stats["starts"]) == 3
+
+
 def test_fatrop_on_the_collision_free_box(capsys):
     assert main(["--pitch", "20", "--solver", "fatrop", "--box", "collision_free", *FAST, "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
@@ -59,6 +66,8 @@ def test_not_converged_exits_1(tmp_path, capsys, monkeypatch):
     (["--pitch", "10", "--solver", "snopt"], "unknown --solver 'snopt'"),
     (["--pitch", "10", "--model", "toy"], "unknown --model 'toy'"),
     (["--pitch", "10", "--box", "huge"], "unknown --box 'huge'"),
+    (["--pitch", "10", "--starts", "-1"], "--starts -1: must be >= 0"),
+    (["--pitch", "10", "--starts", "2", "--solver", "ddp"], "0 with --solver ddp"),
     (["--pitch", "10", "--solver", "fatrop", *FAST], "fatrop backend does not handle the self-collision"),
     (["--pitch", "10", "--out", "/nonexistent/dir/x.npz"], "cannot write there"),
     ([], "the following arguments are required: --pitch"),
