@@ -23,7 +23,7 @@ from cheetah_ocp.trajectory import Solution
 
 
 def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float = 0.006,
-                  torque_fraction: float = 0.3, max_draws: int = 1000,
+                  torque_fraction: float = 0.1, max_draws: int = 2000,
                   compiled: bool = True) -> list[tuple[np.ndarray, np.ndarray]]:
     """Random dynamically feasible, collision-free guesses for a drop.
 

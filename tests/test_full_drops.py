@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from cheetah_ocp.collision import CLEARANCE
+from cheetah_ocp.multistart import solve_multistart
 from cheetah_ocp.problem import Limits, Problem
 from cheetah_ocp.shooting import ShootingOptions, solve_shooting
 
@@ -47,4 +48,17 @@ def test_default_problem_lands_within_5_deg(pitch_deg, planar_model):
 @pytest.mark.parametrize("pitch_deg", [-90, 90])
 def test_default_problem_lands_within_4_deg(pitch_deg, planar_model):
     _, s = _solve(planar_model, pitch_deg, "mechanical")
+    assert abs(np.rad2deg(s.final_pitch)) <= 4.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("pitch_deg", [
+    -90,
+    pytest.param(90, marks=pytest.mark.xfail(reason="known gap: the best of five starts lands at +4.16 deg "
+                                                    "(docs/solver.md, multi-start)")),
+])
+def test_multistart_lands_within_4_deg(pitch_deg, planar_model):
+    problem = Problem(model=planar_model).with_initial_pitch(np.deg2rad(pitch_deg))
+    s = solve_multistart(problem, starts=4, options=ShootingOptions(threads=2))
+    assert s.converged and s.min_link_distance >= CLEARANCE - 1e-6
     assert abs(np.rad2deg(s.final_pitch)) <= 4.0
