@@ -4,8 +4,9 @@ Run: ``python benchmarks/bench_solve.py [--pitches 90 -90] [--repeats 1] [--conf
 Configurations (``--configs``, all by default): ``ipopt`` is the default problem (the
 mechanical joint box with the self-collision constraint), cold from the
 collision-free box's optimum (the default start, its time included); ``ipopt-rest``
-the same from rest; ``ipopt-box`` and ``fatrop-box`` the collision-free box alone
-(no constraint; FATROP does not take it). Cold: from scratch. Warm: from the solution
+the same from rest; ``fatrop`` the default problem with FATROP (from rest: the
+collision-free box's optimum is Ipopt's); ``ipopt-box`` and ``fatrop-box`` the
+collision-free box alone (no constraint). Cold: from scratch. Warm: from the solution
 of the drop 5 deg away, its states shifted by the change of x0 (primal only: with
 the neighbour's multipliers Ipopt took as many iterations or more). The first run
 compiles the stage functions (cached). Reference figures measured on this kind of
@@ -29,6 +30,7 @@ from cheetah_ocp.shooting import ShootingOptions, shooting_nlp, solve_shooting
 CONFIGS = {
     "ipopt": ("ipopt", "mechanical", "collision_free_box"),
     "ipopt-rest": ("ipopt", "mechanical", "rest"),
+    "fatrop": ("fatrop", "mechanical", "rest"),
     "ipopt-box": ("ipopt", "collision_free", "rest"),
     "fatrop-box": ("fatrop", "collision_free", "rest"),
 }

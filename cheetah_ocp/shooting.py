@@ -3,8 +3,10 @@
 The transcription is built once per problem structure (model, horizon, weights,
 limits) and is parametric in the initial state, so one NLP serves many drops.
 Decision variables are ordered stage-wise ``w = [x_0, u_0, x_1, u_1, ..., x_N]``
-and constraints ``g = [x_0 - x0, x_1 - F(x_0, u_0), ..., x_N - F(x_{N-1}, u_{N-1})]``,
-the layout FATROP's structure detection expects. The RK4 step ``F`` is one SX
+and constraints stage by stage: ``g = [x_1 - F(x_0, u_0), x_0 - x0, h(x_0), x_2 -
+F(x_1, u_1), h(x_1), ..., h(x_N)]`` with ``h >= 0`` the self-collision margins (when
+the problem has them), the layout FATROP's structure detection expects: each stage's
+gap first, then its path constraints. The RK4 step ``F`` is one SX
 Function, mapped over the horizon: the graph is one step long, whatever N.
 """
 
@@ -130,8 +132,16 @@ class ShootingNLP:
         nx, nu, N = problem.nx, problem.nu, problem.N
         nz, nc = nx + nu, fns.nc
         self._nw = nz * N + nx
-        stride = nx + nc  # constraints of one node: its dynamics gap, then its margins
-        self._ng = nx + stride * N
+        # Rows of g, FATROP's stage layout: stage k = 0..N-1 holds the gap into x_{k+1}, then
+        # (stage 0 only) x_0 - x0, then the self-collision margins of x_k (>= 0); the margins
+        # of x_N close the list.
+        sizes = np.array([2 * nx + nc] + [nx + nc] * (N - 1) + [nc])
+        first = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        gap_rows = first[:N, None] + np.arange(nx)  # (N, nx)
+        init_rows = nx + np.arange(nx)
+        margin_rows = (first + np.where(np.arange(N + 1) == 0, 2 * nx, np.where(np.arange(N + 1) < N, nx, 0))
+                       )[:, None] + np.arange(nc)  # (N+1, nc)
+        self._ng = int(sizes.sum())
         w = ca.MX.sym("w", self._nw)
         p = ca.MX.sym("x0", nx)
         lam_f = ca.MX.sym("lam_f")
@@ -140,33 +150,35 @@ class ShootingNLP:
         X = ca.horzcat(Z[:nx, :], w[nz * N:])
         U = Z[nx:, :]
 
-        def mapped(function: ca.Function) -> ca.Function:
-            return function.map(N, "thread", threads) if threads > 1 else function.map(N)
+        def mapped(function: ca.Function, n: int = N) -> ca.Function:
+            return function.map(n, "thread", threads) if threads > 1 else function.map(n)
 
-        # The NLP's own g uses the differentiable step graph (FATROP differentiates
-        # it; Ipopt gets the derivative functions below, built on the fast ones).
-        # Node k = 1..N: x_k - F(x_{k-1}, u_{k-1}) = 0, then its self-collision margins >= 0.
-        joints = X[_JOINTS, 1:]
+        joints = X[_JOINTS, :]
 
         def constraints(gaps: ca.MX, margins: ca.MX | None) -> ca.MX:
-            return ca.vertcat(X[:, 0] - p, ca.vec(gaps if margins is None else ca.vertcat(gaps, margins)))
+            """The constraints from the gaps (nx, N) and the margins (nc, N+1), in the row layout above."""
+            if margins is None:
+                return ca.vertcat(gaps[:, 0], X[:, 0] - p, ca.vec(gaps[:, 1:]))
+            stages = ca.vertcat(gaps, margins[:, :N])
+            return ca.vertcat(gaps[:, 0], X[:, 0] - p, margins[:, 0], ca.vec(stages[:, 1:]), margins[:, N])
 
+        # The NLP's own g uses the differentiable graphs (FATROP differentiates it); Ipopt
+        # only evaluates g (every derivative is given below), from the compiled functions.
         g = constraints(X[:, 1:] - mapped(fns.step_graph)(X[:, :-1], U),
-                        mapped(fns.collision_graph)(joints) if nc else None)
+                        mapped(fns.collision_graph, N + 1)(joints) if nc else None)
         f = ca.sum2(fns.running.map(N)(X[:, :-1], U)) + fns.terminal(X[:, -1])
         self.nlp = {"x": w, "p": p, "f": f, "g": g}
-        # Ipopt only evaluates g (its derivatives are given below): from the fast functions.
         self._ipopt_nlp = {"x": w, "p": p, "f": f, "g": constraints(
-            X[:, 1:] - mapped(fns.step)(X[:, :-1], U), mapped(fns.collision)(joints) if nc else None)}
+            X[:, 1:] - mapped(fns.step)(X[:, :-1], U), mapped(fns.collision, N + 1)(joints) if nc else None)}
         x_next, jac = mapped(fns.step_jac)(X[:, :-1], U)
         rows, cols, values = [], [], []
         margin = None
         if nc:
-            margin, col_jac = mapped(fns.collision_jac)(joints)
-            # Entry (c, j) of node k's block, k = 1..N, stored as col_jac[c, nu * (k-1) + j].
-            kk, cc_, jj = np.meshgrid(np.arange(1, N + 1), np.arange(nc), np.arange(nu), indexing="ij")
+            margin, col_jac = mapped(fns.collision_jac, N + 1)(joints)
+            # Entry (c, j) of node k's block, k = 0..N, stored as col_jac[c, nu * k + j].
+            kk, cc_, jj = np.meshgrid(np.arange(N + 1), np.arange(nc), np.arange(nu), indexing="ij")
             order = np.lexsort((cc_.ravel(), jj.ravel(), kk.ravel()))  # column-major within each block
-            rows.append((nx + stride * (kk - 1) + nx + cc_).ravel()[order])
+            rows.append(margin_rows[kk, cc_].ravel()[order])
             cols.append((nz * kk + _JOINTS.start + jj).ravel()[order])
             values.append(ca.vec(col_jac))
         g_fast = constraints(X[:, 1:] - x_next, margin)
@@ -174,9 +186,9 @@ class ShootingNLP:
         # Jacobian of g: identity at x_0, then per interval -dF/dz_k and +I at x_{k+1}.
         k = np.arange(N)
         i, j = np.meshgrid(np.arange(nx), np.arange(nz), indexing="ij")  # entry (i, j) of a block
-        block_rows = (nx + stride * k[:, None, None] + i[None]).transpose(0, 2, 1).ravel()
+        block_rows = gap_rows[k[:, None, None], i[None]].transpose(0, 2, 1).ravel()
         block_cols = (nz * k[:, None, None] + j[None]).transpose(0, 2, 1).ravel()
-        eye_rows = np.concatenate([np.arange(nx), (nx + stride * k[:, None] + np.arange(nx)).ravel()])
+        eye_rows = np.concatenate([init_rows, gap_rows.ravel()])
         eye_cols = (nz * np.repeat(np.arange(N + 1), nx) + np.tile(np.arange(nx), N + 1))
         jac_g = _sparse_from_triplets(
             self._ng, self._nw,
@@ -194,17 +206,17 @@ class ShootingNLP:
         # Upper triangle of the Hessian of lam_f f + lam_g' g, block diagonal.
         triu_r, triu_c = _upper_triangle(nz)  # as step_hess returns it
         running_triu = ca.DM(fns.running_hess[triu_r, triu_c])
-        lam_nodes = ca.reshape(lam_g[nx:], stride, N)
-        lam_next = lam_nodes[:nx, :]
+        lam_next = ca.reshape(lam_g[gap_rows.ravel().tolist()], nx, N)
         stage_blocks = lam_f * ca.repmat(running_triu, 1, N) - mapped(fns.step_hess)(X[:, :-1], U, lam_next)
         tr_r, tr_c = _upper_triangle(nx)
         terminal_block = lam_f * ca.DM(fns.terminal_hess[tr_r, tr_c])
         if nc:
             # mu' d2(margins) of node k lands on the joint entries of block k (k = N: terminal).
-            col_hess = mapped(fns.collision_hess)(joints, lam_nodes[nx:, :])
+            mu = ca.reshape(lam_g[margin_rows.ravel().tolist()], nc, N + 1)
+            col_hess = mapped(fns.collision_hess, N + 1)(joints, mu)
             jr, jc = (index + _JOINTS.start for index in _upper_triangle(nu))
             to_stage, to_terminal = _placement(triu_r, triu_c, jr, jc), _placement(tr_r, tr_c, jr, jc)
-            stage_blocks = stage_blocks + ca.horzcat(ca.MX.zeros(len(triu_r), 1), to_stage @ col_hess[:, :-1])
+            stage_blocks = stage_blocks + to_stage @ col_hess[:, :-1]
             terminal_block = terminal_block + to_terminal @ col_hess[:, -1]
         hess = _sparse_from_triplets(
             self._nw, self._nw,
@@ -224,7 +236,8 @@ class ShootingNLP:
         ub_stage = np.concatenate([np.full(2, np.inf), lim.joint_upper, np.full(4, np.inf), lim.torque])
         self.lbw = np.concatenate([np.tile(lb_stage, N), lb_stage[:nx]])
         self.ubw = np.concatenate([np.tile(ub_stage, N), ub_stage[:nx]])
-        self._equality = np.concatenate([np.ones(nx, bool), np.tile(np.arange(stride) < nx, N)])
+        self._equality = np.ones(self._ng, bool)
+        self._equality[margin_rows.ravel()] = False
         self.lbg = np.zeros(self._ng)
         self.ubg = np.where(self._equality, 0.0, np.inf)
         self._solvers: dict[tuple, ca.Function] = {}
@@ -270,11 +283,6 @@ class ShootingNLP:
             opts.update({f"ipopt.{k}": v for k, v in options.extra.items()})
             return ca.nlpsol("falling_cat_ipopt", "ipopt", self._ipopt_nlp, opts)
         if options.backend == "fatrop":
-            if self.functions.nc:
-                # Measured: CasADi 3.8.2's structure detection rejects every ordering of
-                # nonlinear path inequalities tried (before or after the dynamics gaps).
-                raise SolverError("the fatrop backend does not handle the self-collision constraint: use "
-                                  "ipopt, or a joint box without it (Limits.for_model(model, 'collision_free'))")
             opts = {
                 "structure_detection": "auto",
                 "equality": self._equality.tolist(),
@@ -323,6 +331,9 @@ class ShootingNLP:
         if duals is not None and (np.shape(duals[0]) != (self._ng,) or np.shape(duals[1]) != (self._nw,)):
             raise SolverError(f"duals must be lam_g ({self._ng},) and lam_x ({self._nw},), "
                               f"got {np.shape(duals[0])} and {np.shape(duals[1])}")
+        if self.functions.nc and np.asarray(self.functions.collision(np.asarray(x0)[_JOINTS])).min() < 0:
+            raise SolverError("the initial joint angles violate the self-collision constraint "
+                              f"(links closer than {self.problem.limits.self_collision_clearance} m)")
         w0 = np.clip(self.pack(np.asarray(xs, float), np.asarray(us, float)), self.lbw, self.ubw)
         args = {"x0": w0, "p": x0, "lbx": self.lbw, "ubx": self.ubw, "lbg": self.lbg, "ubg": self.ubg}
         solver_options = options

@@ -148,9 +148,24 @@ def test_optimum_stops_at_the_clearance(checker):
     assert constrained.cost > unconstrained.cost
 
 
-def test_fatrop_refuses_the_constraint():
-    with pytest.raises(SolverError, match="self-collision"):
-        solve_shooting(Problem(horizon=0.004), ShootingOptions(backend="fatrop"), compiled=False)
+def test_fatrop_agrees_with_ipopt_on_the_constraint():
+    """FATROP, on the drop where the constraint is active, finds Ipopt's optimum."""
+    start, target = standing_state(), standing_state()
+    start[2:6] = (1.067, -1.147, 0.667, -1.547)
+    target[2:6] = (1.283, -0.823, 0.583, -1.523)
+    problem = Problem(horizon=0.06, x0=start, x_des=target)
+    ipopt = solve_shooting(problem, compiled=False)
+    fatrop = solve_shooting(problem, ShootingOptions(backend="fatrop"), compiled=False)
+    assert fatrop.converged, fatrop.status
+    assert fatrop.cost == pytest.approx(ipopt.cost, rel=1e-5)
+    assert fatrop.min_link_distance >= CLEARANCE - 1e-6
+
+
+def test_colliding_initial_state_is_refused():
+    x0 = standing_state()
+    x0[2:6] = (0.78, -1.58, -1.0, -0.3)  # front thigh through the hind shank
+    with pytest.raises(SolverError, match="initial joint angles violate the self-collision"):
+        solve_shooting(Problem(horizon=0.004, x0=x0), compiled=False)
 
 
 def test_errors(tmp_path):

@@ -49,8 +49,9 @@ def test_nlp_is_parametric_in_x0(nlp, small_problem):
     assert nlp.nlp["p"].shape == (10, 1)
     w = nlp.pack(np.tile(small_problem.x0, (small_problem.N + 1, 1)), np.zeros((small_problem.N, 4)))
     g = ca.Function("g", [nlp.nlp["x"], nlp.nlp["p"]], [nlp.nlp["g"]])
-    assert np.abs(g(w, small_problem.x0).full()[:10]).max() == 0.0
-    assert np.abs(g(w, np.zeros(10)).full()[:10]).max() > 0.1
+    initial = slice(10, 20)  # rows of x_0 - x0, after the first stage's gap
+    assert np.abs(g(w, small_problem.x0).full()[initial]).max() == 0.0
+    assert np.abs(g(w, np.zeros(10)).full()[initial]).max() > 0.1
 
 
 def test_solution_is_optimal_and_physical(solution, small_problem):
@@ -116,7 +117,7 @@ def test_bad_warm_start_and_backend(small_problem):
         solve_shooting(small_problem, guess=(np.zeros((3, 10)), np.zeros((2, 4))), compiled=False)
     with pytest.raises(SolverError, match="warm start holds non-finite values"):
         solve_shooting(small_problem, guess=(np.full((41, 10), np.nan), np.zeros((40, 4))), compiled=False)
-    with pytest.raises(SolverError, match=r"duals must be lam_g \(650,\)"):
+    with pytest.raises(SolverError, match=r"duals must be lam_g \(656,\)"):
         solve_shooting(small_problem, duals=(np.zeros(3), np.zeros(3)), compiled=False)
     with pytest.raises(SolverError, match="unknown backend 'snopt'"):
         solve_shooting(small_problem, ShootingOptions(backend="snopt"), compiled=False)

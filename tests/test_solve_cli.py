@@ -68,7 +68,6 @@ def test_not_converged_exits_1(tmp_path, capsys, monkeypatch):
     (["--pitch", "10", "--box", "huge"], "unknown --box 'huge'"),
     (["--pitch", "10", "--starts", "-1"], "--starts -1: must be >= 0"),
     (["--pitch", "10", "--starts", "2", "--solver", "ddp"], "0 with --solver ddp"),
-    (["--pitch", "10", "--solver", "fatrop", *FAST], "fatrop backend does not handle the self-collision"),
     (["--pitch", "10", "--out", "/nonexistent/dir/x.npz"], "cannot write there"),
     ([], "the following arguments are required: --pitch"),
 ])
