@@ -2,9 +2,12 @@
 
 The optimizer cannot call coal, so this module builds, from the same URDF
 collision geometry that ``collision.SelfCollisionChecker`` checks, CasADi
-expressions that bound the distances between links from below. The bounds are
-conservative by construction, so a trajectory that keeps them positive keeps the
-real shapes apart:
+expressions ``B(q)``, one per pair of bodies, with the guarantee: the distance
+between any two links of those bodies is at least ``min(B(q), clearance)``. So a
+trajectory that keeps ``B >= clearance`` keeps every pair at least ``clearance``
+apart. (``B`` itself is not a lower bound of the distance where it exceeds the
+clearance: shapes farther apart in y than the clearance, and the parts of round
+shapes outside the slab that matters, are left out.) How:
 
 1. Every link moves in the sagittal (x, z) plane and keeps its y extent, so a
    shape is replaced by the prism along y over its section: boxes and cylinders
@@ -155,7 +158,8 @@ class CollisionConstraints:
 
     Attributes:
         pairs: the constrained pairs of bodies, in the order of ``distance``'s output.
-        distance: CasADi Function ``joints (4) -> bounds (len(pairs))`` [rad] -> [m].
+        distance: CasADi Function ``joints (4) -> B (len(pairs))`` [rad] -> [m]; the links
+            of a pair are at least ``min(B, clearance)`` apart.
         terms: number of disc-to-shape terms per pair.
 
     Raises:
@@ -203,6 +207,7 @@ class CollisionConstraints:
         seen: set = set()
         for a, b in itertools.combinations(sections, 2):
             if a.body == b.body or parent_body.get(a.body) == b.body or parent_body.get(b.body) == a.body:
+                self._check_skipped(a, b, clearance, path)
                 continue
             if max(a.y[0], b.y[0]) - min(a.y[1], b.y[1]) >= clearance:
                 continue  # apart along y by the clearance already
@@ -228,6 +233,20 @@ class CollisionConstraints:
         self._disc_links = tuple(link for link, _, _ in placed)
         self._disc_radii = np.array([radius for _, _, radius in placed])
         self._disc_centres = ca.Function("disc_centres", [q], [ca.horzcat(*[ca.vertcat(*c) for _, c, _ in placed])])
+
+    def _check_skipped(self, a: _Section, b: _Section, clearance: float, path: Path) -> None:
+        """Check a pair skipped as one body or adjacent bodies.
+
+        Leg links that share no joint (a left and a right link of one sagittal body, or
+        a left thigh and a right lower leg) must be farther apart in y than the clearance.
+        """
+        parents = self._model.parents
+        if 0 in (a.body, b.body) or a.joint == b.joint or parents[a.joint] == b.joint or parents[b.joint] == a.joint:
+            return
+        if max(a.y[0], b.y[0]) - min(a.y[1], b.y[1]) < clearance:
+            names = self._model.names
+            raise ModelError(f"{path}: links on joints '{names[a.joint]}' and '{names[b.joint]}' move as one "
+                             "sagittal body pair but overlap in y: not supported")
 
     # -- kinematics -----------------------------------------------------------------------
 

@@ -628,6 +628,9 @@ def solve_ddp(
     solver = _DDPSolver(problem, functions, options, compiled)
     start = time.perf_counter()
     it = solver.linearise(xs, us)
+    if functions.nc and np.asarray(functions.collision(problem.x0[_JOINTS])).min() <= 0:
+        raise SolverError("the initial joint angles violate the self-collision constraint "
+                          f"(links closer than {problem.limits.self_collision_clearance} m)")
     if not np.isfinite(solver.collision_barrier(xs, mu)[0]):
         raise SolverError("the guess violates the self-collision constraint: DDP keeps its iterates "
                           "collision-free and needs a collision-free start (the cold start is)")

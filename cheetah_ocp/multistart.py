@@ -5,7 +5,7 @@ The falling-cat problem with the self-collision constraint has many local optima
 ``solve_multistart`` solves from the default start and from random collision-free
 starts, and returns the converged solution of lowest cost, with every start's
 result in its ``stats``. Measured on the +-90 deg drops (docs/solver.md): four
-random starts found optima 10 % (+90 deg) and 5 % (-90 deg) below the default start's.
+random starts found optima 12 % (+90 deg) and 5 % (-90 deg) below the default start's.
 """
 
 from __future__ import annotations
@@ -29,8 +29,10 @@ def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float 
 
     Each is the rollout (the problem's RK4 step) of smooth random torques, three
     sinusoids over the horizon per joint pair of amplitudes up to ``torque_fraction``
-    of the bounds; rollouts that leave the joint box or bring two links closer than
-    ``clearance`` (coal, every 10th node) are drawn again.
+    of the bounds (so within the bounds for fractions up to 1/3); rollouts that leave
+    the joint box or bring two links closer than ``clearance`` at one of every 10th
+    node (coal) are drawn again. They are starts, not feasible points of the
+    self-collision constraint, which is conservative.
 
     Args:
         problem: the drop.
@@ -45,8 +47,12 @@ def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float 
         ``count`` pairs of states (N+1, 10) [rad, rad/s] and pair torques (N, 4) [N m].
 
     Raises:
-        SolverError: fewer than ``count`` acceptable rollouts in ``max_draws``.
+        SolverError: fewer than ``count`` acceptable rollouts in ``max_draws``, or a
+            ``torque_fraction`` outside (0, 1/3].
     """
+    if not 0.0 < torque_fraction <= 1.0 / 3.0:
+        raise SolverError(f"torque_fraction must be in (0, 1/3] (three sinusoids stay within the bounds), "
+                          f"got {torque_fraction}")
     rng = np.random.default_rng(seed)
     step = build_ocp_functions(problem, compiled=compiled).step
     checker = SelfCollisionChecker(problem.model.urdf)
@@ -98,7 +104,8 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
     converged = [s for s in solutions if s.converged]
     best = min(converged or solutions, key=lambda s: s.cost)
     summary = [{"start": "default" if i == 0 else f"random {i}", "cost": s.cost, "converged": s.converged,
-                "status": s.status, "final_pitch_deg": float(np.rad2deg(s.final_pitch))}
+                "status": s.status, "final_pitch_deg": float(np.rad2deg(s.final_pitch)),
+                "iterations": s.iterations, "solve_time_s": s.solve_time}
                for i, s in enumerate(solutions)]
     return dataclasses.replace(best, solve_time=sum(s.solve_time for s in solutions),
                                iterations=sum(s.iterations for s in solutions),

@@ -103,17 +103,20 @@ def human_report(solution: Solution) -> str:
             zip(solution.problem.model.joint_names, r["max_motor_torque_nm"], r["motor_torque_limit_nm"],
                 strict=True)),
         f"smallest joint-limit margin: {r['joint_limit_margin_rad']:.2e} rad (negative: past a bound)",
-        f"self-collision: closest links {' / '.join(r['closest_links'])} at {1e3 * r['min_link_distance_m']:.2f} mm "
-        f"(coal; constraint: {_clearance_text(solution)})",
+        _collision_text(solution),
         f"checks: constraint violation {r['max_constraint_violation']:.1e}, re-simulation gap "
         f"{r['resimulation_gap_deg']:.1e} deg, angular momentum drift {r['angular_momentum_drift']:.1e} kg m^2/s",
     ]
     return "\n".join(lines)
 
 
-def _clearance_text(solution: Solution) -> str:
+def _collision_text(solution: Solution) -> str:
     clearance = solution.problem.limits.self_collision_clearance
-    return "none, the joint box" if clearance is None else f"keep {1e3 * clearance:g} mm"
+    constraint = "none, the joint box" if clearance is None else f"keep {1e3 * clearance:g} mm"
+    if not math.isfinite(solution.min_link_distance):
+        return f"self-collision: not measured (constraint: {constraint})"
+    return (f"self-collision: closest links {' / '.join(solution.closest_links)} at "
+            f"{1e3 * solution.min_link_distance:.2f} mm (coal; constraint: {constraint})")
 
 
 def main(argv: list[str] | None = None) -> int:

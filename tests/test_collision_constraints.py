@@ -11,7 +11,7 @@ import pytest
 
 from cheetah_ocp.collision import CLEARANCE, SelfCollisionChecker
 from cheetah_ocp.collision_constraints import CollisionConstraints
-from cheetah_ocp.exceptions import ModelError, SolverError
+from cheetah_ocp.exceptions import ModelError, ProblemError, SolverError
 from cheetah_ocp.ocp_functions import build_ocp_functions
 from cheetah_ocp.problem import JOINT_BOXES, Limits, Problem, standing_state
 from cheetah_ocp.shooting import ShootingOptions, solve_shooting
@@ -72,7 +72,7 @@ def _surface_points(shape, rng, n=200):
     return np.column_stack([shape.radius * np.cos(angle), shape.radius * np.sin(angle), shape.halfLength * u[:, 2]])
 
 
-def test_bounds_never_exceed_the_real_distances(bounds, checker):
+def test_bounds_keep_the_clearance_where_coal_does(bounds, checker):
     """Where every bound keeps the clearance, coal finds no pair of links closer than it."""
     joints = _samples(6000, 5)
     feasible, tight = 0, []
@@ -93,6 +93,17 @@ def _body(link: str) -> str:
     if link == "trunk" or link.endswith("abad_link"):
         return "trunk"
     return f"{'front' if link.startswith('f') else 'hind'}_{'hip' if 'thigh' in link else 'knee'}"
+
+
+def test_every_pair_is_at_least_its_bound_or_the_clearance_apart(bounds, checker):
+    """Per pair of links: coal's distance >= min(bound of their bodies, clearance), where they do not overlap."""
+    order = ("trunk", "front_hip", "front_knee", "hind_hip", "hind_knee")
+    for q in _samples(800, 9):
+        b = dict(zip(bounds.pairs, np.asarray(bounds.distance(q)).ravel(), strict=True))
+        for (first, second), d in zip(checker.pairs, checker.distances(q), strict=True):
+            pair = tuple(sorted((_body(first), _body(second)), key=order.index))
+            if d > 0 and pair in b:
+                assert d >= min(b[pair], CLEARANCE) - 1e-9, (q, first, second)
 
 
 def test_collisions_are_negative_bounds_of_the_right_pair(bounds, checker):
@@ -176,7 +187,7 @@ def test_errors(tmp_path):
     with pytest.raises(ModelError, match=r"bad\.urdf"):
         CollisionConstraints(bad)
     problem = Problem(horizon=0.004)
-    with pytest.raises(Exception, match="self_collision_clearance"):
+    with pytest.raises(ProblemError, match="self_collision_clearance"):
         Limits(problem.limits.joint_lower, problem.limits.joint_upper, problem.limits.torque,
                self_collision_clearance=float("nan"))
 

@@ -39,6 +39,13 @@ def test_best_optimum_is_kept(drop):
     assert best.converged
     assert best.cost == pytest.approx(min(r["cost"] for r in runs if r["converged"]))
     assert best.min_link_distance >= 0.005 - 1e-6
+    assert best.iterations == sum(r["iterations"] for r in runs)  # every solve is counted
+    assert best.solve_time == pytest.approx(sum(r["solve_time_s"] for r in runs))
+
+
+def test_torque_fraction_is_validated(drop):
+    with pytest.raises(SolverError, match="torque_fraction"):
+        random_starts(drop, 1, torque_fraction=0.5, compiled=False)
 
 
 def test_impossible_starts_are_refused(drop):
