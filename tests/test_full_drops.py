@@ -43,9 +43,12 @@ def test_default_problem_lands_within_5_deg(pitch_deg, planar_model):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="known gap: the collision-free optima found from +-90 deg land 3.3-4.9 deg off level, "
-                          "depending on the local optimum (docs/solver.md); not reliably within 4 deg")
-@pytest.mark.parametrize("pitch_deg", [-90, 90])
+@pytest.mark.parametrize("pitch_deg", [
+    -90,
+    pytest.param(90, marks=pytest.mark.xfail(reason=(
+        "known gap: the default start reaches the +4.44 deg optimum (cost 1585.0); the lowest-cost "
+        "collision-free optimum known lands +4.16 (docs/solver.md)"))),
+])
 def test_default_problem_lands_within_4_deg(pitch_deg, planar_model):
     _, s = _solve(planar_model, pitch_deg, "mechanical")
     assert abs(np.rad2deg(s.final_pitch)) <= 4.0
