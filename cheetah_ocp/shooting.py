@@ -50,7 +50,7 @@ class ShootingOptions:
             in the joint box that is free of self-collision (no constraint needed,
             ``problem.JOINT_BOXES``) and starts from its optimum; ``"rest"`` from
             ``Problem.cold_start_guess``. Measured on the +-90 deg drops, the first
-            reached lower optima (cost 1585 and 1314 against 1704 and 1382).
+            reached lower optima (cost 1585 and 1314 against 1807 and 1382 from rest).
     """
 
     backend: Backend = "ipopt"
