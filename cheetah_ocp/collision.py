@@ -19,6 +19,7 @@ every hip module, and every link of one leg against every link of the others
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -328,3 +329,16 @@ class SelfCollisionChecker:
             stack += [(lo, first_hi), (second_lo, hi)]
         return verdict(not unsettled, not unsettled)
 
+
+
+@functools.lru_cache(maxsize=4)
+def collision_checker(urdf: str | Path | None = None) -> SelfCollisionChecker:
+    """The checker of a URDF with the Mini Cheetah's sagittal spec, built once per process and file.
+
+    Args:
+        urdf: path of the URDF; the packaged Mini Cheetah when None.
+
+    Raises:
+        ModelError: as ``SelfCollisionChecker``.
+    """
+    return SelfCollisionChecker(urdf)

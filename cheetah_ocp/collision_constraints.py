@@ -46,8 +46,9 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from cheetah_ocp.collision import SelfCollisionChecker
 from cheetah_ocp.exceptions import ModelError
-from cheetah_ocp.model import DEFAULT_URDF, MINI_CHEETAH, SagittalSpec, load_robot_model
+from cheetah_ocp.model import DEFAULT_URDF, MINI_CHEETAH, SagittalSpec
 
 #: Guard of the square roots at zero distance [m]: the bound is lowered by at most this.
 _EPS = 1e-6
@@ -172,18 +173,11 @@ class CollisionConstraints:
         if not clearance >= 0.0:
             raise ModelError(f"clearance must be >= 0 m, got {clearance}")
         path = Path(urdf) if urdf is not None else DEFAULT_URDF
-        model = load_robot_model(path, "hardware", spec)
-        try:
-            geom = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.COLLISION)
-        except (RuntimeError, ValueError) as exc:
-            raise ModelError(f"{path}: cannot read the collision geometry ({exc})") from None
-        if geom.ngeoms == 0:
-            raise ModelError(f"{path}: the URDF has no collision geometry")
+        checker = SelfCollisionChecker(path, spec)  # loads and checks the model and its collision geometry
+        model, geom = checker.model, checker.geometry
         self._model = model
         self._sagittal = {model.getJointId(j): k for k, (_, left, right) in enumerate(spec.pairs)
-                          for j in (left, right) if model.existJointName(j)}
-        if len(self._sagittal) != 2 * len(spec.pairs):
-            raise ModelError(f"{path}: the URDF lacks joints of the sagittal spec")
+                          for j in (left, right)}
         loose = [model.names[j] for j in range(2, model.njoints)
                  if j not in self._sagittal and model.names[j] not in spec.locked]
         if loose:

@@ -48,12 +48,11 @@ import numpy as np
 
 from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.ocp_functions import OcpFunctions, build_ocp_functions
-from cheetah_ocp.problem import Problem
+from cheetah_ocp.ocp_functions import OcpFunctions, build_ocp_functions, upper_triangle
+from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.trajectory import Solution, evaluate
 
 Hessian = Literal["gauss_newton", "exact"]
-_JOINTS = slice(2, 6)  # joint angles in the state
 
 
 @dataclass(frozen=True)
@@ -175,7 +174,7 @@ def joint_barrier(problem: Problem, xs: np.ndarray, mu: float, delta: float) -> 
         The value, its gradient (N+1, 4) and its diagonal Hessian (N+1, 4) w.r.t. the
         joint angles of each node.
     """
-    q, lim = xs[:, _JOINTS], problem.limits
+    q, lim = xs[:, JOINT_ANGLES], problem.limits
     b_lo, g_lo, h_lo = relaxed_log_barrier(q - lim.joint_lower, delta)
     b_hi, g_hi, h_hi = relaxed_log_barrier(lim.joint_upper - q, delta)
     scale = np.full((len(xs), 1), mu * problem.dt)
@@ -439,19 +438,19 @@ class _DDPSolver:
                                   [(N, nx), (N, nu)])
         self._model = _Buffered(model, [(nx,), (N, nz, nx), (N, nu), (N, nx, nu), (N, nx)], [(N, nx), (N, nu)])
         self._zero_curvature = np.zeros((N, n_upper))
-        self._joints = np.arange(nx)[_JOINTS]
-        rows, cols = np.triu_indices(nz)
-        order = np.lexsort((rows, cols))  # column-major upper triangle, as step_hess returns it
-        self._upper = (rows[order], cols[order])
-        joint_entries = (rows[order] >= _JOINTS.start) & (rows[order] < _JOINTS.stop) & (cols[order] < _JOINTS.stop)
-        self._joint_upper = (np.flatnonzero(joint_entries), rows[order][joint_entries] - _JOINTS.start,
-                             cols[order][joint_entries] - _JOINTS.start)
+        self._joints = np.arange(nx)[JOINT_ANGLES]
+        self._upper = upper_rows, upper_cols = upper_triangle(nz)  # as step_hess returns it
+        first, stop = JOINT_ANGLES.start, JOINT_ANGLES.stop
+        joint_entries = (upper_rows >= first) & (upper_cols < stop)  # rows <= cols: both joint angles
+        self._joint_upper = (np.flatnonzero(joint_entries), upper_rows[joint_entries] - first,
+                             upper_cols[joint_entries] - first)
         nc = functions.nc
         self._collision = (_Buffered(functions.collision_jac.map(N + 1), [(N + 1, nu)], [(N + 1, nc), (N + 1, nu, nc)])
                            if nc else None)
+        self._margins = _Buffered(functions.collision.map(N + 1), [(N + 1, nu)], [(N + 1, nc)]) if nc else None
         self._node_weight = np.full(N + 1, problem.dt)
         self._node_weight[-1] = 1.0
-        self._upper_weight = np.where(rows[order] == cols[order], 1.0, 2.0)  # off-diagonal entries count twice
+        self._upper_weight = np.where(upper_rows == upper_cols, 1.0, 2.0)  # off-diagonal entries count twice
         self.torque = problem.limits.torque
         self.timers = {"derivatives": 0.0, "backward": 0.0, "forward": 0.0, "model": 0.0}
         self.counts = {"backward_passes": 0, "rollouts": 0, "mu_updates": 0, "gauss_newton_fallbacks": 0}
@@ -467,12 +466,22 @@ class _DDPSolver:
         return it
 
     def merit(self, xs: np.ndarray, task: float, mu: float) -> float:
-        """Cost plus barriers."""
+        """Cost plus barriers (the self-collision barrier's value only: no derivatives evaluated)."""
         delta = self.options.barrier_delta * mu
-        return task + joint_barrier(self.problem, xs, mu, delta)[0] + self.collision_barrier(xs, mu)[0]
+        collision = 0.0
+        if self._margins is not None:
+            margin = self._margins(xs[:, JOINT_ANGLES])[0]
+            if not np.all(margin > 0):
+                return np.inf
+            collision = float(np.sum(mu * self._node_weight[:, None] * -np.log(margin)))
+        return task + joint_barrier(self.problem, xs, mu, delta)[0] + collision
 
-    def collision_barrier(self, xs: np.ndarray, mu: float) -> tuple[float, np.ndarray, np.ndarray]:
-        """The log barrier of the self-collision margins at every node, weighted like the cost.
+    def collides(self, xs: np.ndarray) -> bool:
+        """Whether a node of the trajectory has a self-collision margin <= 0 (outside the log barrier)."""
+        return self._margins is not None and not np.all(self._margins(xs[:, JOINT_ANGLES])[0] > 0)
+
+    def collision_barrier_derivatives(self, xs: np.ndarray, mu: float) -> tuple[np.ndarray, np.ndarray]:
+        """Derivatives of the self-collision log barrier ``-mu w_k sum_c log m_c(q_k)`` (see ``merit``).
 
         Not relaxed, unlike the joint limits': a relaxed barrier let the iterates pass
         through the other leg, where the margins' bounds no longer guide them out
@@ -480,21 +489,18 @@ class _DDPSolver:
         line search rejects steps that are not, so every iterate is collision-free.
 
         Returns:
-            The value, its gradient (N+1, 4) w.r.t. the joint angles of each node and the
-            Gauss-Newton part of its Hessian (N+1, 4, 4), ``B'' grad m grad m'`` (the
+            The gradient (N+1, 4) w.r.t. the joint angles of each node and the
+            Gauss-Newton part of the Hessian (N+1, 4, 4), ``B'' grad m grad m'`` (the
             curvature of the margins is left out: measured, adding it made the DDP stop
             farther from Ipopt's optimum).
         """
         nodes = len(xs)
         if self._collision is None:
-            return 0.0, np.zeros((nodes, self.nu)), np.zeros((nodes, self.nu, self.nu))
-        margin, jac_t = self._collision(xs[:, _JOINTS])
-        if not np.all(margin > 0):  # a plain log barrier: the line search keeps the iterates collision-free
-            return np.inf, np.zeros((nodes, self.nu)), np.zeros((nodes, self.nu, self.nu))
-        value, grad, hess = -np.log(margin), -1.0 / margin, 1.0 / margin**2
+            return np.zeros((nodes, self.nu)), np.zeros((nodes, self.nu, self.nu))
+        margin, jac_t = self._collision(xs[:, JOINT_ANGLES])
         scale = mu * self._node_weight[:, None]
-        return (float(np.sum(scale * value)), np.einsum("kjc,kc->kj", jac_t, scale * grad),
-                np.einsum("kic,kc,kjc->kij", jac_t, scale * hess, jac_t))
+        return (np.einsum("kjc,kc->kj", jac_t, -scale / margin),
+                np.einsum("kic,kc,kjc->kij", jac_t, scale / margin**2, jac_t))
 
     def backward(self, it: _Iterate, mu: float, reg: float, curvature: bool) -> _Policy | None:
         """The Riccati recursion with box-QP feedforwards, in one call; None when a ``Q_uu`` is not definite.
@@ -506,16 +512,16 @@ class _DDPSolver:
         problem, fns = self.problem, self.functions
         N, nx = problem.N, self.nx
         _, bar_grad, bar_hess = joint_barrier(problem, it.xs, mu, self.options.barrier_delta * mu)
-        _, col_grad, col_hess = self.collision_barrier(it.xs, mu)
+        col_grad, col_hess = self.collision_barrier_derivatives(it.xs, mu)
         lz = fns.running_grad(it.xs[:-1], it.us)
-        lz[:, _JOINTS] += bar_grad[:-1] + col_grad[:-1]
+        lz[:, JOINT_ANGLES] += bar_grad[:-1] + col_grad[:-1]
         h_diag = np.tile(np.diag(fns.running_hess), (N, 1))
-        h_diag[:, _JOINTS] += bar_hess[:-1]
+        h_diag[:, JOINT_ANGLES] += bar_hess[:-1]
         lx_final = fns.terminal_grad(it.xs[-1])
-        lx_final[_JOINTS] += bar_grad[-1] + col_grad[-1]
+        lx_final[JOINT_ANGLES] += bar_grad[-1] + col_grad[-1]
         Hxx_final = fns.terminal_hess.copy()
         Hxx_final[self._joints, self._joints] += bar_hess[-1]
-        Hxx_final[_JOINTS, _JOINTS] += col_hess[-1]
+        Hxx_final[JOINT_ANGLES, JOINT_ANGLES] += col_hess[-1]
         hess = it.hess if curvature else None
         if self._collision is not None:  # the margins' curvature couples the joints: off the diagonal
             entries, rows, cols = self._joint_upper
@@ -621,17 +627,17 @@ def solve_ddp(
                               f"got {xs.shape} and {us.shape}")
         mu = options.mu_warm
         lim, push = problem.limits, options.bound_push
-        xs[:, _JOINTS] = np.clip(xs[:, _JOINTS], lim.joint_lower + push, lim.joint_upper - push)
+        xs[:, JOINT_ANGLES] = np.clip(xs[:, JOINT_ANGLES], lim.joint_lower + push, lim.joint_upper - push)
     xs[0] = problem.x0
     us = np.clip(us, -problem.limits.torque, problem.limits.torque)
 
     solver = _DDPSolver(problem, functions, options, compiled)
     start = time.perf_counter()
     it = solver.linearise(xs, us)
-    if functions.nc and np.asarray(functions.collision(problem.x0[_JOINTS])).min() <= 0:
+    if functions.nc and np.asarray(functions.collision(problem.x0[JOINT_ANGLES])).min() <= 0:
         raise SolverError("the initial joint angles violate the self-collision constraint "
                           f"(links closer than {problem.limits.self_collision_clearance} m)")
-    if not np.isfinite(solver.collision_barrier(xs, mu)[0]):
+    if solver.collides(xs):
         raise SolverError("the guess violates the self-collision constraint: DDP keeps its iterates "
                           "collision-free and needs a collision-free start (the cold start is)")
     merit = solver.merit(it.xs, it.task, mu)

@@ -15,17 +15,16 @@ import dataclasses
 
 import numpy as np
 
-from cheetah_ocp.collision import SelfCollisionChecker
+from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.ocp_functions import build_ocp_functions
-from cheetah_ocp.problem import Problem
-from cheetah_ocp.shooting import ShootingOptions, solve_shooting
+from cheetah_ocp.problem import JOINT_ANGLES, Problem
+from cheetah_ocp.shooting import ShootingOptions, shooting_nlp, solve_shooting
 from cheetah_ocp.trajectory import Solution
 
 
 def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float = 0.006,
                   torque_fraction: float = 0.1, max_draws: int = 2000,
-                  compiled: bool = True) -> list[tuple[np.ndarray, np.ndarray]]:
+                  compiled: bool = True, threads: int = 1) -> list[tuple[np.ndarray, np.ndarray]]:
     """Random dynamically feasible, collision-free guesses for a drop.
 
     Each is the rollout (the problem's RK4 step) of smooth random torques, three
@@ -42,7 +41,8 @@ def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float 
         clearance: distance the guesses keep between links [m].
         torque_fraction: amplitude of each sinusoid, as a fraction of the torque bounds.
         max_draws: give up after this many rollouts.
-        compiled: roll out with the compiled step (cached on disk).
+        compiled, threads: of the problem's NLP (``shooting.shooting_nlp``), whose step
+            rolls the torques out; the solves of the same options reuse it.
 
     Returns:
         ``count`` pairs of states (N+1, 10) [rad, rad/s] and pair torques (N, 4) [N m].
@@ -55,8 +55,8 @@ def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float 
         raise SolverError(f"torque_fraction must be in (0, 1/3] (three sinusoids stay within the bounds), "
                           f"got {torque_fraction}")
     rng = np.random.default_rng(seed)
-    step = build_ocp_functions(problem, compiled=compiled).step
-    checker = SelfCollisionChecker(problem.model.urdf)
+    rollout = shooting_nlp(problem, compiled=compiled, threads=threads).functions.step.mapaccum(problem.N)
+    checker = collision_checker(problem.model.urdf)
     t = problem.times[:-1, None]
     lim = problem.limits
     starts: list[tuple[np.ndarray, np.ndarray]] = []
@@ -66,11 +66,8 @@ def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float 
         us = sum(rng.uniform(-torque_fraction, torque_fraction, (1, 4)) * lim.torque
                  * np.sin(2 * np.pi * (k + 1) * t / problem.horizon + rng.uniform(0, 2 * np.pi, (1, 4)))
                  for k in range(3))
-        xs = [problem.x0]
-        for u in us:
-            xs.append(np.asarray(step(xs[-1], u)).ravel())
-        xs = np.array(xs)
-        joints = xs[:, 2:6]
+        xs = np.vstack([problem.x0, np.asarray(rollout(problem.x0, us.T)).T])
+        joints = xs[:, JOINT_ANGLES]
         if np.any(joints < lim.joint_lower) or np.any(joints > lim.joint_upper):
             continue
         if min(checker.min_distance(q) for q in joints[::10]) < clearance:
@@ -101,7 +98,7 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
     options = options if options is not None else ShootingOptions()
     solutions = [solve_shooting(problem, options, compiled=compiled)]
     solutions += [solve_shooting(problem, options, guess=guess, compiled=compiled)
-                  for guess in random_starts(problem, starts, seed, compiled=compiled)]
+                  for guess in random_starts(problem, starts, seed, compiled=compiled, threads=options.threads)]
     converged = [s for s in solutions if s.converged]
     best = min(converged or solutions, key=lambda s: s.cost)
     summary = [{"start": "default" if i == 0 else f"random {i}", "cost": s.cost, "converged": s.converged,

@@ -64,12 +64,12 @@ class OcpFunctions:
     @property
     def nx(self) -> int:
         """State dimension."""
-        return self.step.size1_in(0)
+        return self.dynamics.nx
 
     @property
     def nu(self) -> int:
         """Input dimension."""
-        return self.step.size1_in(1)
+        return self.dynamics.nu
 
     @property
     def nc(self) -> int:
@@ -83,6 +83,21 @@ class OcpFunctions:
     def terminal_grad(self, x: np.ndarray) -> np.ndarray:
         """Gradient of the terminal cost, (nx,)."""
         return self.terminal_hess @ (x - self.x_des)
+
+
+def upper_triangle(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of the upper triangle of an n x n matrix, column by column.
+
+    The order in which ``step_hess`` and ``collision_hess`` return their entries.
+    """
+    rows, cols = np.triu_indices(n)
+    order = np.lexsort((rows, cols))
+    return rows[order], cols[order]
+
+
+def _upper(matrix: ca.SX | ca.MX, n: int) -> ca.SX | ca.MX:
+    """The entries of ``matrix``'s upper triangle in the order of ``upper_triangle(n)``."""
+    return ca.vertcat(*[matrix[: j + 1, j] for j in range(n)])
 
 
 def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions:
@@ -105,7 +120,7 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
     z = ca.vertcat(xm, um)
     x_next = rk4(dynamics.f, xm, um, problem.dt)
     hess = ca.densify(ca.hessian(ca.dot(lam, x_next), z)[0])
-    upper = ca.vertcat(*[hess[: j + 1, j] for j in range(nx + nu)])
+    upper = _upper(hess, nx + nu)
     step_jac = ca.Function("cat_step_jac", [xm, um], [x_next, ca.densify(ca.jacobian(x_next, z))],
                            ["x", "u"], ["x_next", "jac"])
     step_hess = ca.Function("cat_step_hess", [xm, um, lam], [upper], ["x", "u", "lam"], ["hess_upper"])
@@ -152,7 +167,7 @@ def _collision_functions(problem: Problem, compiled: bool) -> dict:
         ca.Function("collision", [joints], [margin], ["joints"], ["margin"]),
         ca.Function("collision_jac", [joints], [margin, ca.densify(ca.jacobian(margin, joints))],
                     ["joints"], ["margin", "jac"]),
-        ca.Function("collision_hess", [joints, mu], [ca.vertcat(*[hess[: j + 1, j] for j in range(problem.nu)])],
+        ca.Function("collision_hess", [joints, mu], [_upper(hess, problem.nu)],
                     ["joints", "mu"], ["hess_upper"]),
     ]
     graph = functions[0]

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cheetah_ocp.collision import SelfCollisionChecker
+from cheetah_ocp.collision import collision_checker
+from cheetah_ocp.problem import JOINT_ANGLES
 from cheetah_ocp.simulation import angular_momentum
 from cheetah_ocp.trajectory import Solution
 
@@ -59,8 +60,8 @@ def plot_solution(solution: Solution, path: str | Path) -> Path:
     ax.legend(fontsize=8)
 
     ax = axes[0, 2]
-    checker = SelfCollisionChecker(problem.model.urdf)
-    ax.plot(t, [1e3 * checker.min_distance(x[2:6]) for x in solution.xs], color="k", label="coal")
+    checker = collision_checker(problem.model.urdf)
+    ax.plot(t, [1e3 * checker.min_distance(x[JOINT_ANGLES]) for x in solution.xs], color="k", label="coal")
     clearance = lim.self_collision_clearance
     if clearance is not None:
         ax.axhline(1e3 * clearance, ls="--", color="tab:red", label="clearance kept")

@@ -25,6 +25,8 @@ from cheetah_ocp.exceptions import ProblemError
 from cheetah_ocp.model import PlanarModel, load_planar_model
 
 NX, NU = 10, 4
+#: Where the four joint angles sit in the state.
+JOINT_ANGLES = slice(2, 6)
 STATE_NAMES: tuple[str, ...] = (
     "pitch", "pitch_rate",
     "front_hip", "front_knee", "hind_hip", "hind_knee",
@@ -210,7 +212,7 @@ class Problem:
             raise ProblemError("weights must be a Weights")
         if abs(self.x0[0]) > math.pi:
             raise ProblemError(f"initial pitch {self.x0[0]:.4g} rad is outside [-pi, pi]")
-        joints = self.x0[2:6]
+        joints = self.x0[JOINT_ANGLES]
         outside = (joints < self.limits.joint_lower - 1e-12) | (joints > self.limits.joint_upper + 1e-12)
         if np.any(outside):
             names = [STATE_NAMES[2 + i] for i in np.flatnonzero(outside)]

@@ -25,13 +25,12 @@ import numpy as np
 
 from cheetah_ocp.codegen import compiled_library, compiler
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.ocp_functions import OcpFunctions, build_ocp_functions
-from cheetah_ocp.problem import JOINT_BOXES, Problem
+from cheetah_ocp.ocp_functions import OcpFunctions, build_ocp_functions, upper_triangle
+from cheetah_ocp.problem import JOINT_ANGLES, JOINT_BOXES, Problem
 from cheetah_ocp.trajectory import Solution, evaluate
 
 Backend = Literal["ipopt", "fatrop"]
 Start = Literal["collision_free_box", "rest"]
-_JOINTS = slice(2, 6)  # joint angles in the state
 
 
 @dataclass(frozen=True)
@@ -94,13 +93,6 @@ def _sparse_from_triplets(nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarr
     return ca.sparsity_cast(values[order.tolist()], pattern)
 
 
-def _upper_triangle(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Rows and columns of the upper triangle of an n x n matrix, column by column."""
-    rows, cols = np.triu_indices(n)
-    order = np.lexsort((rows, cols))
-    return rows[order], cols[order]
-
-
 def _placement(rows: np.ndarray, cols: np.ndarray, sub_rows: np.ndarray, sub_cols: np.ndarray) -> ca.DM:
     """The 0/1 matrix that puts entry i of a list (sub_rows, sub_cols) where it is in (rows, cols)."""
     index = [int(np.flatnonzero((rows == r) & (cols == c))[0]) for r, c in zip(sub_rows, sub_cols, strict=True)]
@@ -139,8 +131,9 @@ class ShootingNLP:
         first = np.concatenate([[0], np.cumsum(sizes)[:-1]])
         gap_rows = first[:N, None] + np.arange(nx)  # (N, nx)
         init_rows = nx + np.arange(nx)
-        margin_rows = (first + np.where(np.arange(N + 1) == 0, 2 * nx, np.where(np.arange(N + 1) < N, nx, 0))
-                       )[:, None] + np.arange(nc)  # (N+1, nc)
+        margin_offset = np.full(N + 1, nx)
+        margin_offset[0], margin_offset[N] = 2 * nx, 0
+        margin_rows = (first + margin_offset)[:, None] + np.arange(nc)  # (N+1, nc)
         self._ng = int(sizes.sum())
         w = ca.MX.sym("w", self._nw)
         p = ca.MX.sym("x0", nx)
@@ -153,7 +146,7 @@ class ShootingNLP:
         def mapped(function: ca.Function, n: int = N) -> ca.Function:
             return function.map(n, "thread", threads) if threads > 1 else function.map(n)
 
-        joints = X[_JOINTS, :]
+        joints = X[JOINT_ANGLES, :]
 
         def constraints(gaps: ca.MX, margins: ca.MX | None) -> ca.MX:
             """The constraints from the gaps (nx, N) and the margins (nc, N+1), in the row layout above."""
@@ -179,7 +172,7 @@ class ShootingNLP:
             kk, cc_, jj = np.meshgrid(np.arange(N + 1), np.arange(nc), np.arange(nu), indexing="ij")
             order = np.lexsort((cc_.ravel(), jj.ravel(), kk.ravel()))  # column-major within each block
             rows.append(margin_rows[kk, cc_].ravel()[order])
-            cols.append((nz * kk + _JOINTS.start + jj).ravel()[order])
+            cols.append((nz * kk + JOINT_ANGLES.start + jj).ravel()[order])
             values.append(ca.vec(col_jac))
         g_fast = constraints(X[:, 1:] - x_next, margin)
 
@@ -204,17 +197,17 @@ class ShootingNLP:
         grad_f_fun = ca.Function("nlp_grad_f", [w, p], [f, grad_f], ["x", "p"], ["f", "grad_f_x"])
 
         # Upper triangle of the Hessian of lam_f f + lam_g' g, block diagonal.
-        triu_r, triu_c = _upper_triangle(nz)  # as step_hess returns it
+        triu_r, triu_c = upper_triangle(nz)  # as step_hess returns it
         running_triu = ca.DM(fns.running_hess[triu_r, triu_c])
         lam_next = ca.reshape(lam_g[gap_rows.ravel().tolist()], nx, N)
         stage_blocks = lam_f * ca.repmat(running_triu, 1, N) - mapped(fns.step_hess)(X[:, :-1], U, lam_next)
-        tr_r, tr_c = _upper_triangle(nx)
+        tr_r, tr_c = upper_triangle(nx)
         terminal_block = lam_f * ca.DM(fns.terminal_hess[tr_r, tr_c])
         if nc:
             # mu' d2(margins) of node k lands on the joint entries of block k (k = N: terminal).
             mu = ca.reshape(lam_g[margin_rows.ravel().tolist()], nc, N + 1)
             col_hess = mapped(fns.collision_hess, N + 1)(joints, mu)
-            jr, jc = (index + _JOINTS.start for index in _upper_triangle(nu))
+            jr, jc = (index + JOINT_ANGLES.start for index in upper_triangle(nu))
             to_stage, to_terminal = _placement(triu_r, triu_c, jr, jc), _placement(tr_r, tr_c, jr, jc)
             stage_blocks = stage_blocks + to_stage @ col_hess[:, :-1]
             terminal_block = terminal_block + to_terminal @ col_hess[:, -1]
@@ -229,7 +222,7 @@ class ShootingNLP:
         # The stage functions may be compiled (no CasADi derivatives), so every
         # derivative the solver needs is given and multipliers of p are not asked for.
         self._derivatives = {"jac_g": jac_g_fun, "grad_f": grad_f_fun, "hess_lag": hess_fun,
-                             "calc_lam_p": False, "calc_lam_x": False, "no_nlp_grad": True}
+                             "calc_lam_p": False, "no_nlp_grad": True}
 
         lim = problem.limits
         lb_stage = np.concatenate([np.full(2, -np.inf), lim.joint_lower, np.full(4, -np.inf), -lim.torque])
@@ -331,7 +324,7 @@ class ShootingNLP:
         if duals is not None and (np.shape(duals[0]) != (self._ng,) or np.shape(duals[1]) != (self._nw,)):
             raise SolverError(f"duals must be lam_g ({self._ng},) and lam_x ({self._nw},), "
                               f"got {np.shape(duals[0])} and {np.shape(duals[1])}")
-        if self.functions.nc and np.asarray(self.functions.collision(np.asarray(x0)[_JOINTS])).min() < 0:
+        if self.functions.nc and np.asarray(self.functions.collision(np.asarray(x0)[JOINT_ANGLES])).min() < 0:
             raise SolverError("the initial joint angles violate the self-collision constraint "
                               f"(links closer than {self.problem.limits.self_collision_clearance} m)")
         w0 = np.clip(self.pack(np.asarray(xs, float), np.asarray(us, float)), self.lbw, self.ubw)
@@ -435,7 +428,7 @@ def _inner_problem(problem: Problem) -> Problem | None:
     lower, upper = (np.asarray(bound) for bound in JOINT_BOXES["collision_free"])
     lower = np.maximum(lower, problem.limits.joint_lower)
     upper = np.minimum(upper, problem.limits.joint_upper)
-    joints = problem.x0[_JOINTS]
+    joints = problem.x0[JOINT_ANGLES]
     if np.any(lower >= upper) or np.any(joints < lower) or np.any(joints > upper):
         return None
     limits = dataclasses.replace(problem.limits, joint_lower=lower, joint_upper=upper, self_collision_clearance=None)

@@ -9,7 +9,6 @@ drift of the centroidal angular momentum. The file format is documented in
 
 from __future__ import annotations
 
-import functools
 import json
 import os
 import tempfile
@@ -19,18 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from cheetah_ocp.collision import SelfCollisionChecker
+from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import CheetahOcpError, TrajectoryFileError
 from cheetah_ocp.model import COORDINATES
-from cheetah_ocp.problem import Problem, problem_from_dict
+from cheetah_ocp.problem import JOINT_ANGLES, Problem, problem_from_dict
 from cheetah_ocp.simulation import angular_momentum, full_trajectory, rollout
 
 FORMAT_VERSION = 1
-
-
-@functools.lru_cache(maxsize=4)
-def _collision_checker(urdf: str) -> SelfCollisionChecker:
-    return SelfCollisionChecker(urdf)
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,7 +88,7 @@ class Solution:
     def joint_limit_margin(self) -> float:
         """Smallest distance of any joint angle to its bound [rad] (negative if violated)."""
         lim = self.problem.limits
-        joints = self.xs[:, 2:6]
+        joints = self.xs[:, JOINT_ANGLES]
         return float(min((joints - lim.joint_lower).min(), (lim.joint_upper - joints).min()))
 
     def report(self) -> dict:
@@ -137,7 +131,7 @@ def evaluate(problem: Problem, xs: np.ndarray, us: np.ndarray, step, **report) -
     x_next = np.asarray(step.map(N)(xs[:-1].T, us.T)).T
     gaps = np.abs(x_next - xs[1:]).max(initial=0.0)
     lim = problem.limits
-    joints = xs[:, 2:6]
+    joints = xs[:, JOINT_ANGLES]
     bound = max(0.0, (lim.joint_lower - joints).max(), (joints - lim.joint_upper).max(),
                 (np.abs(us) - lim.torque).max())
     x0_gap = np.abs(xs[0] - problem.x0).max()
@@ -145,8 +139,8 @@ def evaluate(problem: Problem, xs: np.ndarray, us: np.ndarray, step, **report) -
     q_sim, _ = rollout(problem.model, q[0], v[0], us, problem.dt)
     gap = np.rad2deg(np.abs(q_sim[:, 2:] - q[:, 2:]).max())
     momentum = angular_momentum(problem.model, q, v)["total"]
-    checker = _collision_checker(str(problem.model.urdf))
-    closest = min((checker.closest_pair(x[2:6]) for x in xs), key=lambda pair: pair[1])
+    checker = collision_checker(problem.model.urdf)
+    closest = min((checker.closest_pair(x[JOINT_ANGLES]) for x in xs), key=lambda pair: pair[1])
     return Solution(
         problem=problem, xs=xs, us=us, q=q, v=v,
         max_constraint_violation=float(max(gaps, bound, x0_gap)),
