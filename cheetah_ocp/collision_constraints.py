@@ -21,7 +21,10 @@ shapes outside the slab that matters, are left out.) How:
 2. Of each pair of sections, the one that needs fewer is covered by discs (a
    rectangle by a row of discs along its long axis, at most ``max_excess``
    outside it), and the bound is the smallest signed distance from the other
-   section (a rectangle, or a disc) to these discs.
+   section (a rectangle, or a disc) to these discs. Past a rectangle's short ends
+   the discs bulge out (by up to 19 mm for a boot), so between two rectangles the
+   bound is the larger of that one and the largest gap between their projections
+   on the four edge normals (separating axes), exact where a corner meets an edge.
 3. The terms of all shape pairs between two bodies (trunk, front thigh, front
    lower leg, hind thigh, hind lower leg) become one number by a soft minimum,
    which lies below the true minimum (by at most ``log(terms) / sharpness``).
@@ -52,6 +55,9 @@ from cheetah_ocp.model import DEFAULT_URDF, MINI_CHEETAH, SagittalSpec
 
 #: Guard of the square roots at zero distance [m]: the bound is lowered by at most this.
 _EPS = 1e-6
+#: Smoothing of the separating-axis bound: of a projected unit vector, and of distances [m].
+_AXIS_EPS = 1e-3
+_GAP_EPS = 1e-4
 
 
 @dataclass(frozen=True)
@@ -213,9 +219,13 @@ class CollisionConstraints:
             seen.add(key)
             exact, covered = sorted((a, b), key=lambda s: len(_cover(s, max_excess)), reverse=True)
             pair = tuple(sorted((a.body, b.body)))
-            terms.setdefault(pair, []).extend(
-                self._signed_distance(exact, frames, self._point(covered, centre, frames)) - radius
-                for centre, radius in _cover(covered, max_excess))
+            discs = [self._signed_distance(exact, frames, self._point(covered, centre, frames)) - radius
+                     for centre, radius in _cover(covered, max_excess)]
+            if a.half != (0.0, 0.0) and b.half != (0.0, 0.0):
+                # Two rectangles: the discs bulge past the covered one's short ends, where the
+                # separating axes are exact; either bound holds, so the larger one does.
+                discs = [_smooth_max(_soft_min(ca.vertcat(*discs), sharpness), self._separation(a, b, frames))]
+            terms.setdefault(pair, []).extend(discs)
         self.pairs: tuple[tuple[str, str], ...] = tuple((names[i], names[j]) for i, j in terms)
         self.terms: tuple[int, ...] = tuple(len(t) for t in terms.values())
         bounds = [_soft_min(ca.vertcat(*t), sharpness) for t in terms.values()]
@@ -284,6 +294,33 @@ class CollisionConstraints:
         outside = ca.sqrt(ca.fmax(qx, 0) ** 2 + ca.fmax(qz, 0) ** 2 + _EPS ** 2) - _EPS
         return outside + ca.fmin(ca.fmax(qx, qz), 0) - section.radius
 
+    @staticmethod
+    def _separation(a: _Section, b: _Section, frames: dict):
+        """Lower bound of the distance between two rounded rectangles [m], by separating axes.
+
+        The bound is the largest gap between their projections on the four edge normals.
+        A projection on a unit axis shortens every distance, so each gap is a lower bound;
+        where the rectangles overlap every gap is negative. It is exact where a corner of
+        one is closest to an edge of the other. The absolute values are smoothed so that
+        the gap only decreases: projected half-widths by ``_AXIS_EPS`` (at most 0.1 mm
+        for these shapes), the centres' distance by ``_GAP_EPS``.
+        """
+        poses = []
+        for section in (a, b):
+            px, pz, pa = frames[section.joint]
+            cx, cz = _rotate(pa, *section.centre)
+            c, s = ca.cos(pa + section.angle), ca.sin(pa + section.angle)
+            poses.append(((px + cx, pz + cz), ((c, -s), (s, c)), section))  # centre, (u, v) axes, section
+        (centre_a, axes_a, _), (centre_b, axes_b, _) = poses
+        offset = (centre_b[0] - centre_a[0], centre_b[1] - centre_a[1])
+        gaps = []
+        for normal in (*axes_a, *axes_b):
+            centres = _smooth_abs_below(normal[0] * offset[0] + normal[1] * offset[1], _GAP_EPS)
+            reach = sum(half * ca.sqrt((normal[0] * axis[0] + normal[1] * axis[1]) ** 2 + _AXIS_EPS ** 2)
+                        for _, axes, section in poses for axis, half in zip(axes, section.half, strict=True))
+            gaps.append(centres - reach - a.radius - b.radius)
+        return _smooth_max(_smooth_max(gaps[0], gaps[1]), _smooth_max(gaps[2], gaps[3]))
+
     # -- queries --------------------------------------------------------------------------
 
     def discs(self, joints: np.ndarray) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
@@ -296,6 +333,16 @@ class CollisionConstraints:
             The link of each disc, centres (n, 2) as (x, z) in the trunk frame [m], radii (n,) [m].
         """
         return self._disc_links, np.asarray(self._disc_centres(joints)).T, self._disc_radii.copy()
+
+
+def _smooth_abs_below(value: ca.SX, eps: float) -> ca.SX:
+    """Smooth lower bound of |value|, within eps of it."""
+    return ca.sqrt(value ** 2 + eps ** 2) - eps
+
+
+def _smooth_max(a: ca.SX, b: ca.SX) -> ca.SX:
+    """Smooth lower bound of max(a, b), within ``_GAP_EPS`` of it: (a + b)/2 + |a - b|/2 smoothed."""
+    return (a + b) / 2 + _smooth_abs_below((a - b) / 2, _GAP_EPS)
 
 
 def _soft_min(values: ca.SX, sharpness: float) -> ca.SX:

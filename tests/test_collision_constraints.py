@@ -106,6 +106,27 @@ def test_every_pair_is_at_least_its_bound_or_the_clearance_apart(bounds, checker
                 assert d >= min(b[pair], CLEARANCE) - 1e-9, (q, first, second)
 
 
+def test_bounds_between_legs_are_within_a_few_mm_of_coal(bounds, checker):
+    """Front vs hind bodies closer than 20 mm: the bound lies at most 2.5 mm below coal's distance.
+
+    Before the separating axes, a boot meeting another end-on was bounded 19 mm below its distance.
+    """
+    order = ("trunk", "front_hip", "front_knee", "hind_hip", "hind_knee")
+    gaps: dict[tuple[str, str], list[float]] = {}
+    for q in _samples(2500, 12):
+        b = dict(zip(bounds.pairs, np.asarray(bounds.distance(q)).ravel(), strict=True))
+        closest: dict[tuple[str, str], float] = {}
+        for (first, second), d in zip(checker.pairs, checker.distances(q), strict=True):
+            pair = tuple(sorted((_body(first), _body(second)), key=order.index))
+            closest[pair] = min(closest.get(pair, np.inf), d)
+        for pair, d in closest.items():
+            if pair[0] != "trunk" and 0 < d < 0.02:
+                assert b[pair] <= d + 1e-9, (q, pair)
+                gaps.setdefault(pair, []).append(d - b[pair])
+    assert len(gaps) == 4 and min(len(g) for g in gaps.values()) >= 20
+    assert max(max(g) for g in gaps.values()) < 0.0025, {pair: max(g) for pair, g in gaps.items()}
+
+
 def test_collisions_are_negative_bounds_of_the_right_pair(bounds, checker):
     """Where coal finds two links overlapping, the bound of their two bodies is negative too."""
     seen = set()
