@@ -7,8 +7,8 @@ collision-free box's optimum (the default start, its time included); ``ipopt-res
 the same from rest; ``fatrop`` the default problem with FATROP (from rest: the
 collision-free box's optimum is Ipopt's); ``ipopt-box`` and ``fatrop-box`` the
 collision-free box alone (no constraint). Cold: from scratch. Warm: from the solution
-of the drop 5 deg away, its states shifted by the change of x0 (primal only: with
-the neighbour's multipliers Ipopt took as many iterations or more). The first run
+of the drop 5 deg away, its states shifted by the change of x0; for Ipopt also
+"warm+duals", with that solution's multipliers (Ipopt's warm-start options). The first run
 compiles the stage functions (cached). Reference figures measured on this kind of
 machine for the same problem, from the project's issue: a straightforward CasADi +
 Ipopt implementation 36-44 s cold and 4.5 s warm; Crocoddyl's BoxFDDP 17-23 s cold;
@@ -59,19 +59,24 @@ def main() -> None:
             colds = [solve_shooting(problem, options) for _ in range(args.repeats)]
             reference = solve_shooting(neighbour, options)
             shifted = reference.xs + (problem.x0 - neighbour.x0)
-            warms = [solve_shooting(problem, options, guess=(shifted, reference.us)) for _ in range(args.repeats)]
-            for kind, runs in (("cold", colds), ("warm", warms)):
+            guess = (shifted, reference.us)
+            kinds = [("cold", colds), ("warm", [solve_shooting(problem, options, guess=guess)
+                                                for _ in range(args.repeats)])]
+            if backend == "ipopt":  # Ipopt also takes the neighbour's multipliers
+                kinds.append(("warm+duals", [solve_shooting(problem, options, guess=guess, duals=reference.duals)
+                                             for _ in range(args.repeats)]))
+            for kind, runs in kinds:
                 last = runs[-1]
                 t = statistics.median(r.solve_time for r in runs)
                 rows.append((name, pitch, kind, last.converged, last.iterations, t,
                              t / max(last.iterations, 1), last.cost, np.rad2deg(last.final_pitch),
                              1e3 * last.min_link_distance, last.stats.get("timings_s", {})))
-    header = (f"{'config':<12}{'pitch':>7}{'start':>6}{'conv':>6}{'iter':>6}{'time s':>9}"
+    header = (f"{'config':<12}{'pitch':>7}{'start':>11}{'conv':>6}{'iter':>6}{'time s':>9}"
               f"{'ms/iter':>9}{'cost':>11}{'final deg':>10}{'min dist mm':>12}")
     print(header)
     print("-" * len(header))
     for name, pitch, kind, conv, iters, t, per, cost, final, dist, _ in rows:
-        print(f"{name:<12}{pitch:>7.0f}{kind:>6}{conv!s:>6}{iters:>6}{t:>9.2f}{per * 1e3:>9.1f}"
+        print(f"{name:<12}{pitch:>7.0f}{kind:>11}{conv!s:>6}{iters:>6}{t:>9.2f}{per * 1e3:>9.1f}"
               f"{cost:>11.3f}{final:>10.2f}{dist:>12.1f}")
     print("\nwhere the time goes (last run of each row) [s]:")
     for config, pitch, kind, *_, timings in rows:

@@ -46,8 +46,8 @@ def test_default_problem_lands_within_5_deg(pitch_deg, planar_model):
 @pytest.mark.parametrize("pitch_deg", [
     -90,
     pytest.param(90, marks=pytest.mark.xfail(reason=(
-        "known gap: the default start reaches the +4.44 deg optimum (cost 1585.0); the lowest-cost "
-        "collision-free optimum known lands +4.16 (docs/solver.md)"))),
+        "known gap: the default start reaches the +4.39 deg optimum (cost 1555.9); the best of five "
+        "starts lands +3.61 (cost 1361.0, the next test; docs/solver.md)"))),
 ])
 def test_default_problem_lands_within_4_deg(pitch_deg, planar_model):
     _, s = _solve(planar_model, pitch_deg, "mechanical")
@@ -55,11 +55,7 @@ def test_default_problem_lands_within_4_deg(pitch_deg, planar_model):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("pitch_deg", [
-    -90,
-    pytest.param(90, marks=pytest.mark.xfail(reason="known gap: the best of five starts lands at +4.16 deg "
-                                                    "(docs/solver.md, multi-start)")),
-])
+@pytest.mark.parametrize("pitch_deg", [-90, 90])
 def test_multistart_lands_within_4_deg(pitch_deg, planar_model):
     problem = Problem(model=planar_model).with_initial_pitch(np.deg2rad(pitch_deg))
     s = solve_multistart(problem, starts=4, options=ShootingOptions(threads=2))
