@@ -4,9 +4,10 @@ The falling-cat problem with the self-collision constraint has many local optima
 (the legs can pass each other in several orders); Ipopt reaches one per start.
 ``solve_multistart`` solves from the default start and from random collision-free
 starts, and returns the converged solution of lowest cost, with every start's
-result in its ``stats``. Measured on the +-90 deg drops (docs/solver.md): of four
-random starts one found an optimum 12 % below the default start's at +90 deg; at
--90 deg the default start had reached the best optimum found.
+result in its ``stats``. Measured on the +-90 deg drops (docs/solver.md): with seed
+0, of four random starts one found an optimum 12 % below the default start's at +90
+deg (landing +3.61 deg against +4.39); with seed 1 none of eight did. At -90 deg the
+default start had reached the best optimum found.
 """
 
 from __future__ import annotations

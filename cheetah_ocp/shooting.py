@@ -49,7 +49,8 @@ class ShootingOptions:
             in the joint box that is free of self-collision (no constraint needed,
             ``problem.JOINT_BOXES``) and starts from its optimum; ``"rest"`` from
             ``Problem.cold_start_guess``. Measured on the +-90 deg drops, the first
-            reached lower optima (cost 1585 and 1314 against 1807 and 1382 from rest).
+            reached lower optima (cost 1555.9 and 1301.8 against 1564.2 and 1377.6
+            from rest) in about as many iterations.
     """
 
     backend: Backend = "ipopt"
