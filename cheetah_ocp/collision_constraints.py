@@ -89,9 +89,14 @@ class _Section:
         centre, radius = self.round_y
         gap = 0.0 if low <= centre <= high else min(abs(low - centre), abs(high - centre))
         width = math.sqrt(max(radius**2 - gap**2, 0.0))
-        if self.half == (0.0, 0.0):
+        if self.is_disc:
             return dataclasses.replace(self, radius=width)
         return dataclasses.replace(self, half=(width, self.half[1]))
+
+    @property
+    def is_disc(self) -> bool:
+        """The section is a disc (a sphere's, or a cylinder's about y), not a rectangle."""
+        return self.half == (0.0, 0.0)
 
     def planar(self) -> tuple:
         """What the constraint sees of the section (left and right legs coincide)."""
@@ -136,9 +141,9 @@ def _rotate(angle, x, z):
 
 def _cover(section: _Section, max_excess: float) -> list[tuple[tuple[float, float], float]]:
     """Discs (centre in the joint frame, radius) covering a section, at most max_excess outside it."""
-    hx, hz = section.half
-    if hx == 0.0 and hz == 0.0:
+    if section.is_disc:
         return [(section.centre, section.radius)]
+    hx, hz = section.half
     short, long_ = min(hx, hz), max(hx, hz)
     n = max(1, math.ceil(long_ / math.sqrt(2 * short * max_excess + max_excess ** 2)))
     radius = math.hypot(short, long_ / n) + section.radius
@@ -221,7 +226,7 @@ class CollisionConstraints:
             pair = tuple(sorted((a.body, b.body)))
             discs = [self._signed_distance(exact, frames, self._point(covered, centre, frames)) - radius
                      for centre, radius in _cover(covered, max_excess)]
-            if a.half != (0.0, 0.0) and b.half != (0.0, 0.0):
+            if not (a.is_disc or b.is_disc):
                 # Two rectangles: the discs bulge past the covered one's short ends, where the
                 # separating axes are exact; either bound holds, so the larger one does.
                 discs = [_smooth_max(_soft_min(ca.vertcat(*discs), sharpness), self._separation(a, b, frames))]
@@ -283,19 +288,22 @@ class CollisionConstraints:
         dx, dz = _rotate(pa, local[0], local[1])
         return px + dx, pz + dz
 
-    @staticmethod
-    def _signed_distance(section: _Section, frames: dict, point: tuple):
+    @classmethod
+    def _pose(cls, section: _Section, frames: dict) -> tuple:
+        """Centre (x, z) and angle of a section in the trunk frame, as expressions of q."""
+        return cls._point(section, section.centre, frames), frames[section.joint][2] + section.angle
+
+    @classmethod
+    def _signed_distance(cls, section: _Section, frames: dict, point: tuple):
         """Signed distance from a section (rounded rectangle) to a point [m], negative inside."""
-        px, pz, pa = frames[section.joint]
-        cx, cz = _rotate(pa, *section.centre)
-        angle = pa + section.angle
-        lx, lz = _rotate(-angle, point[0] - (px + cx), point[1] - (pz + cz))
+        (cx, cz), angle = cls._pose(section, frames)
+        lx, lz = _rotate(-angle, point[0] - cx, point[1] - cz)
         qx, qz = ca.fabs(lx) - section.half[0], ca.fabs(lz) - section.half[1]
         outside = ca.sqrt(ca.fmax(qx, 0) ** 2 + ca.fmax(qz, 0) ** 2 + _EPS ** 2) - _EPS
         return outside + ca.fmin(ca.fmax(qx, qz), 0) - section.radius
 
-    @staticmethod
-    def _separation(a: _Section, b: _Section, frames: dict):
+    @classmethod
+    def _separation(cls, a: _Section, b: _Section, frames: dict):
         """Lower bound of the distance between two rounded rectangles [m], by separating axes.
 
         The bound is the largest gap between their projections on the four edge normals.
@@ -307,10 +315,9 @@ class CollisionConstraints:
         """
         poses = []
         for section in (a, b):
-            px, pz, pa = frames[section.joint]
-            cx, cz = _rotate(pa, *section.centre)
-            c, s = ca.cos(pa + section.angle), ca.sin(pa + section.angle)
-            poses.append(((px + cx, pz + cz), ((c, -s), (s, c)), section))  # centre, (u, v) axes, section
+            centre, angle = cls._pose(section, frames)
+            c, s = ca.cos(angle), ca.sin(angle)
+            poses.append((centre, ((c, -s), (s, c)), section))  # centre, (u, v) axes, section
         (centre_a, axes_a, _), (centre_b, axes_b, _) = poses
         offset = (centre_b[0] - centre_a[0], centre_b[1] - centre_a[1])
         gaps = []

@@ -95,13 +95,18 @@ def _body(link: str) -> str:
     return f"{'front' if link.startswith('f') else 'hind'}_{'hip' if 'thigh' in link else 'knee'}"
 
 
+def _body_pair(first: str, second: str) -> tuple[str, str]:
+    """The pair of bodies of two links, in the order of ``CollisionConstraints.pairs``."""
+    order = ("trunk", "front_hip", "front_knee", "hind_hip", "hind_knee")
+    return tuple(sorted((_body(first), _body(second)), key=order.index))
+
+
 def test_every_pair_is_at_least_its_bound_or_the_clearance_apart(bounds, checker):
     """Per pair of links: coal's distance >= min(bound of their bodies, clearance), where they do not overlap."""
-    order = ("trunk", "front_hip", "front_knee", "hind_hip", "hind_knee")
     for q in _samples(800, 9):
         b = dict(zip(bounds.pairs, np.asarray(bounds.distance(q)).ravel(), strict=True))
         for (first, second), d in zip(checker.pairs, checker.distances(q), strict=True):
-            pair = tuple(sorted((_body(first), _body(second)), key=order.index))
+            pair = _body_pair(first, second)
             if d > 0 and pair in b:
                 assert d >= min(b[pair], CLEARANCE) - 1e-9, (q, first, second)
 
@@ -111,13 +116,12 @@ def test_bounds_between_legs_are_within_a_few_mm_of_coal(bounds, checker):
 
     Before the separating axes, a boot meeting another end-on was bounded 19 mm below its distance.
     """
-    order = ("trunk", "front_hip", "front_knee", "hind_hip", "hind_knee")
     gaps: dict[tuple[str, str], list[float]] = {}
     for q in _samples(2500, 12):
         b = dict(zip(bounds.pairs, np.asarray(bounds.distance(q)).ravel(), strict=True))
         closest: dict[tuple[str, str], float] = {}
         for (first, second), d in zip(checker.pairs, checker.distances(q), strict=True):
-            pair = tuple(sorted((_body(first), _body(second)), key=order.index))
+            pair = _body_pair(first, second)
             closest[pair] = min(closest.get(pair, np.inf), d)
         for pair, d in closest.items():
             if pair[0] != "trunk" and 0 < d < 0.02:
@@ -134,8 +138,7 @@ def test_collisions_are_negative_bounds_of_the_right_pair(bounds, checker):
         (a, b), distance = checker.closest_pair(q)
         if distance >= 0:
             continue
-        pair = tuple(sorted((_body(a), _body(b)), key=("trunk", "front_hip", "front_knee", "hind_hip",
-                                                          "hind_knee").index))
+        pair = _body_pair(a, b)
         value = dict(zip(bounds.pairs, np.asarray(bounds.distance(q)).ravel(), strict=True))[pair]
         assert value < 0, (q, a, b)
         seen.add(pair)
