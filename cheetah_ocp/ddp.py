@@ -50,6 +50,7 @@ from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.ocp_functions import OcpFunctions, build_ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
+from cheetah_ocp.riccati import Buffered, model_stage, riccati_stage
 from cheetah_ocp.trajectory import Solution, evaluate
 
 Hessian = Literal["gauss_newton", "exact"]
@@ -199,122 +200,6 @@ def task_cost(problem: Problem, xs: np.ndarray, us: np.ndarray) -> float:
     return float(problem.dt * running + dx[-1] ** 2 @ w.Qf)
 
 
-def _cholesky(M: ca.SX) -> tuple[ca.SX, list[ca.SX]]:
-    """Lower Cholesky factor of a small symmetric SX matrix, and its pivots (positive iff M is definite)."""
-    n = M.shape[0]
-    L = ca.SX.zeros(n, n)
-    pivots = []
-    for j in range(n):
-        pivot = M[j, j] - sum((L[j, m] ** 2 for m in range(j)), ca.SX(0))
-        pivots.append(pivot)
-        L[j, j] = ca.sqrt(pivot)
-        for i in range(j + 1, n):
-            L[i, j] = (M[i, j] - sum((L[i, m] * L[j, m] for m in range(j)), ca.SX(0))) / L[j, j]
-    return L, pivots
-
-
-def _cholesky_solve(L: ca.SX, B: ca.SX) -> ca.SX:
-    """Solve ``L L' X = B`` by substitution, L lower triangular."""
-    n = L.shape[0]
-    Y = ca.SX.zeros(B.shape)
-    for i in range(n):
-        Y[i, :] = (B[i, :] - sum((L[i, m] * Y[m, :] for m in range(i)), ca.SX.zeros(1, B.shape[1]))) / L[i, i]
-    X = ca.SX.zeros(B.shape)
-    for i in reversed(range(n)):
-        X[i, :] = (Y[i, :] - sum((L[m, i] * X[m, :] for m in range(i + 1, n)), ca.SX.zeros(1, B.shape[1]))) / L[i, i]
-    return X
-
-
-def _free_set(x: ca.SX, grad: ca.SX, lower: ca.SX, upper: ca.SX) -> ca.SX:
-    """1 for the variables of a box QP not held at a bound by their gradient, 0 for the clamped ones."""
-    clamped = ca.logic_or(ca.logic_and(x <= lower, grad > 0), ca.logic_and(x >= upper, grad < 0))
-    return 1 - clamped
-
-
-def _masked(H: ca.SX, free: ca.SX) -> ca.SX:
-    """``H`` restricted to the free variables, identity on the clamped ones (definite when H is)."""
-    return (free @ free.T) * H + ca.diag(1 - free)
-
-
-def _projected_newton_step(H: ca.SX, g: ca.SX, lower: ca.SX, upper: ca.SX, x: ca.SX, steps: int) -> ca.SX:
-    """One iteration of the projected-Newton box QP (Tassa, Mansard and Todorov 2014, Algorithm 3).
-
-    A Newton step on the free variables, then an Armijo search along the projected
-    arc over the step lengths 1, 1/2, ..., 2^(1 - steps): the longest acceptable wins.
-    """
-    grad = g + H @ x
-    free = _free_set(x, grad, lower, upper)
-    L, _ = _cholesky(_masked(H, free))
-    step = -_cholesky_solve(L, free * grad)
-    value = 0.5 * ca.dot(x, H @ x) + ca.dot(g, x)
-    chosen = x
-    for j in reversed(range(steps)):
-        candidate = ca.fmin(ca.fmax(x + 0.5**j * step, lower), upper)
-        candidate_value = 0.5 * ca.dot(candidate, H @ candidate) + ca.dot(g, candidate)
-        chosen = ca.if_else(candidate_value - value <= 0.1 * ca.dot(grad, candidate - x), candidate, chosen)
-    return chosen
-
-
-def riccati_stage(nx: int, nu: int, box_iter: int, line_steps: int = 10) -> ca.Function:
-    """One stage of the backward pass, as an SX Function to map backwards over the horizon.
-
-    Inputs: ``V = [V_x'; vec(V_xx')]`` of the next node (nx + nx^2), the dynamics
-    Jacobian ``F = dF/dz`` (nx, nz), the gap f (nx), the cost gradient ``l_z`` (nz),
-    the diagonal of the cost and barrier Hessian (nz), the upper triangle of the
-    dynamics' curvature ``lam' d2F/dz2`` (column-major, zeros for Gauss-Newton), the
-    feedforward's box ``[lower; upper]`` (2 nu) [N m] and the regularisation of ``Q_uu``.
-
-    Outputs: V of this node; the feedforward k (nu) and feedback K (nu, nx) of the
-    box-QP policy, K zero on clamped rows; ``[min pivot of Q_uu + reg I, largest free
-    gradient left in the box QP]``.
-
-    Args:
-        nx, nu: state and input dimensions.
-        box_iter: projected-Newton iterations of the box QP, from the unconstrained
-            solution clipped to the box.
-        line_steps: step lengths tried in each iteration's projected line search.
-    """
-    nz = nx + nu
-    V = ca.SX.sym("V", nx + nx * nx)
-    F = ca.SX.sym("F", nx, nz)
-    gap = ca.SX.sym("f", nx)
-    lz = ca.SX.sym("lz", nz)
-    h_diag = ca.SX.sym("h_diag", nz)
-    h_upper = ca.SX.sym("h_upper", nz * (nz + 1) // 2)
-    box = ca.SX.sym("box", 2 * nu)
-    reg = ca.SX.sym("reg")
-    Vx, Vxx = V[:nx], ca.reshape(V[nx:], nx, nx)
-    curvature = ca.SX.zeros(nz, nz)
-    index = 0
-    for col in range(nz):
-        for row in range(col + 1):
-            curvature[row, col] = h_upper[index]
-            curvature[col, row] = h_upper[index]
-            index += 1
-    lam = Vx + Vxx @ gap
-    Qzz = ca.diag(h_diag) + curvature + F.T @ (Vxx @ F)
-    Qz = lz + F.T @ lam
-    Qxx, Qux, Quu = Qzz[:nx, :nx], Qzz[nx:, :nx], Qzz[nx:, nx:]
-    Qx, Qu = Qz[:nx], Qz[nx:]
-    H = Quu + reg * ca.SX.eye(nu)
-    L, pivots = _cholesky(H)
-    lower, upper = box[:nu], box[nu:]
-    k = ca.fmin(ca.fmax(-_cholesky_solve(L, Qu), lower), upper)
-    for _ in range(box_iter):
-        k = _projected_newton_step(H, Qu, lower, upper, k, line_steps)
-    grad = Qu + H @ k
-    free = _free_set(k, grad, lower, upper)
-    L_free, _ = _cholesky(_masked(H, free))
-    K = -_cholesky_solve(L_free, free * Qux)  # rows of clamped inputs: zero
-    Vx_new = Qx + K.T @ (Quu @ k) + K.T @ Qu + Qux.T @ k
-    Vxx_new = Qxx + K.T @ Quu @ K + K.T @ Qux + Qux.T @ K
-    Vxx_new = 0.5 * (Vxx_new + Vxx_new.T)
-    flags = ca.vertcat(ca.mmin(ca.vertcat(*pivots)), ca.mmax(ca.fabs(free * grad)))
-    return ca.Function("ddp_riccati", [V, F, gap, lz, h_diag, h_upper, box, reg],
-                       [ca.vertcat(Vx_new, ca.vec(Vxx_new)), k, K, flags],
-                       ["V", "F", "f", "lz", "h_diag", "h_upper", "box", "reg"], ["V_prev", "k", "K", "flags"])
-
-
 def rollout_stage(problem: Problem, functions: OcpFunctions) -> ca.Function:
     """One stage of the forward pass, as an SX Function to map forwards over the horizon.
 
@@ -330,46 +215,6 @@ def rollout_stage(problem: Problem, functions: OcpFunctions) -> ca.Function:
     x_next = functions.dynamics.step(x, u, problem.dt) - keep
     return ca.Function("ddp_rollout", [x, x_ref, u_ref, k, K, keep], [x_next, u],
                        ["x", "x_ref", "u_ref", "k", "K", "keep"], ["x_next", "u"])
-
-
-def model_stage(nx: int, nu: int) -> ca.Function:
-    """One stage of the LQ model's step: ``du = k + K s``, ``s_next = F [s; du] + f``.
-
-    Inputs ``(s, F, k, K, f)``, outputs ``(s_next, du)``; mapped forwards from ``s_0 = 0``.
-    """
-    s, gap, k = ca.SX.sym("s", nx), ca.SX.sym("f", nx), ca.SX.sym("k", nu)
-    F, K = ca.SX.sym("F", nx, nx + nu), ca.SX.sym("K", nu, nx)
-    du = k + K @ s
-    return ca.Function("ddp_model", [s, F, k, K, gap], [F @ ca.vertcat(s, du) + gap, du],
-                       ["s", "F", "k", "K", "f"], ["s_next", "du"])
-
-
-class _Buffered:
-    """A CasADi Function evaluated in place on numpy arrays through ``Function.buffer``.
-
-    A few microseconds of overhead per call, against tens for a regular call.
-    Arrays are C-ordered: an (n, m) CasADi matrix horizontally repeated over N
-    stages is an (N, m, n) array, each stage's matrix transposed.
-    """
-
-    def __init__(self, function: ca.Function, inputs: list[tuple[int, ...]], outputs: list[tuple[int, ...]]) -> None:
-        self._buffer, self._eval = function.buffer()
-        self.inputs = [np.zeros(shape) for shape in inputs]
-        self.outputs = [np.zeros(shape) for shape in outputs]
-        for i, array in enumerate(self.inputs):
-            if array.size != function.nnz_in(i):
-                raise SolverError(f"{function.name()}: input {i} has {function.nnz_in(i)} entries, not {array.size}")
-            self._buffer.set_arg(i, memoryview(array))
-        for i, array in enumerate(self.outputs):
-            if array.size != function.nnz_out(i):
-                raise SolverError(f"{function.name()}: output {i} has {function.nnz_out(i)} entries, not {array.size}")
-            self._buffer.set_res(i, memoryview(array))
-
-    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
-        for array, value in zip(self.inputs, args, strict=True):
-            array[...] = value
-        self._eval()
-        return self.outputs
 
 
 @dataclass
@@ -426,17 +271,17 @@ class _DDPSolver:
         def mapped(function: ca.Function) -> ca.Function:
             return function.map(N, "thread", options.threads) if options.threads > 1 else function.map(N)
 
-        self._jac = _Buffered(mapped(functions.step_jac), [(N, nx), (N, nu)], [(N, nx), (N, nz, nx)])
-        self._hess = (_Buffered(mapped(functions.step_hess), [(N, nx), (N, nu), (N, nx)], [(N, n_upper)])
+        self._jac = Buffered(mapped(functions.step_jac), [(N, nx), (N, nu)], [(N, nx), (N, nz, nx)])
+        self._hess = (Buffered(mapped(functions.step_hess), [(N, nx), (N, nu), (N, nx)], [(N, n_upper)])
                       if options.hessian == "exact" else None)
         riccati, rollout, model = (stage.mapaccum(N) for stage in
                                    _sweep_stages(problem, functions, options.box_qp_iter, compiled))
-        self._riccati = _Buffered(
+        self._riccati = Buffered(
             riccati, [(nx + nx * nx,), (N, nz, nx), (N, nx), (N, nz), (N, nz), (N, n_upper), (N, 2 * nu), (N,)],
             [(N, nx + nx * nx), (N, nu), (N, nx, nu), (N, 2)])
-        self._rollout = _Buffered(rollout, [(nx,), (N, nx), (N, nu), (N, nu), (N, nx, nu), (N, nx)],
+        self._rollout = Buffered(rollout, [(nx,), (N, nx), (N, nu), (N, nu), (N, nx, nu), (N, nx)],
                                   [(N, nx), (N, nu)])
-        self._model = _Buffered(model, [(nx,), (N, nz, nx), (N, nu), (N, nx, nu), (N, nx)], [(N, nx), (N, nu)])
+        self._model = Buffered(model, [(nx,), (N, nz, nx), (N, nu), (N, nx, nu), (N, nx)], [(N, nx), (N, nu)])
         self._zero_curvature = np.zeros((N, n_upper))
         self._joints = np.arange(nx)[JOINT_ANGLES]
         self._upper = upper_rows, upper_cols = upper_triangle(nz)  # as step_hess returns it
@@ -445,9 +290,9 @@ class _DDPSolver:
         self._joint_upper = (np.flatnonzero(joint_entries), upper_rows[joint_entries] - first,
                              upper_cols[joint_entries] - first)
         nc = functions.nc
-        self._collision = (_Buffered(functions.collision_jac.map(N + 1), [(N + 1, nu)], [(N + 1, nc), (N + 1, nu, nc)])
+        self._collision = (Buffered(functions.collision_jac.map(N + 1), [(N + 1, nu)], [(N + 1, nc), (N + 1, nu, nc)])
                            if nc else None)
-        self._margins = _Buffered(functions.collision.map(N + 1), [(N + 1, nu)], [(N + 1, nc)]) if nc else None
+        self._margins = Buffered(functions.collision.map(N + 1), [(N + 1, nu)], [(N + 1, nc)]) if nc else None
         self._node_weight = np.full(N + 1, problem.dt)
         self._node_weight[-1] = 1.0
         self._upper_weight = np.where(upper_rows == upper_cols, 1.0, 2.0)  # off-diagonal entries count twice

@@ -246,6 +246,25 @@ class Problem:
         """Return a copy dropped from the standing pose at pitch [rad], pitch rate [rad/s]."""
         return self.with_initial_state(standing_state(pitch, pitch_rate))
 
+    def in_collision_free_box(self) -> Problem | None:
+        """The problem without its self-collision constraint, in the joint box free of it.
+
+        The box is ``JOINT_BOXES["collision_free"]`` within the problem's own. The
+        solvers' default cold start solves it first and starts from its optimum. None
+        when the problem has no such constraint or x0 is outside that box.
+        """
+        if self.limits.self_collision_clearance is None:
+            return None
+        lower, upper = (np.asarray(bound) for bound in JOINT_BOXES["collision_free"])
+        lower = np.maximum(lower, self.limits.joint_lower)
+        upper = np.minimum(upper, self.limits.joint_upper)
+        joints = self.x0[JOINT_ANGLES]
+        if np.any(lower >= upper) or np.any(joints < lower) or np.any(joints > upper):
+            return None
+        limits = dataclasses.replace(self.limits, joint_lower=lower, joint_upper=upper,
+                                     self_collision_clearance=None)
+        return dataclasses.replace(self, limits=limits)
+
     def cold_start_guess(self) -> tuple[np.ndarray, np.ndarray]:
         """The from-scratch guess of every solver: zero torques and x0 held.
 

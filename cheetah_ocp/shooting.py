@@ -13,7 +13,6 @@ Function, mapped over the horizon: the graph is one step long, whatever N.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -26,7 +25,7 @@ import numpy as np
 from cheetah_ocp.codegen import compiled_library, compiler
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.ocp_functions import OcpFunctions, build_ocp_functions, upper_triangle
-from cheetah_ocp.problem import JOINT_ANGLES, JOINT_BOXES, Problem
+from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.trajectory import Solution, evaluate
 
 Backend = Literal["ipopt", "fatrop"]
@@ -406,7 +405,7 @@ def solve_shooting(
     """
     stats: dict = {}
     iterations, solve_time = 0, 0.0
-    inner = _inner_problem(problem) if guess is None and options.start == "collision_free_box" else None
+    inner = problem.in_collision_free_box() if guess is None and options.start == "collision_free_box" else None
     if inner is not None:
         first = shooting_nlp(inner, compiled=compiled, threads=options.threads).solve(inner.x0, options)
         guess, iterations, solve_time = (first.xs, first.us), first.iterations, first.solve_time
@@ -421,16 +420,3 @@ def solve_shooting(
         solve_time=solve_time + raw.solve_time, solver=options.backend, stats=stats, duals=(raw.lam_g, raw.lam_x),
     )
 
-
-def _inner_problem(problem: Problem) -> Problem | None:
-    """The problem in the collision-free box (within the problem's own), if it has the constraint and x0 fits."""
-    if problem.limits.self_collision_clearance is None:
-        return None
-    lower, upper = (np.asarray(bound) for bound in JOINT_BOXES["collision_free"])
-    lower = np.maximum(lower, problem.limits.joint_lower)
-    upper = np.minimum(upper, problem.limits.joint_upper)
-    joints = problem.x0[JOINT_ANGLES]
-    if np.any(lower >= upper) or np.any(joints < lower) or np.any(joints > upper):
-        return None
-    limits = dataclasses.replace(problem.limits, joint_lower=lower, joint_upper=upper, self_collision_clearance=None)
-    return dataclasses.replace(problem, limits=limits)

@@ -20,7 +20,7 @@ from cheetah_ocp.model import VARIANTS, load_planar_model
 from cheetah_ocp.problem import DEFAULT_BOX, JOINT_BOXES, SELF_COLLISION_FREE_BOXES, Limits, Problem, standing_state
 from cheetah_ocp.trajectory import Solution, save_solution
 
-SOLVERS = ("ipopt", "fatrop", "ddp")
+SOLVERS = ("ipopt", "fatrop", "ddp", "ip")
 
 
 class _InputError(Exception):
@@ -49,7 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--pitch", type=_finite, required=True,
                         help="initial pitch [deg], in [-180, 180]; positive is nose down")
     parser.add_argument("--pitch-rate", type=_finite, default=0.0, help="initial pitch rate [deg/s]")
-    parser.add_argument("--solver", default="ipopt", help=f"one of {', '.join(SOLVERS)}")
+    parser.add_argument("--solver", default="ipopt",
+                        help=f"one of {', '.join(SOLVERS)} (ip: the Riccati interior point of cheetah_ocp.interior_point)")
     parser.add_argument("--model", default="hardware", help=f"model variant, one of {', '.join(VARIANTS)}")
     parser.add_argument("--box", default=DEFAULT_BOX,
                         help=f"joint box, one of {', '.join(JOINT_BOXES)} (all but "
@@ -81,6 +82,11 @@ def _solve(problem: Problem, solver: str, compiled: bool, starts: int) -> Soluti
         from cheetah_ocp.ddp import solve_ddp
 
         return solve_ddp(problem, compiled=compiled)
+    if solver == "ip":
+        from cheetah_ocp.interior_point import InteriorPointOptions, solve_interior_point
+
+        return solve_interior_point(problem, InteriorPointOptions(threads=min(2, os.cpu_count() or 1)),
+                                    compiled=compiled)
     from cheetah_ocp.multistart import solve_multistart
     from cheetah_ocp.shooting import ShootingOptions, solve_shooting
 
@@ -129,8 +135,8 @@ def main(argv: list[str] | None = None) -> int:
             raise _InputError(f"unknown --solver '{args.solver}' (expected one of: {', '.join(SOLVERS)})")
         if args.model not in VARIANTS:
             raise _InputError(f"unknown --model '{args.model}' (expected one of: {', '.join(VARIANTS)})")
-        if args.starts < 0 or (args.starts and args.solver == "ddp"):
-            raise _InputError(f"--starts {args.starts}: must be >= 0, and 0 with --solver ddp")
+        if args.starts < 0 or (args.starts and args.solver in ("ddp", "ip")):
+            raise _InputError(f"--starts {args.starts}: must be >= 0, and 0 with --solver {args.solver}")
         if args.box not in JOINT_BOXES:
             raise _InputError(f"unknown --box '{args.box}' (expected one of: {', '.join(JOINT_BOXES)})")
         _check_writable(args.out, "--out")

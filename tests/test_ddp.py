@@ -12,13 +12,13 @@ from cheetah_ocp.ddp import (
     _DDPSolver,
     joint_barrier,
     relaxed_log_barrier,
-    riccati_stage,
     solve_ddp,
     task_cost,
 )
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.ocp_functions import build_ocp_functions
 from cheetah_ocp.problem import Limits, Problem, standing_state
+from cheetah_ocp.riccati import riccati_stage
 from cheetah_ocp.shooting import solve_shooting
 
 

@@ -1,0 +1,501 @@
+"""A primal-dual interior-point method for the falling-cat problem, Newton steps by Riccati recursion.
+
+The multiple-shooting NLP of ``shooting`` (states and torques of every node are
+variables, the RK4 gaps ``F(x_k, u_k) - x_{k+1}`` are equality constraints), solved
+without a sparse linear solver: every inequality ``c(z) >= 0`` (torque bounds, joint
+bounds, self-collision margins) gets a slack ``s > 0`` and a multiplier ``lam > 0``, and
+the primal-dual Newton system of the barrier problem is condensed stage by stage
+(``Sigma = lam / s``) into a linear-quadratic optimal control problem, solved by one
+Riccati sweep. That sweep and the linear rollout are ``mapaccum``s of SX stage
+Functions compiled to C (shared with ``ddp``); the derivatives of all stages are one
+mapped call of the compiled stage functions. Nothing runs in Python per stage.
+
+- Hessian: Gauss-Newton (the cost's constant Hessian plus the barrier's, definite by
+  construction) or exact (plus the curvature of the dynamics and of the margins),
+  regularised by ``delta I`` until every ``Q_uu`` of the sweep is definite (Ipopt's
+  inertia correction, read from the Riccati pivots).
+- Globalisation: Ipopt's filter line search (Wachter and Biegler 2006) on the
+  infeasibility ``|gaps|_1 + |c - s|_1`` and the barrier objective ``f - mu sum log s``,
+  fraction to the boundary for slacks and multipliers.
+- Barrier: Fiacco-McCormick (monotone) updates ``mu <- max(tol / 10, min(kappa mu,
+  mu^1.5))`` once the barrier problem's KKT error is below ``10 mu``.
+- Stops when the KKT error of the original problem (stationarity, scaled as Ipopt
+  does; gaps and slacks; complementarity) is below ``tol``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+
+from cheetah_ocp.codegen import compile_functions
+from cheetah_ocp.exceptions import SolverError
+from cheetah_ocp.ocp_functions import OcpFunctions, build_ocp_functions, upper_triangle
+from cheetah_ocp.problem import JOINT_ANGLES, Problem
+from cheetah_ocp.riccati import Buffered, model_stage, riccati_stage
+from cheetah_ocp.trajectory import Solution, evaluate
+
+Hessian = Literal["gauss_newton", "exact"]
+Start = Literal["collision_free_box", "rest"]
+
+
+@dataclass(frozen=True)
+class InteriorPointOptions:
+    """Options of the Riccati interior-point solve.
+
+    Attributes:
+        hessian: ``"exact"`` or ``"gauss_newton"`` (see the module). Measured on the
+            +90 deg drop: exact converged from rest in 120 iterations and warm in 30;
+            Gauss-Newton stalled (a line search failure cold, 500 iterations warm).
+        tol: tolerance on the scaled KKT error.
+        max_iter: iteration cap.
+        mu_init: initial barrier weight (of the scaled objective).
+        mu_warm: initial barrier weight when a guess is given.
+        mu_box_start: initial barrier weight of the solve that starts from the
+            collision-free box's optimum (``start="collision_free_box"``). Measured on
+            the +-90 deg drops: 1e-3 took 133 / 167 iterations in all, 1e-5 205 / 226
+            and 1e-1 253 / 154 (and a worse optimum at +90).
+        mu_factor: linear factor of the barrier decrease.
+        cost_scale: the objective is multiplied by this (the cost is about 1e3).
+        bound_push: slacks start at least this far from zero.
+        threads: threads over which the stage derivatives are evaluated.
+        verbose: print one line per iteration.
+        start: how a solve without a guess starts when the problem has the
+            self-collision constraint: ``"collision_free_box"`` first solves
+            ``Problem.in_collision_free_box`` (from rest) and starts from its optimum,
+            as ``shooting`` does; ``"rest"`` from ``Problem.cold_start_guess``.
+    """
+
+    hessian: Hessian = "exact"
+    tol: float = 1e-8
+    max_iter: int = 500
+    mu_init: float = 1e-1
+    mu_warm: float = 1e-5
+    mu_box_start: float = 1e-3
+    mu_factor: float = 0.2
+    cost_scale: float = 1e-3
+    bound_push: float = 1e-2
+    threads: int = 2
+    verbose: bool = False
+    start: Start = "collision_free_box"
+
+    def __post_init__(self) -> None:
+        if self.hessian not in ("gauss_newton", "exact"):
+            raise SolverError(f"unknown hessian '{self.hessian}' (expected gauss_newton or exact)")
+        if self.start not in ("collision_free_box", "rest"):
+            raise SolverError(f"unknown start '{self.start}' (expected collision_free_box or rest)")
+        if not (0 < self.mu_factor < 1 and min(self.mu_init, self.mu_warm, self.mu_box_start, self.tol) > 0):
+            raise SolverError("mu_factor must be in (0, 1); tol and the initial barrier weights positive")
+        if self.max_iter < 0 or self.threads < 1:
+            raise SolverError("max_iter must be non-negative and threads positive")
+
+
+@dataclass
+class _Point:
+    """An iterate: states, torques, slacks and multipliers of both groups of inequalities."""
+
+    xs: np.ndarray  # (N+1, nx)
+    us: np.ndarray  # (N, nu)
+    s_u: np.ndarray  # (N, 2 nu): torque bounds of stages 0..N-1
+    s_q: np.ndarray  # (N, 2 nu + nc): joint bounds and margins of nodes 1..N
+    lam_u: np.ndarray
+    lam_q: np.ndarray
+    nu_dyn: np.ndarray  # (N, nx): multipliers of the gaps into nodes 1..N
+
+
+_STAGES: dict[tuple, list[ca.Function]] = {}
+
+
+def _sweep_stages(nx: int, nu: int, compiled: bool) -> list[ca.Function]:
+    """The Riccati and linear-rollout stages (no box on the inputs), built (and compiled) once per process."""
+    key = (nx, nu, compiled)
+    if key not in _STAGES:
+        stages = [riccati_stage(nx, nu, box_iter=0), model_stage(nx, nu)]
+        _STAGES[key] = compile_functions(stages, "cheetah_ocp_ip") if compiled else stages
+    return _STAGES[key]
+
+
+class _Evaluator:
+    """The mapped stage Functions of one problem, evaluated on numpy arrays."""
+
+    def __init__(self, problem: Problem, functions: OcpFunctions, options: InteriorPointOptions,
+                 compiled: bool) -> None:
+        N, nx, nu, nc = problem.N, problem.nx, problem.nu, functions.nc
+        nz = nx + nu
+        self.n_upper = nz * (nz + 1) // 2
+
+        def mapped(function: ca.Function) -> ca.Function:
+            return function.map(N, "thread", options.threads) if options.threads > 1 else function.map(N)
+
+        self.step = Buffered(mapped(functions.step), [(N, nx), (N, nu)], [(N, nx)])
+        self.step_jac = Buffered(mapped(functions.step_jac), [(N, nx), (N, nu)], [(N, nx), (N, nz, nx)])
+        self.step_hess = Buffered(mapped(functions.step_hess), [(N, nx), (N, nu), (N, nx)], [(N, self.n_upper)])
+        if nc:
+            self.margin = Buffered(mapped(functions.collision), [(N, nu)], [(N, nc)])
+            self.margin_jac = Buffered(mapped(functions.collision_jac), [(N, nu)], [(N, nc), (N, nu, nc)])
+            self.margin_hess = Buffered(mapped(functions.collision_hess), [(N, nu), (N, nc)],
+                                        [(N, nu * (nu + 1) // 2)])
+        riccati, model = (stage.mapaccum(N) for stage in _sweep_stages(nx, nu, compiled))
+        self.riccati = Buffered(
+            riccati, [(nx + nx * nx,), (N, nz, nx), (N, nx), (N, nz), (N, nz), (N, self.n_upper), (N, 2 * nu), (N,)],
+            [(N, nx + nx * nx), (N, nu), (N, nx, nu), (N, 2)])
+        self.model = Buffered(model, [(nx,), (N, nz, nx), (N, nu), (N, nx, nu), (N, nx)], [(N, nx), (N, nu)])
+
+
+class _InteriorPoint:
+    """One solve: the iterate, its derivatives and the Newton step."""
+
+    def __init__(self, problem: Problem, functions: OcpFunctions, options: InteriorPointOptions,
+                 compiled: bool) -> None:
+        self.problem, self.functions, self.options = problem, functions, options
+        self.N, self.nx, self.nu, self.nc = problem.N, problem.nx, problem.nu, functions.nc
+        self.nz = self.nx + self.nu
+        self.ev = _Evaluator(problem, functions, options, compiled)
+        lim = problem.limits
+        self.torque = lim.torque
+        self.q_lower, self.q_upper = lim.joint_lower, lim.joint_upper
+        self.scale = options.cost_scale
+        # Jacobians of the bound rows w.r.t. their 4 variables: [I; -I].
+        eye = np.eye(self.nu)
+        self.bound_jac = np.vstack([eye, -eye])  # (2 nu, nu)
+        rows, cols = upper_triangle(self.nz)
+        self.upper_rows, self.upper_cols = rows, cols
+        q0 = JOINT_ANGLES.start
+        joint_entries = (rows >= q0) & (rows < JOINT_ANGLES.stop) & (cols >= q0) & (cols < JOINT_ANGLES.stop)
+        self.joint_entries = np.flatnonzero(joint_entries)
+        self.joint_pairs = (rows[joint_entries] - q0, cols[joint_entries] - q0)
+        self.hess4 = upper_triangle(self.nu)  # the order of collision_hess's entries
+        self.zeros_upper = np.zeros((self.N, self.ev.n_upper))
+        self.box = np.hstack([np.full((self.N, self.nu), -np.inf), np.full((self.N, self.nu), np.inf)])
+        self.timers = {"derivatives": 0.0, "riccati": 0.0, "line_search": 0.0}
+        self.counts = {"riccati_sweeps": 0, "trial_points": 0, "mu_updates": 0}
+
+    # --- constraint values -------------------------------------------------------------
+    def constraints(self, xs: np.ndarray, us: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Gaps (N, nx), torque-bound values (N, 2 nu), joint-bound and margin values (N, 2 nu + nc)."""
+        gaps = self.ev.step(xs[:-1], us)[0] - xs[1:]
+        c_u = np.hstack([us + self.torque, self.torque - us])
+        q = xs[1:, JOINT_ANGLES]
+        parts = [q - self.q_lower, self.q_upper - q]
+        if self.nc:
+            parts.append(self.ev.margin(q)[0])
+        return gaps, c_u, np.hstack(parts)
+
+    def cost(self, xs: np.ndarray, us: np.ndarray) -> float:
+        """The task cost, unscaled."""
+        fns = self.functions
+        dx = xs - fns.x_des
+        running = 0.5 * np.einsum("ki,ij,kj->", np.hstack([dx[:-1], us]), fns.running_hess, np.hstack([dx[:-1], us]))
+        return float(running + 0.5 * dx[-1] @ fns.terminal_hess @ dx[-1])
+
+    # --- the Newton step -----------------------------------------------------------------
+    def linearise(self, p: _Point) -> dict:
+        """Constraint values and first derivatives at p, and the scaled cost gradient."""
+        start = time.perf_counter()
+        fns, N, nu = self.functions, self.N, self.nu
+        x_next, jac_t = self.ev.step_jac(p.xs[:-1], p.us)
+        q = p.xs[1:, JOINT_ANGLES]
+        J_q = np.broadcast_to(self.bound_jac, (N, 2 * nu, nu))
+        parts = [q - self.q_lower, self.q_upper - q]
+        if self.nc:
+            margin, margin_jac_t = self.ev.margin_jac(q)
+            parts.append(margin.copy())
+            J_q = np.concatenate([J_q, margin_jac_t.transpose(0, 2, 1)], axis=1)
+        lin = {
+            "gaps": x_next - p.xs[1:],
+            "jac_t": jac_t.copy(),
+            "c_u": np.hstack([p.us + self.torque, self.torque - p.us]),
+            "c_q": np.hstack(parts),
+            "J_q": np.ascontiguousarray(J_q),
+            "grad": self.scale * fns.running_grad(p.xs[:-1], p.us),
+            "grad_N": self.scale * fns.terminal_grad(p.xs[-1]),
+        }
+        self.timers["derivatives"] += time.perf_counter() - start
+        return lin
+
+    def stationarity(self, p: _Point, lin: dict) -> float:
+        """Largest entry of the gradient of the Lagrangian w.r.t. the free variables (x_0 is fixed)."""
+        nx, nu = self.nx, self.nu
+        r = lin["grad"] + np.einsum("kzi,ki->kz", lin["jac_t"], p.nu_dyn)
+        r[1:, :nx] -= p.nu_dyn[:-1]
+        r[:, nx:] -= p.lam_u[:, :nu] - p.lam_u[:, nu:]
+        joint_force = np.einsum("kcj,kc->kj", lin["J_q"], p.lam_q)  # (N, nu) on nodes 1..N
+        r[1:, JOINT_ANGLES] -= joint_force[:-1]
+        r_N = lin["grad_N"] - p.nu_dyn[-1]
+        r_N[JOINT_ANGLES] -= joint_force[-1]
+        return float(max(np.abs(r[1:, :nx]).max(initial=0.0), np.abs(r[:, nx:]).max(), np.abs(r_N).max()))
+
+    def curvature(self, p: _Point) -> tuple[np.ndarray, np.ndarray]:
+        """Exact second-order terms: the dynamics' (N, n_upper) and the margins' on nodes 1..N (N, nu, nu)."""
+        start = time.perf_counter()
+        dyn = self.ev.step_hess(p.xs[:-1], p.us, p.nu_dyn)[0].copy()
+        margins = np.zeros((self.N, self.nu, self.nu))
+        if self.nc:
+            upper = self.ev.margin_hess(p.xs[1:, JOINT_ANGLES], -p.lam_q[:, 2 * self.nu:])[0]
+            rows, cols = self.hess4
+            margins[:, rows, cols] = upper
+            margins[:, cols, rows] = upper
+        self.timers["derivatives"] += time.perf_counter() - start
+        return dyn, margins
+
+    def newton_step(self, p: _Point, lin: dict, mu: float, delta: float,
+                    curvature: tuple[np.ndarray, np.ndarray] | None) -> dict | None:
+        """The condensed Newton step of the barrier problem by one Riccati sweep; None if not definite."""
+        start = time.perf_counter()
+        N, nx, nu = self.N, self.nx, self.nu
+        fns = self.functions
+        sigma_u, sigma_q = p.lam_u / p.s_u, p.lam_q / p.s_q
+        r_u, r_q = lin["c_u"] - p.s_u, lin["c_q"] - p.s_q
+        gamma_u = mu / p.s_u - sigma_u * r_u
+        gamma_q = mu / p.s_q - sigma_q * r_q
+        J_q = lin["J_q"]
+        joint_grad = -np.einsum("kcj,kc->kj", J_q, gamma_q)  # (N, nu), nodes 1..N
+        joint_hess = np.einsum("kci,kc,kcj->kij", J_q, sigma_q, J_q)  # (N, nu, nu), nodes 1..N
+        dyn_curv = self.zeros_upper
+        if curvature is not None:
+            dyn_curv, margin_curv = curvature
+            joint_hess = joint_hess + margin_curv
+        lz = lin["grad"].copy()
+        lz[:, nx:] -= gamma_u[:, :nu] - gamma_u[:, nu:]
+        lz[1:, JOINT_ANGLES] += joint_grad[:-1]
+        h_diag = np.tile(self.scale * np.diag(fns.running_hess) + delta, (N, 1))
+        h_diag[:, nx:] += sigma_u[:, :nu] + sigma_u[:, nu:]
+        h_upper = dyn_curv.copy()
+        rows, cols = self.joint_pairs
+        h_upper[1:, self.joint_entries] += joint_hess[:-1, rows, cols]
+        lx_N = lin["grad_N"].copy()
+        lx_N[JOINT_ANGLES] += joint_grad[-1]
+        Hxx_N = self.scale * fns.terminal_hess + delta * np.eye(nx)
+        Hxx_N[JOINT_ANGLES, JOINT_ANGLES] += joint_hess[-1]
+        V_rev, k_rev, K_rev, flags = self.ev.riccati(
+            np.concatenate([lx_N, Hxx_N.ravel()]), lin["jac_t"][::-1], lin["gaps"][::-1], lz[::-1], h_diag[::-1],
+            h_upper[::-1], self.box, np.zeros(N))
+        self.counts["riccati_sweeps"] += 1
+        if not (np.all(flags[:, 0] > 0) and np.all(np.isfinite(V_rev))):
+            self.timers["riccati"] += time.perf_counter() - start
+            return None
+        k, K_t = k_rev[::-1].copy(), K_rev[::-1].copy()
+        dx_next, du = self.ev.model(np.zeros(nx), lin["jac_t"], k, K_t, lin["gaps"])
+        dxs = np.vstack([np.zeros((1, nx)), dx_next])
+        Vx = np.vstack([V_rev[::-1, :nx][1:], lx_N[None]])  # nodes 1..N
+        Vxx = np.concatenate([V_rev[::-1, nx:].reshape(N, nx, nx)[1:], Hxx_N[None]])
+        nu_qp = Vx + np.einsum("kij,kj->ki", Vxx, dxs[1:])
+        dq = dxs[1:, JOINT_ANGLES]
+        ds_u = np.hstack([du, -du]) + r_u
+        ds_q = np.einsum("kcj,kj->kc", J_q, dq) + r_q
+        step = {
+            "dxs": dxs, "dus": du.copy(), "ds_u": ds_u, "ds_q": ds_q,
+            "dlam_u": mu / p.s_u - p.lam_u - sigma_u * ds_u,
+            "dlam_q": mu / p.s_q - p.lam_q - sigma_q * ds_q,
+            "nu_qp": nu_qp,
+            "slope": float(np.sum(lin["grad"] * np.hstack([dxs[:-1], du])) + lin["grad_N"] @ dxs[-1]
+                           - mu * (np.sum(ds_u / p.s_u) + np.sum(ds_q / p.s_q))),
+        }
+        self.timers["riccati"] += time.perf_counter() - start
+        return step
+
+    def measures(self, xs: np.ndarray, us: np.ndarray, s_u: np.ndarray, s_q: np.ndarray,
+                 mu: float) -> tuple[float, float]:
+        """The filter's two measures of a point: infeasibility ``|gaps|_1 + |c - s|_1`` and barrier objective."""
+        self.counts["trial_points"] += 1
+        gaps, c_u, c_q = self.constraints(xs, us)
+        infeasibility = float(np.abs(gaps).sum() + np.abs(c_u - s_u).sum() + np.abs(c_q - s_q).sum())
+        barrier = -mu * float(np.log(s_u).sum() + np.log(s_q).sum())
+        return infeasibility, self.scale * self.cost(xs, us) + barrier
+
+    def run(self, xs: np.ndarray, us: np.ndarray, mu: float) -> tuple[_Point, str, bool, int, dict]:
+        """Iterate from (xs, us) (x_0 = x0) at barrier weight mu.
+
+        Returns:
+            The last iterate, the status, whether it converged, the iteration count
+            and the final KKT errors.
+        """
+        N, nx = self.N, self.nx
+        _, c_u, c_q = self.constraints(xs, us)
+        s_u, s_q = np.maximum(c_u, self.options.bound_push), np.maximum(c_q, self.options.bound_push)
+        p = _Point(xs=xs, us=us, s_u=s_u, s_q=s_q, lam_u=mu / s_u, lam_q=mu / s_q, nu_dyn=np.zeros((N, nx)))
+        delta, delta_last = 0.0, 0.0
+        filter_: list[tuple[float, float]] = []
+        theta_max = theta_min = None
+        exact = self.options.hessian == "exact"
+        status, converged, iterations = "max_iter", False, 0
+        errors = {}
+        while True:
+            lin = self.linearise(p)
+            stat = self.stationarity(p, lin)
+            primal = float(max(np.abs(lin["gaps"]).max(), np.abs(lin["c_u"] - p.s_u).max(),
+                               np.abs(lin["c_q"] - p.s_q).max()))
+            lam_mean = (np.abs(p.lam_u).sum() + np.abs(p.lam_q).sum() + np.abs(p.nu_dyn).sum()) / (
+                p.lam_u.size + p.lam_q.size + p.nu_dyn.size)
+            s_d = max(100.0, lam_mean) / 100.0
+            compl_u, compl_q = p.s_u * p.lam_u, p.s_q * p.lam_q
+            errors = {"stationarity": stat, "primal": primal,
+                      "complementarity": float(max(compl_u.max(), compl_q.max()))}
+            if max(stat / s_d, primal, errors["complementarity"] / s_d) <= self.options.tol:
+                status, converged = "converged", True
+                break
+            while mu > self.options.tol / 10 and max(stat / s_d, primal, max(np.abs(compl_u - mu).max(),
+                                                                          np.abs(compl_q - mu).max()) / s_d) <= 10 * mu:
+                mu = max(self.options.tol / 10, min(self.options.mu_factor * mu, mu**1.5))
+                self.counts["mu_updates"] += 1
+                filter_ = []
+            if iterations >= self.options.max_iter:
+                break
+            curv = self.curvature(p) if exact else None
+            step = self.newton_step(p, lin, mu, 0.0, curv)
+            if step is None:
+                scale = self.options.cost_scale
+                delta = 1e-4 * scale if delta_last == 0 else max(1e-20 * scale, delta_last / 3)
+                while step is None and delta < 1e10:
+                    step = self.newton_step(p, lin, mu, delta, curv)
+                    if step is None:
+                        delta *= 8 if delta_last else 100
+                if step is None:
+                    status = "regularisation_limit"
+                    break
+                delta_last = delta
+            else:
+                delta = 0.0
+            iterations += 1
+            tau = max(0.99, 1 - mu)
+            alpha_max = min(_fraction_to_boundary(p.s_u, step["ds_u"], tau),
+                            _fraction_to_boundary(p.s_q, step["ds_q"], tau))
+            alpha_dual = min(_fraction_to_boundary(p.lam_u, step["dlam_u"], tau),
+                             _fraction_to_boundary(p.lam_q, step["dlam_q"], tau))
+            t0 = time.perf_counter()
+            theta, phi = self.measures(p.xs, p.us, p.s_u, p.s_q, mu)
+            if theta_max is None:
+                theta_max, theta_min = 1e4 * max(1.0, theta), 1e-4 * max(1.0, theta)
+            slope = step["slope"]
+            alpha, accepted = alpha_max, False
+            while alpha > 1e-12:
+                trial = (p.xs + alpha * step["dxs"], p.us + alpha * step["dus"],
+                         p.s_u + alpha * step["ds_u"], p.s_q + alpha * step["ds_q"])
+                with np.errstate(over="ignore", invalid="ignore"):
+                    theta_t, phi_t = self.measures(*trial, mu)
+                # Ipopt's filter line search (Wachter and Biegler 2006), without second-order corrections.
+                switching = slope < 0 and alpha * (-slope) ** 2.3 > theta**1.1
+                if not (np.isfinite(phi_t) and theta_t <= theta_max) or any(
+                        theta_t >= th and phi_t >= ph for th, ph in filter_):
+                    ok = False
+                elif switching and theta <= theta_min:
+                    ok = phi_t <= phi + 1e-8 * alpha * slope
+                else:
+                    ok = theta_t <= (1 - 1e-5) * theta or phi_t <= phi - 1e-8 * theta
+                if ok:
+                    accepted = True
+                    if not (switching and phi_t <= phi + 1e-8 * alpha * slope):
+                        filter_.append(((1 - 1e-5) * theta, phi - 1e-8 * theta))
+                    break
+                alpha *= 0.5
+            self.timers["line_search"] += time.perf_counter() - t0
+            if self.options.verbose:
+                print(f"ip {iterations:4d}  f {self.cost(p.xs, p.us):.6e}  stat {stat:.1e}  pr {primal:.1e}  "
+                      f"mu {mu:.1e}  delta {delta:.0e}  alpha {alpha if accepted else 0:.2e} / {alpha_max:.2e}")
+            if not accepted:
+                status = "line_search_failed"
+                break
+            p.xs, p.us, p.s_u, p.s_q = trial
+            p.lam_u = p.lam_u + alpha_dual * step["dlam_u"]
+            p.lam_q = p.lam_q + alpha_dual * step["dlam_q"]
+            kappa = 1e10
+            p.lam_u = np.clip(p.lam_u, mu / (kappa * p.s_u), kappa * mu / p.s_u)
+            p.lam_q = np.clip(p.lam_q, mu / (kappa * p.s_q), kappa * mu / p.s_q)
+            p.nu_dyn = p.nu_dyn + alpha * (step["nu_qp"] - p.nu_dyn)
+        errors["mu"] = mu
+        return p, status, converged, iterations, errors
+
+
+def _fraction_to_boundary(v: np.ndarray, dv: np.ndarray, tau: float) -> float:
+    """The largest step in (0, 1] that keeps ``v + alpha dv >= (1 - tau) v`` (v > 0)."""
+    shrinking = dv < 0
+    if not np.any(shrinking):
+        return 1.0
+    return float(min(1.0, np.min(-tau * v[shrinking] / dv[shrinking])))
+
+
+_FUNCTIONS: dict[tuple[str, bool], OcpFunctions] = {}
+_SOLVERS: dict[tuple, _InteriorPoint] = {}
+
+
+def _solver(problem: Problem, options: InteriorPointOptions, compiled: bool) -> _InteriorPoint:
+    """The solver of a problem's structure and options, built once per process (x0 is set per solve)."""
+    fkey = (problem.fingerprint(), compiled)
+    if fkey not in _FUNCTIONS:
+        _FUNCTIONS[fkey] = build_ocp_functions(problem, compiled=compiled)
+    key = (*fkey, options)
+    if key not in _SOLVERS:
+        _SOLVERS[key] = _InteriorPoint(problem, _FUNCTIONS[fkey], options, compiled)
+    solver = _SOLVERS[key]
+    solver.problem = problem
+    solver.timers = dict.fromkeys(solver.timers, 0.0)
+    solver.counts = dict.fromkeys(solver.counts, 0)
+    return solver
+
+
+def solve_interior_point(
+    problem: Problem,
+    options: InteriorPointOptions = InteriorPointOptions(),
+    guess: tuple[np.ndarray, np.ndarray] | None = None,
+    compiled: bool = True,
+) -> Solution:
+    """Solve a falling-cat problem by the Riccati interior-point method.
+
+    Args:
+        problem: the problem (its x0 is the drop).
+        options: Hessian, tolerance, barrier, start and iteration settings.
+        guess: states (N+1, 10) [rad, rad/s] and pair torques (N, 4) [N m] to start
+            from (a previous solution, a network's prediction), at barrier weight
+            ``mu_warm``; from scratch when None, as ``options.start`` says (the
+            iterations and time of a first solve in the collision-free box are counted
+            in the result's). The guess's first state is replaced by x0.
+        compiled: compile the stage functions and the sweeps to C (cached on disk).
+
+    Returns:
+        The ``Solution`` (``solver="ip"``); ``converged`` is True only when
+        the KKT error met ``tol``. ``stats`` holds the final KKT errors, the barrier
+        weight, the time per part [s] and counters.
+
+    Raises:
+        SolverError: the guess has the wrong shape or non-finite values, or x0 violates
+            the self-collision constraint.
+    """
+    N, nx, nu = problem.N, problem.nx, problem.nu
+    stats: dict = {"hessian": options.hessian}
+    iterations, solve_time = 0, 0.0
+    if guess is None:
+        xs, us = problem.cold_start_guess()
+        mu = options.mu_init
+        inner = problem.in_collision_free_box() if options.start == "collision_free_box" else None
+        if inner is not None:
+            first = solve_interior_point(inner, options, compiled=compiled)
+            xs, us, mu = first.xs, first.us, options.mu_box_start
+            iterations, solve_time = first.iterations, first.solve_time
+            stats["start"] = {"box": "collision_free", "status": first.status, "iterations": first.iterations,
+                              "solve_time_s": first.solve_time, "cost": first.cost}
+    else:
+        xs, us = guess
+        mu = options.mu_warm
+    xs, us = np.array(xs, dtype=float), np.array(us, dtype=float)
+    if xs.shape != (N + 1, nx) or us.shape != (N, nu):
+        raise SolverError(f"warm start must be xs ({N + 1}, {nx}) and us ({N}, {nu}), got {xs.shape} and {us.shape}")
+    if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
+        raise SolverError("warm start holds non-finite values")
+    solver = _solver(problem, options, compiled)
+    functions = solver.functions
+    if functions.nc and np.asarray(functions.collision(problem.x0[JOINT_ANGLES])).min() < 0:
+        raise SolverError("the initial joint angles violate the self-collision constraint "
+                          f"(links closer than {problem.limits.self_collision_clearance} m)")
+    xs[0] = problem.x0
+    start = time.perf_counter()
+    p, status, converged, count, errors = solver.run(xs, us, mu)
+    stats.update(errors)
+    stats.update({f"time_{name}_s": float(value) for name, value in solver.timers.items()})
+    stats.update({name: int(value) for name, value in solver.counts.items()})
+    return evaluate(problem, p.xs, p.us, functions.step, cost=solver.cost(p.xs, p.us), status=status,
+                    converged=converged, iterations=iterations + count,
+                    solve_time=solve_time + time.perf_counter() - start, solver="ip", stats=stats)
