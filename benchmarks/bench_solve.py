@@ -1,4 +1,4 @@
-"""Cold and warm solve times of the falling-cat problem, Ipopt and FATROP, N = 500, dt = 1 ms.
+"""Cold and warm solve times of the falling-cat problem, Ipopt, FATROP and the Riccati IP, N = 500, dt = 1 ms.
 
 Run: ``python benchmarks/bench_solve.py [--pitches 90 -90] [--repeats 1] [--configs ...]``.
 Configurations (``--configs``, all by default): ``ipopt`` is the default problem (the
@@ -6,7 +6,9 @@ mechanical joint box with the self-collision constraint), cold from the
 collision-free box's optimum (the default start, its time included); ``ipopt-rest``
 the same from rest; ``fatrop`` the default problem with FATROP (from rest: the
 collision-free box's optimum is Ipopt's); ``ipopt-box`` and ``fatrop-box`` the
-collision-free box alone (no constraint). Cold: from scratch. Warm: from the solution
+collision-free box alone (no constraint); ``ip``, ``ip-rest`` and ``ip-box`` the same
+three with the Riccati interior point (``cheetah_ocp.interior_point``, exact Hessian).
+Cold: from scratch. Warm: from the solution
 of the drop 5 deg away, its states shifted by the change of x0; for Ipopt also
 "warm+duals", with that solution's multipliers (Ipopt's warm-start options). The first run
 compiles the stage functions (cached). Reference figures measured on this kind of
@@ -23,8 +25,10 @@ import time
 
 import numpy as np
 
+from cheetah_ocp.interior_point import InteriorPointOptions, solve_interior_point
 from cheetah_ocp.problem import Limits, Problem
 from cheetah_ocp.shooting import ShootingOptions, shooting_nlp, solve_shooting
+from cheetah_ocp.trajectory import Solution
 
 #: name -> (backend, joint box, start of the cold solve)
 CONFIGS = {
@@ -33,7 +37,33 @@ CONFIGS = {
     "fatrop": ("fatrop", "mechanical", "rest"),
     "ipopt-box": ("ipopt", "collision_free", "rest"),
     "fatrop-box": ("fatrop", "collision_free", "rest"),
+    "ip": ("ip", "mechanical", "collision_free_box"),
+    "ip-rest": ("ip", "mechanical", "rest"),
+    "ip-box": ("ip", "collision_free", "rest"),
 }
+
+
+def _solver(backend: str, start: str, threads: int):
+    """``solve(problem, guess=None, duals=None) -> Solution`` for a configuration."""
+    if backend == "ip":
+        options = InteriorPointOptions(threads=threads, start=start)
+
+        def solve(problem: Problem, guess=None, duals=None) -> Solution:
+            return solve_interior_point(problem, options, guess=guess)
+        return solve
+    options = ShootingOptions(backend=backend, threads=threads, start=start)
+
+    def solve(problem: Problem, guess=None, duals=None) -> Solution:
+        return solve_shooting(problem, options, guess=guess, duals=duals)
+    return solve
+
+
+def _timings(solution: Solution) -> dict[str, float]:
+    """Wall time per part of a solve [s], as each solver reports it."""
+    if "timings_s" in solution.stats:
+        return solution.stats["timings_s"]
+    return {key[len("time_"):-len("_s")]: value for key, value in solution.stats.items()
+            if key.startswith("time_") and key.endswith("_s")}
 
 
 def main() -> None:
@@ -50,27 +80,27 @@ def main() -> None:
         base = Problem()
         base = Problem(model=base.model, limits=Limits.for_model(base.model, box))
         start = time.perf_counter()
-        shooting_nlp(base, threads=args.threads)
+        if backend != "ip":
+            shooting_nlp(base, threads=args.threads)
         print(f"{name}: build (compile or load stage functions, assemble NLP): {time.perf_counter() - start:.1f} s")
-        options = ShootingOptions(backend=backend, threads=args.threads, start=start_from)
+        solve = _solver(backend, start_from, args.threads)
         for pitch in args.pitches:
             problem = base.with_initial_pitch(np.deg2rad(pitch))
             neighbour = base.with_initial_pitch(np.deg2rad(pitch - np.sign(pitch or 1) * 5.0))
-            colds = [solve_shooting(problem, options) for _ in range(args.repeats)]
-            reference = solve_shooting(neighbour, options)
+            reference = solve(neighbour)  # first: a process's first solve also builds the solver
+            colds = [solve(problem) for _ in range(args.repeats)]
             shifted = reference.xs + (problem.x0 - neighbour.x0)
             guess = (shifted, reference.us)
-            kinds = [("cold", colds), ("warm", [solve_shooting(problem, options, guess=guess)
-                                                for _ in range(args.repeats)])]
+            kinds = [("cold", colds), ("warm", [solve(problem, guess=guess) for _ in range(args.repeats)])]
             if backend == "ipopt":  # Ipopt also takes the neighbour's multipliers
-                kinds.append(("warm+duals", [solve_shooting(problem, options, guess=guess, duals=reference.duals)
+                kinds.append(("warm+duals", [solve(problem, guess=guess, duals=reference.duals)
                                              for _ in range(args.repeats)]))
             for kind, runs in kinds:
                 last = runs[-1]
                 t = statistics.median(r.solve_time for r in runs)
                 rows.append((name, pitch, kind, last.converged, last.iterations, t,
                              t / max(last.iterations, 1), last.cost, np.rad2deg(last.final_pitch),
-                             1e3 * last.min_link_distance, last.stats.get("timings_s", {})))
+                             1e3 * last.min_link_distance, _timings(last)))
     header = (f"{'config':<12}{'pitch':>7}{'start':>11}{'conv':>6}{'iter':>6}{'time s':>9}"
               f"{'ms/iter':>9}{'cost':>11}{'final deg':>10}{'min dist mm':>12}")
     print(header)

@@ -10,10 +10,13 @@ Riccati sweep. That sweep and the linear rollout are ``mapaccum``s of SX stage
 Functions compiled to C (shared with ``ddp``); the derivatives of all stages are one
 mapped call of the compiled stage functions. Nothing runs in Python per stage.
 
-- Hessian: Gauss-Newton (the cost's constant Hessian plus the barrier's, definite by
-  construction) or exact (plus the curvature of the dynamics and of the margins),
-  regularised by ``delta I`` until every ``Q_uu`` of the sweep is definite (Ipopt's
-  inertia correction, read from the Riccati pivots).
+- Hessian: the cost's (constant), the barrier's ``J' Sigma J``, the margins'
+  curvature ``-lam' d2 h`` at the nodes within ``curvature_distance`` of contact, and
+  the dynamics' curvature ``nu' d2 F``: of the explicit midpoint step by default
+  (``"midpoint"``: it differs from RK4's by O(dt^3), and costs 2 ms for the 500
+  stages against 14 ms for RK4's own, ``"exact"``), or none (``"gauss_newton"``,
+  definite by construction). Regularised by ``delta I`` until every ``Q_uu`` of the
+  sweep is definite (Ipopt's inertia correction, read from the Riccati pivots).
 - Globalisation: Ipopt's filter line search (Wachter and Biegler 2006) on the
   infeasibility ``|gaps|_1 + |c - s|_1`` and the barrier objective ``f - mu sum log s``,
   fraction to the boundary for slacks and multipliers.
@@ -39,7 +42,7 @@ from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, model_stage, riccati_stage
 from cheetah_ocp.trajectory import Solution, evaluate
 
-Hessian = Literal["gauss_newton", "exact"]
+Hessian = Literal["midpoint", "exact", "gauss_newton"]
 Start = Literal["collision_free_box", "rest"]
 
 
@@ -48,9 +51,15 @@ class InteriorPointOptions:
     """Options of the Riccati interior-point solve.
 
     Attributes:
-        hessian: ``"exact"`` or ``"gauss_newton"`` (see the module). Measured on the
-            +90 deg drop: exact converged from rest in 120 iterations and warm in 30;
-            Gauss-Newton stalled (a line search failure cold, 500 iterations warm).
+        hessian: the dynamics' curvature (see the module): ``"midpoint"``, ``"exact"``
+            or ``"gauss_newton"``. Measured on the +-90 deg drops (default start):
+            midpoint 157 / 141 iterations in 2.6 / 2.7 s, exact 133 / 167 in 4.2 /
+            6.3 s; Gauss-Newton stalled (a line search failure from rest, 500
+            iterations warm).
+        curvature_distance: the margins' curvature is evaluated only at the nodes
+            where a margin is below this [m] (40 us a node; farther it is dropped).
+            Measured on the +-90 deg drops from the collision-free box's optimum: 0.01
+            m took 48 / 76 iterations in 1.2 / 1.9 s, all nodes 40 / 74 in 1.4 / 2.4 s.
         tol: tolerance on the scaled KKT error.
         max_iter: iteration cap.
         mu_init: initial barrier weight (of the scaled objective).
@@ -70,7 +79,8 @@ class InteriorPointOptions:
             as ``shooting`` does; ``"rest"`` from ``Problem.cold_start_guess``.
     """
 
-    hessian: Hessian = "exact"
+    hessian: Hessian = "midpoint"
+    curvature_distance: float = 0.01
     tol: float = 1e-8
     max_iter: int = 500
     mu_init: float = 1e-1
@@ -84,8 +94,10 @@ class InteriorPointOptions:
     start: Start = "collision_free_box"
 
     def __post_init__(self) -> None:
-        if self.hessian not in ("gauss_newton", "exact"):
-            raise SolverError(f"unknown hessian '{self.hessian}' (expected gauss_newton or exact)")
+        if self.hessian not in ("midpoint", "exact", "gauss_newton"):
+            raise SolverError(f"unknown hessian '{self.hessian}' (expected midpoint, exact or gauss_newton)")
+        if not self.curvature_distance >= 0:
+            raise SolverError(f"curvature_distance must be >= 0, got {self.curvature_distance}")
         if self.start not in ("collision_free_box", "rest"):
             raise SolverError(f"unknown start '{self.start}' (expected collision_free_box or rest)")
         if not (0 < self.mu_factor < 1 and min(self.mu_init, self.mu_warm, self.mu_box_start, self.tol) > 0):
@@ -119,6 +131,28 @@ def _sweep_stages(nx: int, nu: int, compiled: bool) -> list[ca.Function]:
     return _STAGES[key]
 
 
+_CURVATURES: dict[tuple[str, bool], ca.Function] = {}
+
+
+def _midpoint_curvature(problem: Problem, functions: OcpFunctions, compiled: bool) -> ca.Function:
+    """``(x, u, nu) -> h``: upper triangle of the Hessian of ``nu' F_mid(x, u)`` w.r.t. z, per stage.
+
+    ``F_mid = x + dt f(x + dt/2 f(x, u), u)``, the explicit midpoint step, whose
+    curvature differs from RK4's by O(dt^3) (the order of ``upper_triangle(nz)``).
+    """
+    key = (problem.fingerprint(), compiled)
+    if key not in _CURVATURES:
+        nx, nu, dt, f = problem.nx, problem.nu, problem.dt, functions.dynamics.f
+        x, u, lam = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("nu", nx)
+        z = ca.vertcat(x, u)
+        hess = ca.densify(ca.hessian(ca.dot(lam, dt * f(x + 0.5 * dt * f(x, u), u)), z)[0])
+        rows, cols = upper_triangle(nx + nu)
+        upper = ca.vertcat(*[hess[int(r), int(c)] for r, c in zip(rows, cols, strict=True)])
+        function = ca.Function("cat_midpoint_hess", [x, u, lam], [upper], ["x", "u", "nu"], ["hess_upper"])
+        _CURVATURES[key] = compile_functions([function], "cheetah_ocp_midpoint")[0] if compiled else function
+    return _CURVATURES[key]
+
+
 class _Evaluator:
     """The mapped stage Functions of one problem, evaluated on numpy arrays."""
 
@@ -128,22 +162,43 @@ class _Evaluator:
         nz = nx + nu
         self.n_upper = nz * (nz + 1) // 2
 
-        def mapped(function: ca.Function) -> ca.Function:
-            return function.map(N, "thread", options.threads) if options.threads > 1 else function.map(N)
+        def mapped(function: ca.Function, n: int = N) -> ca.Function:
+            return function.map(n, "thread", options.threads) if options.threads > 1 else function.map(n)
 
         self.step = Buffered(mapped(functions.step), [(N, nx), (N, nu)], [(N, nx)])
         self.step_jac = Buffered(mapped(functions.step_jac), [(N, nx), (N, nu)], [(N, nx), (N, nz, nx)])
-        self.step_hess = Buffered(mapped(functions.step_hess), [(N, nx), (N, nu), (N, nx)], [(N, self.n_upper)])
+        curvature = {"exact": functions.step_hess, "midpoint": _midpoint_curvature(problem, functions, compiled),
+                     "gauss_newton": None}[options.hessian]
+        self.step_hess = (Buffered(mapped(curvature), [(N, nx), (N, nu), (N, nx)], [(N, self.n_upper)])
+                          if curvature is not None else None)
+        self.mapped = mapped
         if nc:
             self.margin = Buffered(mapped(functions.collision), [(N, nu)], [(N, nc)])
             self.margin_jac = Buffered(mapped(functions.collision_jac), [(N, nu)], [(N, nc), (N, nu, nc)])
-            self.margin_hess = Buffered(mapped(functions.collision_hess), [(N, nu), (N, nc)],
-                                        [(N, nu * (nu + 1) // 2)])
+            self._margin_hess: dict[int, Buffered] = {}
+            self._collision_hess = functions.collision_hess
         riccati, model = (stage.mapaccum(N) for stage in _sweep_stages(nx, nu, compiled))
         self.riccati = Buffered(
             riccati, [(nx + nx * nx,), (N, nz, nx), (N, nx), (N, nz), (N, nz), (N, self.n_upper), (N, 2 * nu), (N,)],
             [(N, nx + nx * nx), (N, nu), (N, nx, nu), (N, 2)])
         self.model = Buffered(model, [(nx,), (N, nz, nx), (N, nu), (N, nx, nu), (N, nx)], [(N, nx), (N, nu)])
+
+
+    def margin_hess(self, joints: np.ndarray, mu: np.ndarray) -> np.ndarray:
+        """Upper triangles of the Hessians of ``mu_k' h(q_k)`` for a few nodes (n, 4), (n, nc) -> (n, 10).
+
+        Evaluated by a map over the smallest of N/16, N/8, ..., N nodes that holds them (padded).
+        """
+        n, nu = joints.shape
+        N = self.step.inputs[0].shape[0]
+        size = next(m for m in (N // 16, N // 8, N // 4, N // 2, N) if m >= n)
+        if size not in self._margin_hess:
+            self._margin_hess[size] = Buffered(self.mapped(self._collision_hess, size) if size > 1 else
+                                               self._collision_hess, [(size, nu), (size, mu.shape[1])],
+                                               [(size, nu * (nu + 1) // 2)])
+        padded_q, padded_mu = np.repeat(joints[:1], size, axis=0), np.zeros((size, mu.shape[1]))
+        padded_q[:n], padded_mu[:n] = joints, mu
+        return self._margin_hess[size](padded_q, padded_mu)[0][:n].copy()
 
 
 class _InteriorPoint:
@@ -230,20 +285,24 @@ class _InteriorPoint:
         return float(max(np.abs(r[1:, :nx]).max(initial=0.0), np.abs(r[:, nx:]).max(), np.abs(r_N).max()))
 
     def curvature(self, p: _Point) -> tuple[np.ndarray, np.ndarray]:
-        """Exact second-order terms: the dynamics' (N, n_upper) and the margins' on nodes 1..N (N, nu, nu)."""
+        """Second-order terms: the dynamics' (N, n_upper) and the margins' on nodes 1..N (N, nu, nu)."""
         start = time.perf_counter()
-        dyn = self.ev.step_hess(p.xs[:-1], p.us, p.nu_dyn)[0].copy()
+        dyn = self.zeros_upper if self.ev.step_hess is None else self.ev.step_hess(p.xs[:-1], p.us, p.nu_dyn)[0].copy()
         margins = np.zeros((self.N, self.nu, self.nu))
         if self.nc:
-            upper = self.ev.margin_hess(p.xs[1:, JOINT_ANGLES], -p.lam_q[:, 2 * self.nu:])[0]
-            rows, cols = self.hess4
-            margins[:, rows, cols] = upper
-            margins[:, cols, rows] = upper
+            near = np.flatnonzero(p.s_q[:, 2 * self.nu:].min(axis=1) < self.options.curvature_distance)
+            if len(near):
+                upper = self.ev.margin_hess(p.xs[near + 1, JOINT_ANGLES], -p.lam_q[near, 2 * self.nu:])
+                rows, cols = self.hess4
+                block = np.zeros((len(near), self.nu, self.nu))
+                block[:, rows, cols] = upper
+                block[:, cols, rows] = upper
+                margins[near] = block
         self.timers["derivatives"] += time.perf_counter() - start
         return dyn, margins
 
     def newton_step(self, p: _Point, lin: dict, mu: float, delta: float,
-                    curvature: tuple[np.ndarray, np.ndarray] | None) -> dict | None:
+                    curvature: tuple[np.ndarray, np.ndarray]) -> dict | None:
         """The condensed Newton step of the barrier problem by one Riccati sweep; None if not definite."""
         start = time.perf_counter()
         N, nx, nu = self.N, self.nx, self.nu
@@ -255,10 +314,8 @@ class _InteriorPoint:
         J_q = lin["J_q"]
         joint_grad = -np.einsum("kcj,kc->kj", J_q, gamma_q)  # (N, nu), nodes 1..N
         joint_hess = np.einsum("kci,kc,kcj->kij", J_q, sigma_q, J_q)  # (N, nu, nu), nodes 1..N
-        dyn_curv = self.zeros_upper
-        if curvature is not None:
-            dyn_curv, margin_curv = curvature
-            joint_hess = joint_hess + margin_curv
+        dyn_curv, margin_curv = curvature
+        joint_hess = joint_hess + margin_curv
         lz = lin["grad"].copy()
         lz[:, nx:] -= gamma_u[:, :nu] - gamma_u[:, nu:]
         lz[1:, JOINT_ANGLES] += joint_grad[:-1]
@@ -307,8 +364,9 @@ class _InteriorPoint:
         barrier = -mu * float(np.log(s_u).sum() + np.log(s_q).sum())
         return infeasibility, self.scale * self.cost(xs, us) + barrier
 
-    def run(self, xs: np.ndarray, us: np.ndarray, mu: float) -> tuple[_Point, str, bool, int, dict]:
-        """Iterate from (xs, us) (x_0 = x0) at barrier weight mu.
+    def run(self, xs: np.ndarray, us: np.ndarray, mu: float,
+            duals: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> tuple[_Point, str, bool, int, dict]:
+        """Iterate from (xs, us) (x_0 = x0) at barrier weight mu, with the multipliers ``duals`` if given.
 
         Returns:
             The last iterate, the status, whether it converged, the iteration count
@@ -318,10 +376,11 @@ class _InteriorPoint:
         _, c_u, c_q = self.constraints(xs, us)
         s_u, s_q = np.maximum(c_u, self.options.bound_push), np.maximum(c_q, self.options.bound_push)
         p = _Point(xs=xs, us=us, s_u=s_u, s_q=s_q, lam_u=mu / s_u, lam_q=mu / s_q, nu_dyn=np.zeros((N, nx)))
+        if duals is not None:
+            p.nu_dyn, p.lam_u, p.lam_q = (np.array(d, dtype=float) for d in duals)
         delta, delta_last = 0.0, 0.0
         filter_: list[tuple[float, float]] = []
         theta_max = theta_min = None
-        exact = self.options.hessian == "exact"
         status, converged, iterations = "max_iter", False, 0
         errors = {}
         while True:
@@ -345,7 +404,7 @@ class _InteriorPoint:
                 filter_ = []
             if iterations >= self.options.max_iter:
                 break
-            curv = self.curvature(p) if exact else None
+            curv = self.curvature(p)
             step = self.newton_step(p, lin, mu, 0.0, curv)
             if step is None:
                 scale = self.options.cost_scale
@@ -441,6 +500,7 @@ def solve_interior_point(
     problem: Problem,
     options: InteriorPointOptions = InteriorPointOptions(),
     guess: tuple[np.ndarray, np.ndarray] | None = None,
+    duals: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     compiled: bool = True,
 ) -> Solution:
     """Solve a falling-cat problem by the Riccati interior-point method.
@@ -453,16 +513,21 @@ def solve_interior_point(
             ``mu_warm``; from scratch when None, as ``options.start`` says (the
             iterations and time of a first solve in the collision-free box are counted
             in the result's). The guess's first state is replaced by x0.
+        duals: ``Solution.duals`` of an earlier interior-point solve (a neighbouring
+            drop's): the multipliers of the gaps (N, 10), of the torque bounds (N, 8) and
+            of the joint bounds and margins (N, 8 + nc), all but the first positive.
+            Measured from the drop 5 deg closer to level: 27 / 42 iterations at +-90
+            deg against 42 / 49 without.
         compiled: compile the stage functions and the sweeps to C (cached on disk).
 
     Returns:
-        The ``Solution`` (``solver="ip"``); ``converged`` is True only when
-        the KKT error met ``tol``. ``stats`` holds the final KKT errors, the barrier
+        The ``Solution`` (``solver="ip"``, ``duals`` its multipliers); ``converged``
+        is True only when the KKT error met ``tol``. ``stats`` holds the final KKT errors, the barrier
         weight, the time per part [s] and counters.
 
     Raises:
-        SolverError: the guess has the wrong shape or non-finite values, or x0 violates
-            the self-collision constraint.
+        SolverError: the guess or the duals have the wrong shape or values, or x0
+            violates the self-collision constraint.
     """
     N, nx, nu = problem.N, problem.nx, problem.nu
     stats: dict = {"hessian": options.hessian}
@@ -487,15 +552,23 @@ def solve_interior_point(
         raise SolverError("warm start holds non-finite values")
     solver = _solver(problem, options, compiled)
     functions = solver.functions
+    if duals is not None:
+        shapes = [(N, nx), (N, 2 * nu), (N, 2 * nu + functions.nc)]
+        if len(duals) != 3 or [np.shape(d) for d in duals] != shapes:
+            raise SolverError(f"duals must be three arrays of shapes {shapes} (Solution.duals of an "
+                              f"interior-point solve), got {[np.shape(d) for d in duals]}")
+        if not all(np.all(np.isfinite(d)) for d in duals) or not (np.all(duals[1] > 0) and np.all(duals[2] > 0)):
+            raise SolverError("duals must be finite, and the bounds' multipliers positive")
     if functions.nc and np.asarray(functions.collision(problem.x0[JOINT_ANGLES])).min() < 0:
         raise SolverError("the initial joint angles violate the self-collision constraint "
                           f"(links closer than {problem.limits.self_collision_clearance} m)")
     xs[0] = problem.x0
     start = time.perf_counter()
-    p, status, converged, count, errors = solver.run(xs, us, mu)
+    p, status, converged, count, errors = solver.run(xs, us, mu, duals)
     stats.update(errors)
     stats.update({f"time_{name}_s": float(value) for name, value in solver.timers.items()})
     stats.update({name: int(value) for name, value in solver.counts.items()})
     return evaluate(problem, p.xs, p.us, functions.step, cost=solver.cost(p.xs, p.us), status=status,
                     converged=converged, iterations=iterations + count,
-                    solve_time=solve_time + time.perf_counter() - start, solver="ip", stats=stats)
+                    solve_time=solve_time + time.perf_counter() - start, solver="ip", stats=stats,
+                    duals=(p.nu_dyn, p.lam_u, p.lam_q))

@@ -50,7 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="initial pitch [deg], in [-180, 180]; positive is nose down")
     parser.add_argument("--pitch-rate", type=_finite, default=0.0, help="initial pitch rate [deg/s]")
     parser.add_argument("--solver", default="ipopt",
-                        help=f"one of {', '.join(SOLVERS)} (ip: the Riccati interior point of cheetah_ocp.interior_point)")
+                        help=f"one of {', '.join(SOLVERS)} (ip: the Riccati interior point)")
     parser.add_argument("--model", default="hardware", help=f"model variant, one of {', '.join(VARIANTS)}")
     parser.add_argument("--box", default=DEFAULT_BOX,
                         help=f"joint box, one of {', '.join(JOINT_BOXES)} (all but "

@@ -48,7 +48,9 @@ class Solution:
             when links overlap.
         closest_links: the two links of ``min_link_distance``.
         stats: further solver statistics (JSON-ready).
-        duals: multipliers ``(lam_g, lam_x)`` of the shooting NLP, for warm starts.
+        duals: multipliers for warm starts of the solver that found it: ``(lam_g, lam_x)``
+            of the shooting NLP (Ipopt), or the interior point's (gaps, torque bounds,
+            joint bounds and margins); None for the others.
     """
 
     problem: Problem

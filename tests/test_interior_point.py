@@ -1,0 +1,361 @@
+"""The Riccati interior point: Ipopt's optima, first-order optimality, the three Hessians, warm starts,
+honest reports, input checks and the command line.
+
+Every problem here has dt = 1 ms, so one compiled stage library (cached in
+``~/.cache/cheetah_ocp``; building it, the collision and the sweep libraries took a first run
+80 s on 2 cores) serves them all, and they are short (N = 50 or 60): each solve
+takes a fraction of a second once compiled. The tolerances were set about 10x looser
+than the differences measured on this machine (quoted next to each).
+"""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from cheetah_ocp.collision import CLEARANCE
+from cheetah_ocp.exceptions import SolverError
+from cheetah_ocp.interior_point import InteriorPointOptions, solve_interior_point
+from cheetah_ocp.ocp_functions import build_ocp_functions
+from cheetah_ocp.problem import JOINT_ANGLES, Limits, Problem, standing_state
+from cheetah_ocp.shooting import ShootingOptions, solve_shooting
+from cheetah_ocp.solve import main
+
+TOL = InteriorPointOptions().tol
+PITCH = 0  # state index of the pitch
+ANGLES = [0, 2, 3, 4, 5]  # pitch and joint angles [rad]
+RATES = [1, 6, 7, 8, 9]  # their rates [rad/s]
+
+
+def _boxed(model, pitch_deg: float) -> Problem:
+    """A 50 ms drop at dt 1 ms (N = 50) in the collision-free box (no self-collision constraint)."""
+    return Problem(model=model, horizon=0.05, dt=1e-3,
+                   limits=Limits.for_model(model, "collision_free")).with_initial_pitch(np.deg2rad(pitch_deg))
+
+
+def _boots_problem(model) -> Problem:
+    """An optimum asked to push a boot into the other (``test_collision_constraints``): N = 60,
+    the mechanical box with the self-collision constraint, which is active at the optimum."""
+    start, target = standing_state(), standing_state()
+    start[2:6] = (1.067, -1.147, 0.667, -1.547)  # 54 mm apart
+    target[2:6] = (1.283, -0.823, 0.583, -1.523)  # front boot 16 mm into the hind boot
+    return Problem(model=model, horizon=0.06, dt=1e-3, x0=start, x_des=target)
+
+
+@pytest.fixture(scope="module")
+def boxed(planar_model):
+    """+90 deg: the front hip torque saturates and joints reach their bounds."""
+    return _boxed(planar_model, 90.0)
+
+
+@pytest.fixture(scope="module")
+def easy(planar_model):
+    """+30 deg: no torque or joint bound is active at the optimum (checked where used)."""
+    return _boxed(planar_model, 30.0)
+
+
+@pytest.fixture(scope="module")
+def boots(planar_model):
+    return _boots_problem(planar_model)
+
+
+@pytest.fixture(scope="module")
+def problems(boxed, easy, boots):
+    return {"boxed": boxed, "easy": easy, "boots": boots}
+
+
+@pytest.fixture(scope="module")
+def ip(problems):
+    """The default (midpoint curvature) solve of each problem."""
+    return {name: solve_interior_point(problem) for name, problem in problems.items()}
+
+
+@pytest.fixture(scope="module")
+def functions(problems):
+    """Stage functions in CasADi's virtual machine: independent of the solver's compiled library."""
+    return {name: build_ocp_functions(problem, compiled=False) for name, problem in problems.items()}
+
+
+def _task_cost(problem: Problem, xs: np.ndarray, us: np.ndarray) -> float:
+    """The cost of the problem's docstring, written out again."""
+    w, dx = problem.weights, xs - problem.x_des
+    running = problem.dt * (np.sum(w.Q * dx[:-1] ** 2) + np.sum(w.R * us**2))
+    return float(running + np.sum(w.Qf * dx[-1] ** 2))
+
+
+def _rollout(fns, x0: np.ndarray, us: np.ndarray) -> np.ndarray:
+    xs = [np.asarray(x0, float)]
+    for u in us:
+        xs.append(np.asarray(fns.step(xs[-1], u)).ravel())
+    return np.array(xs)
+
+
+def _reduced_gradient(problem: Problem, fns, us: np.ndarray) -> np.ndarray:
+    """dJ/du (N, 4) of the cost of the torques rolled out from x0 (adjoint recursion)."""
+    w, dt = problem.weights, problem.dt
+    xs = _rollout(fns, problem.x0, us)
+    lam = 2.0 * w.Qf * (xs[-1] - problem.x_des)
+    grad = np.zeros_like(us)
+    for k in range(problem.N - 1, -1, -1):
+        jac = np.asarray(fns.step_jac(xs[k], us[k])[1])  # (10, 14)
+        grad[k] = 2.0 * dt * w.R * us[k] + jac[:, 10:].T @ lam
+        lam = 2.0 * dt * w.Q * (xs[k] - problem.x_des) + jac[:, :10].T @ lam
+    return grad
+
+
+def _assert_within_limits(solution) -> None:
+    lim = solution.problem.limits
+    assert np.all(np.abs(solution.us) <= lim.torque + 1e-6)
+    assert np.all(solution.xs[:, JOINT_ANGLES] >= lim.joint_lower - 1e-6)
+    assert np.all(solution.xs[:, JOINT_ANGLES] <= lim.joint_upper + 1e-6)
+
+
+def _margins(fns, xs: np.ndarray) -> np.ndarray:
+    """Self-collision margins (nc, N) of nodes 1..N [m], >= 0 when feasible."""
+    return np.asarray(fns.collision.map(len(xs) - 1)(xs[1:, JOINT_ANGLES].T))
+
+
+# --- 1. agreement with Ipopt ---------------------------------------------------------------------
+
+def test_agrees_with_ipopt_in_the_collision_free_box(boxed, ip):
+    ipopt = solve_shooting(boxed)
+    solution = ip["boxed"]
+    assert ipopt.converged
+    assert solution.converged and solution.status == "converged" and solution.solver == "ip"
+    # The bounds are active: the front hip torque saturates (to within the slack the last
+    # barrier weight leaves: 1.2e-3 N m, Ipopt's 1.0e-3), joints reach their bounds.
+    assert np.abs(solution.us[:, 0]).max() > boxed.limits.torque[0] - 5e-3
+    assert solution.joint_limit_margin() < 1e-6
+    # Measured: cost rel 5.0e-9; pitch and joint angles 2.2e-6 rad, rates 2.5e-4 rad/s,
+    # torques 0.014 N m (the saturating front hip; at most 6e-3 elsewhere).
+    assert solution.cost == pytest.approx(ipopt.cost, rel=5e-8)
+    np.testing.assert_allclose(solution.xs[:, ANGLES], ipopt.xs[:, ANGLES], atol=3e-5)
+    np.testing.assert_allclose(solution.xs[:, RATES], ipopt.xs[:, RATES], atol=3e-3)
+    np.testing.assert_allclose(solution.us, ipopt.us, atol=0.15)
+    _assert_within_limits(solution)
+    assert solution.joint_limit_margin() >= -1e-6
+    json.dumps(solution.stats)
+
+
+def test_agrees_with_ipopt_where_the_self_collision_constraint_is_active(boots, ip, functions):
+    # Ipopt relaxes the bounds of its constraints by bound_relax_factor (1e-8): by default
+    # its margins end at -9.9e-9 m, which at their multiplier (1153) buys the 1.2e-5 of
+    # cost (rel 1.3e-7) that it was measured below the IP. Without the relaxation the two
+    # optima agree to rel 7.5e-9.
+    ipopt = solve_shooting(boots, ShootingOptions(extra={"bound_relax_factor": 0.0}))
+    solution = ip["boots"]
+    assert ipopt.converged
+    assert solution.converged and solution.status == "converged" and solution.solver == "ip"
+    # Measured: rel 7.5e-9; pitch and joint angles 1.6e-7 rad, rates 1.6e-5 rad/s, torques 6.4e-4 N m.
+    assert solution.cost == pytest.approx(ipopt.cost, rel=1e-7)
+    np.testing.assert_allclose(solution.xs[:, ANGLES], ipopt.xs[:, ANGLES], atol=2e-6)
+    np.testing.assert_allclose(solution.xs[:, RATES], ipopt.xs[:, RATES], atol=2e-4)
+    np.testing.assert_allclose(solution.us, ipopt.us, atol=7e-3)
+    _assert_within_limits(solution)
+    margins = _margins(functions["boots"], solution.xs)
+    assert margins.min() >= -1e-8  # the IP's slacks keep c >= 0 up to the primal error (measured 8e-10)
+    assert margins.min() == pytest.approx(0.0, abs=1e-6)  # active: it stops at the clearance
+    assert solution.min_link_distance >= CLEARANCE - 1e-5  # coal, on the URDF's geometry
+
+    # Without the constraint the same problem would push the boots into each other.
+    free = dataclasses.replace(boots, limits=dataclasses.replace(boots.limits, self_collision_clearance=None))
+    unconstrained = solve_interior_point(free)
+    assert unconstrained.converged
+    assert unconstrained.min_link_distance < 0  # measured -20 mm (links overlap)
+    assert unconstrained.cost < solution.cost  # measured 69.17 against 96.47
+
+
+# --- 2. first-order optimality -------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", ["boxed", "easy", "boots"])
+def test_reported_kkt_errors_and_an_independent_check(name, problems, ip, functions):
+    problem, solution, fns = problems[name], ip[name], functions[name]
+    assert solution.converged
+    stats = solution.stats
+    # The stopping rule scales stationarity and complementarity by max(1, mean |multiplier| / 100);
+    # measured here: stationarity <= 3.5e-10, primal <= 6.9e-9, complementarity <= 3.8e-9, mu <= 2.5e-9.
+    assert stats["primal"] <= TOL
+    assert stats["stationarity"] <= TOL and stats["complementarity"] <= TOL
+    assert 0 < stats["mu"] < TOL
+    # Independently: the dynamics gaps through the (uncompiled) RK4 step, the initial state, the cost.
+    x_next = np.asarray(fns.step.map(problem.N)(solution.xs[:-1].T, solution.us.T)).T
+    assert np.abs(x_next - solution.xs[1:]).max() < 1e-8  # measured <= 6.9e-9
+    np.testing.assert_array_equal(solution.xs[0], problem.x0)
+    assert solution.max_constraint_violation < 1e-6
+    assert solution.cost == pytest.approx(_task_cost(problem, solution.xs, solution.us), rel=1e-12)
+    assert solution.resimulation_gap_deg < 1e-6  # numeric Pinocchio, measured <= 5.5e-8 deg
+    if problem.limits.self_collision_clearance is not None:
+        assert _margins(fns, solution.xs).min() >= -1e-8
+
+
+def test_reduced_gradient_vanishes_where_no_bound_is_active(easy, ip, functions):
+    """At +30 deg nothing is active: the torques must zero the gradient of the rolled-out cost."""
+    solution, fns = ip["easy"], functions["easy"]
+    lim = easy.limits
+    assert np.abs(solution.us).max(axis=0).max() < 0.9 * lim.torque.min()  # measured: 22 of >= 36 N m
+    assert solution.joint_limit_margin() > 0.1  # measured 0.18 rad
+    grad = _reduced_gradient(easy, fns, solution.us)
+    reference = _reduced_gradient(easy, fns, np.zeros_like(solution.us))
+    # Measured: 2.1e-7 at the optimum against 2.0 at zero torques.
+    assert np.abs(reference).max() > 1.0
+    assert np.abs(grad).max() < 2e-6
+    # And it is a minimum: perturbed torques, rolled out (feasible by construction), cost more.
+    rng = np.random.default_rng(0)
+    base = _task_cost(easy, _rollout(fns, easy.x0, solution.us), solution.us)
+    for _ in range(5):
+        us = solution.us + 0.05 * rng.standard_normal(solution.us.shape)
+        assert _task_cost(easy, _rollout(fns, easy.x0, us), us) > base
+
+
+# --- 3. the other Hessians ------------------------------------------------------------------
+
+# Measured rel difference to the default (midpoint curvature) optimum: exact: easy 1.1e-11
+# (8 iterations), boxed 7.3e-9 (17), boots 4.5e-13 (22); Gauss-Newton: easy 4.1e-10 (15),
+# boxed 8.9e-11 (22), boots 4.8e-10 (24).
+@pytest.mark.parametrize("hessian", ["exact", "gauss_newton"])
+@pytest.mark.parametrize(("name", "rel"), [("easy", 5e-9), ("boxed", 1e-7), ("boots", 5e-9)])
+def test_other_hessians_reach_the_same_optimum(hessian, name, rel, problems, ip):
+    solution = solve_interior_point(problems[name], InteriorPointOptions(hessian=hessian, max_iter=100))
+    assert solution.converged, solution.status
+    assert solution.stats["hessian"] == hessian
+    assert solution.cost == pytest.approx(ip[name].cost, rel=rel)
+    assert solution.max_constraint_violation < 1e-6
+    _assert_within_limits(solution)
+
+
+# --- 4. warm starts ------------------------------------------------------------------------------
+
+def test_warm_start_from_a_neighbouring_drop_in_the_box(boxed, ip):
+    neighbour = solve_interior_point(boxed.with_initial_pitch(np.deg2rad(85.0)))
+    cold = ip["boxed"]
+    warm = solve_interior_point(boxed, guess=(neighbour.xs, neighbour.us))
+    assert neighbour.converged and warm.converged
+    np.testing.assert_array_equal(warm.xs[0], boxed.x0)  # the guess's first state is replaced
+    assert warm.iterations < cold.iterations  # measured 14 against 17
+    assert warm.cost == pytest.approx(cold.cost, rel=1e-7)  # measured rel 7.4e-9
+    # With the neighbour's multipliers too.
+    with_duals = solve_interior_point(boxed, guess=(neighbour.xs, neighbour.us), duals=neighbour.duals)
+    assert with_duals.converged and with_duals.iterations <= warm.iterations  # measured 11 against 14
+    assert with_duals.cost == pytest.approx(cold.cost, rel=1e-7)
+
+
+def test_warm_start_from_a_neighbouring_drop_on_the_constraint(boots, ip):
+    # Pitch +3 deg. (From +5 deg, the warm start reaches another local optimum, cost 89.383
+    # against 96.470, which Ipopt also reaches from that guess: a property of the problem.)
+    x0 = boots.x0.copy()
+    x0[PITCH] = np.deg2rad(3.0)
+    neighbour = solve_interior_point(boots.with_initial_state(x0))
+    rest = solve_interior_point(boots, InteriorPointOptions(start="rest"))
+    cold = ip["boots"]
+    warm = solve_interior_point(boots, guess=(neighbour.xs, neighbour.us))
+    assert neighbour.converged and warm.converged and rest.converged
+    assert warm.iterations < rest.iterations < cold.iterations  # measured 7, 11, 22 (13 + 9)
+    assert warm.cost == pytest.approx(cold.cost, rel=5e-9)  # measured rel 4.7e-10
+    assert warm.min_link_distance >= CLEARANCE - 1e-5
+    assert "start" not in warm.stats  # a guess skips the collision-free start
+
+
+# --- 5. honest non-convergence -------------------------------------------------------------------
+
+def test_max_iter_is_reported_honestly(boxed, boots):
+    short = solve_interior_point(boxed, InteriorPointOptions(max_iter=2))
+    assert not short.converged and short.status == "max_iter" and short.iterations == 2
+    stats = short.stats
+    assert max(stats["stationarity"], stats["primal"], stats["complementarity"]) > TOL  # measured 5.7e-2
+    json.dumps(stats)
+
+    # With the collision-free start, both solves stop: their iterations add up.
+    short = solve_interior_point(boots, InteriorPointOptions(max_iter=2))
+    assert not short.converged and short.status == "max_iter"
+    assert short.stats["start"]["status"] == "max_iter" and short.iterations == 4
+
+
+# --- 6. input checks ---------------------------------------------------------------------------
+
+def test_bad_guesses_are_refused(easy):
+    xs, us = easy.cold_start_guess()
+    with pytest.raises(SolverError, match=r"warm start must be xs \(51, 10\) and us \(50, 4\), got \(3, 10\)"):
+        solve_interior_point(easy, guess=(np.zeros((3, 10)), us))
+    with pytest.raises(SolverError, match=r"got \(51, 10\) and \(50, 3\)"):
+        solve_interior_point(easy, guess=(xs, np.zeros((50, 3))))
+    bad = us.copy()
+    bad[7, 2] = np.nan
+    with pytest.raises(SolverError, match="warm start holds non-finite values"):
+        solve_interior_point(easy, guess=(xs, bad))
+    bad = xs.copy()
+    bad[5, 1] = np.inf
+    with pytest.raises(SolverError, match="warm start holds non-finite values"):
+        solve_interior_point(easy, guess=(bad, us))
+
+
+def test_bad_duals_are_refused(easy, ip):
+    duals = ip["easy"].duals
+    assert [d.shape for d in duals] == [(50, 10), (50, 8), (50, 8)]  # no margins in the box
+    with pytest.raises(SolverError, match=r"duals must be three arrays of shapes"):
+        solve_interior_point(easy, guess=(ip["easy"].xs, ip["easy"].us), duals=duals[:2])
+    with pytest.raises(SolverError, match=r"duals must be three arrays of shapes"):
+        solve_interior_point(easy, duals=(duals[0], duals[1], np.ones((50, 14))))
+    with pytest.raises(SolverError, match="bounds' multipliers positive"):
+        solve_interior_point(easy, duals=(duals[0], -duals[1], duals[2]))
+    with pytest.raises(SolverError, match="must be finite"):
+        solve_interior_point(easy, duals=(np.full((50, 10), np.nan), duals[1], duals[2]))
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    ({"hessian": "bogus"}, "unknown hessian 'bogus'"),
+    ({"curvature_distance": -1.0}, "curvature_distance must be >= 0"),
+    ({"start": "x"}, "unknown start 'x'"),
+    ({"mu_factor": 1.5}, r"mu_factor must be in \(0, 1\)"),
+    ({"mu_factor": 0.0}, r"mu_factor must be in \(0, 1\)"),
+    ({"tol": 0.0}, "tol and the initial barrier weights positive"),
+    ({"mu_init": -1.0}, "tol and the initial barrier weights positive"),
+    ({"max_iter": -1}, "max_iter must be non-negative"),
+    ({"threads": 0}, "threads positive"),
+])
+def test_bad_options_are_refused(options, message):
+    with pytest.raises(SolverError, match=message):
+        InteriorPointOptions(**options)
+
+
+def test_colliding_initial_state_is_refused(planar_model):
+    x0 = standing_state()
+    x0[2:6] = (0.78, -1.58, -1.0, -0.3)  # front thigh through the hind shank
+    with pytest.raises(SolverError, match="initial joint angles violate the self-collision"):
+        solve_interior_point(Problem(model=planar_model, horizon=0.004, x0=x0))
+
+
+# --- 7. the two cold starts ---------------------------------------------------------------------
+
+def test_rest_and_collision_free_box_starts_both_converge(boots, ip):
+    box = ip["boots"]
+    rest = solve_interior_point(boots, InteriorPointOptions(start="rest"))
+    assert box.converged and rest.converged, rest.status
+    first = box.stats["start"]
+    assert first["box"] == "collision_free" and first["status"] == "converged"
+    assert box.iterations > first["iterations"] > 0  # measured 22 in all, 13 in the box
+    assert "start" not in rest.stats
+    # Here both reach the same optimum (measured rel 1.6e-8; not true of every problem).
+    assert rest.cost == pytest.approx(box.cost, rel=2e-7)
+    assert rest.min_link_distance >= CLEARANCE - 1e-5
+    _assert_within_limits(rest)
+
+
+# --- 8. command line -----------------------------------------------------------------------------
+
+def test_cli_solves_with_ip(capsys):
+    assert main(["--pitch", "30", "--solver", "ip", "--horizon", "0.05", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["converged"] is True and report["status"] == "converged" and report["solver"] == "ip"
+    assert report["initial_pitch_deg"] == pytest.approx(30.0)
+    assert report["final_pitch_deg"] < 30.0
+    assert report["max_constraint_violation"] < 1e-6
+    assert report["min_link_distance_m"] >= CLEARANCE - 1e-5  # mechanical box: the constraint is on
+
+
+def test_cli_refuses_starts_with_ip(capsys):
+    assert main(["--pitch", "30", "--solver", "ip", "--starts", "2", "--horizon", "0.05"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.startswith("error: ") and "--starts 2" in captured.err and "--solver ip" in captured.err
+    assert captured.err.count("\n") == 1 and "Traceback" not in captured.err
