@@ -9,8 +9,8 @@ collision-free box's optimum is Ipopt's); ``ipopt-box`` and ``fatrop-box`` the
 collision-free box alone (no constraint); ``ip``, ``ip-rest`` and ``ip-box`` the same
 three with the Riccati interior point (``cheetah_ocp.interior_point``, exact Hessian).
 Cold: from scratch. Warm: from the solution
-of the drop 5 deg away, its states shifted by the change of x0; for Ipopt also
-"warm+duals", with that solution's multipliers (Ipopt's warm-start options). The first run
+of the drop 5 deg away, its states shifted by the change of x0; for Ipopt and the IP
+also "warm+duals", with that solution's multipliers (for Ipopt, its warm-start options). The first run
 compiles the stage functions (cached). Reference figures measured on this kind of
 machine for the same problem, from the project's issue: a straightforward CasADi +
 Ipopt implementation 36-44 s cold and 4.5 s warm; Crocoddyl's BoxFDDP 17-23 s cold;
@@ -49,7 +49,7 @@ def _solver(backend: str, start: str, threads: int):
         options = InteriorPointOptions(threads=threads, start=start)
 
         def solve(problem: Problem, guess=None, duals=None) -> Solution:
-            return solve_interior_point(problem, options, guess=guess)
+            return solve_interior_point(problem, options, guess=guess, duals=duals)
         return solve
     options = ShootingOptions(backend=backend, threads=threads, start=start)
 
@@ -92,7 +92,7 @@ def main() -> None:
             shifted = reference.xs + (problem.x0 - neighbour.x0)
             guess = (shifted, reference.us)
             kinds = [("cold", colds), ("warm", [solve(problem, guess=guess) for _ in range(args.repeats)])]
-            if backend == "ipopt":  # Ipopt also takes the neighbour's multipliers
+            if backend in ("ipopt", "ip"):  # these also take the neighbour's multipliers
                 kinds.append(("warm+duals", [solve(problem, guess=guess, duals=reference.duals)
                                              for _ in range(args.repeats)]))
             for kind, runs in kinds:

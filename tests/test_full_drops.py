@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from cheetah_ocp.collision import CLEARANCE
+from cheetah_ocp.interior_point import solve_interior_point
 from cheetah_ocp.multistart import solve_multistart
 from cheetah_ocp.problem import Limits, Problem
 from cheetah_ocp.shooting import ShootingOptions, solve_shooting
@@ -11,19 +12,22 @@ from cheetah_ocp.shooting import ShootingOptions, solve_shooting
 _SOLVED: dict = {}
 
 
-def _solve(model, pitch_deg, box):
-    key = (model.variant, pitch_deg, box)
+def _solve(model, pitch_deg, box, solver="ipopt"):
+    key = (model.variant, pitch_deg, box, solver)
     if key not in _SOLVED:
         problem = Problem(model=model, limits=Limits.for_model(model, box)).with_initial_pitch(np.deg2rad(pitch_deg))
-        _SOLVED[key] = problem, solve_shooting(problem, ShootingOptions(threads=2))
+        solution = (solve_interior_point(problem) if solver == "ip" else
+                    solve_shooting(problem, ShootingOptions(threads=2)))
+        _SOLVED[key] = problem, solution
     return _SOLVED[key]
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("solver", ["ipopt", "ip"])
 @pytest.mark.parametrize("box", ["mechanical", "collision_free"])
 @pytest.mark.parametrize("pitch_deg", [-90, -60, -30, 0, 30, 60, 90])
-def test_full_drop_is_optimal_physical_and_collision_free(pitch_deg, box, planar_model):
-    problem, s = _solve(planar_model, pitch_deg, box)
+def test_full_drop_is_optimal_physical_and_collision_free(pitch_deg, box, solver, planar_model):
+    problem, s = _solve(planar_model, pitch_deg, box, solver)
     assert s.converged, s.status
     lim = problem.limits
     assert np.all(np.abs(s.us) <= lim.torque + 1e-6)
@@ -35,10 +39,11 @@ def test_full_drop_is_optimal_physical_and_collision_free(pitch_deg, box, planar
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("solver", ["ipopt", "ip"])
 @pytest.mark.parametrize("pitch_deg", [-90, 90])
-def test_default_problem_lands_within_5_deg(pitch_deg, planar_model):
+def test_default_problem_lands_within_5_deg(pitch_deg, solver, planar_model):
     """Collision-free landings from +-90 deg: within 5 deg (the issue asks 4; see the next test)."""
-    _, s = _solve(planar_model, pitch_deg, "mechanical")
+    _, s = _solve(planar_model, pitch_deg, "mechanical", solver)
     assert abs(np.rad2deg(s.final_pitch)) <= 5.0
 
 
