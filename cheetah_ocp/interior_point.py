@@ -355,11 +355,16 @@ class _InteriorPoint:
         self.timers["riccati"] += time.perf_counter() - start
         return step
 
-    def measures(self, xs: np.ndarray, us: np.ndarray, s_u: np.ndarray, s_q: np.ndarray,
-                 mu: float) -> tuple[float, float]:
-        """The filter's two measures of a point: infeasibility ``|gaps|_1 + |c - s|_1`` and barrier objective."""
-        self.counts["trial_points"] += 1
-        gaps, c_u, c_q = self.constraints(xs, us)
+    def measures(self, xs: np.ndarray, us: np.ndarray, s_u: np.ndarray, s_q: np.ndarray, mu: float,
+                 values: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> tuple[float, float]:
+        """The filter's two measures of a point: infeasibility ``|gaps|_1 + |c - s|_1`` and barrier objective.
+
+        ``values``: the point's (gaps, c_u, c_q) when known; evaluated otherwise.
+        """
+        if values is None:
+            self.counts["trial_points"] += 1
+            values = self.constraints(xs, us)
+        gaps, c_u, c_q = values
         infeasibility = float(np.abs(gaps).sum() + np.abs(c_u - s_u).sum() + np.abs(c_q - s_q).sum())
         barrier = -mu * float(np.log(s_u).sum() + np.log(s_q).sum())
         return infeasibility, self.scale * self.cost(xs, us) + barrier
@@ -426,7 +431,7 @@ class _InteriorPoint:
             alpha_dual = min(_fraction_to_boundary(p.lam_u, step["dlam_u"], tau),
                              _fraction_to_boundary(p.lam_q, step["dlam_q"], tau))
             t0 = time.perf_counter()
-            theta, phi = self.measures(p.xs, p.us, p.s_u, p.s_q, mu)
+            theta, phi = self.measures(p.xs, p.us, p.s_u, p.s_q, mu, (lin["gaps"], lin["c_u"], lin["c_q"]))
             if theta_max is None:
                 theta_max, theta_min = 1e4 * max(1.0, theta), 1e-4 * max(1.0, theta)
             slope = step["slope"]
