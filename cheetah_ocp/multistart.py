@@ -3,8 +3,8 @@
 The falling-cat problem with the self-collision constraint has many local optima
 (the legs can pass each other in several orders); Ipopt reaches one per start.
 ``solve_multistart`` solves from the default start and from random collision-free
-starts, and returns the converged solution of lowest cost, with every start's
-result in its ``stats``. Measured on the +-90 deg drops (docs/solver.md): with seed
+starts, with Ipopt or the Riccati interior point, and returns the converged solution
+of lowest cost, with every start's result in its ``stats``. Measured on the +-90 deg drops (docs/solver.md): with seed
 0, of four random starts one found an optimum 12 % below the default start's at +90
 deg (landing +3.61 deg against +4.39); with seed 1 none of eight did. At -90 deg the
 default start had reached the best optimum found.
@@ -13,11 +13,13 @@ default start had reached the best optimum found.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 
 from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import SolverError
+from cheetah_ocp.interior_point import InteriorPointOptions, solve_interior_point
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.shooting import ShootingOptions, shooting_nlp, solve_shooting
 from cheetah_ocp.trajectory import Solution
@@ -80,15 +82,32 @@ def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float 
     return starts
 
 
+def _solver(options: ShootingOptions | InteriorPointOptions,
+            compiled: bool) -> Callable[[Problem, tuple[np.ndarray, np.ndarray] | None], Solution]:
+    """``solve(problem, guess)`` with the options' solver; a random guess is solved as a cold start.
+
+    The interior point starts a guess at ``mu_warm``, for a neighbour's optimum: a random
+    rollout starts at ``mu_init`` (measured on the +90 deg drop, seed 0: at 1e-3 two of
+    four random starts ended in line-search failures, at ``mu_init`` none did).
+    """
+    if isinstance(options, InteriorPointOptions):
+        random_options = dataclasses.replace(options, mu_warm=options.mu_init)
+        return lambda problem, guess: solve_interior_point(
+            problem, options if guess is None else random_options, guess=guess, compiled=compiled)
+    return lambda problem, guess: solve_shooting(problem, options, guess=guess, compiled=compiled)
+
+
 def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
-                     options: ShootingOptions | None = None, compiled: bool = True) -> Solution:
+                     options: ShootingOptions | InteriorPointOptions | None = None,
+                     compiled: bool = True) -> Solution:
     """Solve a drop from the default start and ``starts`` random ones; keep the best optimum.
 
     Args:
         problem: the drop.
         starts: number of random starts besides the default one (``random_starts``).
         seed: of the random starts.
-        options: of every solve (``ShootingOptions()`` when None).
+        options: of every solve: ``ShootingOptions`` (Ipopt or FATROP, the default) or
+            ``InteriorPointOptions`` (the Riccati interior point).
         compiled: compile the stage functions (cached on disk).
 
     Returns:
@@ -97,8 +116,9 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
         ``stats["starts"]`` lists each start's cost, final pitch [deg] and status.
     """
     options = options if options is not None else ShootingOptions()
-    solutions = [solve_shooting(problem, options, compiled=compiled)]
-    solutions += [solve_shooting(problem, options, guess=guess, compiled=compiled)
+    solve = _solver(options, compiled)
+    solutions = [solve(problem, None)]
+    solutions += [solve(problem, guess)
                   for guess in random_starts(problem, starts, seed, compiled=compiled, threads=options.threads)]
     converged = [s for s in solutions if s.converged]
     best = min(converged or solutions, key=lambda s: s.cost)

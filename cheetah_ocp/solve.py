@@ -57,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
                              f"{', '.join(SELF_COLLISION_FREE_BOXES)} add the self-collision constraint)")
     parser.add_argument("--starts", type=int, default=0,
                         help="random starts besides the default one; the lowest-cost optimum is kept "
-                             "(ipopt and fatrop)")
+                             "(ipopt, fatrop and ip)")
     parser.add_argument("--horizon", type=_finite, default=0.5, help="horizon [s]")
     parser.add_argument("--dt", type=_finite, default=1e-3, help="RK4 step [s]")
     parser.add_argument("--out", type=Path, help="write the solution to FILE.npz")
@@ -82,17 +82,17 @@ def _solve(problem: Problem, solver: str, compiled: bool, starts: int) -> Soluti
         from cheetah_ocp.ddp import solve_ddp
 
         return solve_ddp(problem, compiled=compiled)
-    if solver == "ip":
-        from cheetah_ocp.interior_point import InteriorPointOptions, solve_interior_point
-
-        return solve_interior_point(problem, InteriorPointOptions(threads=min(2, os.cpu_count() or 1)),
-                                    compiled=compiled)
+    from cheetah_ocp.interior_point import InteriorPointOptions, solve_interior_point
     from cheetah_ocp.multistart import solve_multistart
     from cheetah_ocp.shooting import ShootingOptions, solve_shooting
 
-    options = ShootingOptions(backend=solver, threads=min(2, os.cpu_count() or 1))
+    threads = min(2, os.cpu_count() or 1)
+    options = (InteriorPointOptions(threads=threads) if solver == "ip" else
+               ShootingOptions(backend=solver, threads=threads))
     if starts:
         return solve_multistart(problem, starts, options=options, compiled=compiled)
+    if solver == "ip":
+        return solve_interior_point(problem, options, compiled=compiled)
     return solve_shooting(problem, options, compiled=compiled)
 
 
@@ -135,8 +135,8 @@ def main(argv: list[str] | None = None) -> int:
             raise _InputError(f"unknown --solver '{args.solver}' (expected one of: {', '.join(SOLVERS)})")
         if args.model not in VARIANTS:
             raise _InputError(f"unknown --model '{args.model}' (expected one of: {', '.join(VARIANTS)})")
-        if args.starts < 0 or (args.starts and args.solver in ("ddp", "ip")):
-            raise _InputError(f"--starts {args.starts}: must be >= 0, and 0 with --solver {args.solver}")
+        if args.starts < 0 or (args.starts and args.solver == "ddp"):
+            raise _InputError(f"--starts {args.starts}: must be >= 0, and 0 with --solver ddp")
         if args.box not in JOINT_BOXES:
             raise _InputError(f"unknown --box '{args.box}' (expected one of: {', '.join(JOINT_BOXES)})")
         _check_writable(args.out, "--out")

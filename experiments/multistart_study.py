@@ -1,10 +1,10 @@
 """Local optima of the +-90 deg drops: the default start and random collision-free starts.
 
 Solves each drop (default problem: mechanical box, self-collision constraint,
-T = 0.5 s, dt = 1 ms, Ipopt) from the default start and ``--starts`` random
+T = 0.5 s, dt = 1 ms, Ipopt or ``--solver ip``) from the default start and ``--starts`` random
 starts (``multistart.random_starts``) and prints each optimum's cost, final pitch
 and smallest link distance (coal), then the one ``solve_multistart`` keeps.
-Run: ``python experiments/multistart_study.py [--pitches 90 -90] [--starts 4] [--seed 0]``.
+Run: ``python experiments/multistart_study.py [--pitches 90 -90] [--starts 4] [--seed 0] [--solver ipopt|ip]``.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ import argparse
 
 import numpy as np
 
+from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.multistart import solve_multistart
 from cheetah_ocp.problem import Problem
 from cheetah_ocp.shooting import ShootingOptions
@@ -23,12 +24,13 @@ def main() -> None:
     parser.add_argument("--pitches", type=float, nargs="+", default=[90.0, -90.0], help="drops [deg]")
     parser.add_argument("--starts", type=int, default=4)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--solver", choices=["ipopt", "ip"], default="ipopt")
     args = parser.parse_args()
+    options = InteriorPointOptions(threads=2) if args.solver == "ip" else ShootingOptions(threads=2)
     base = Problem()
     print(f"{'pitch':>6}  {'start':<10}{'conv':>6}{'cost':>11}{'final deg':>10}")
     for pitch in args.pitches:
-        best = solve_multistart(base.with_initial_pitch(np.deg2rad(pitch)), args.starts, args.seed,
-                                ShootingOptions(threads=2))
+        best = solve_multistart(base.with_initial_pitch(np.deg2rad(pitch)), args.starts, args.seed, options)
         for run in best.stats["starts"]:
             print(f"{pitch:>6.0f}  {run['start']:<10}{run['converged']!s:>6}{run['cost']:>11.2f}"
                   f"{run['final_pitch_deg']:>10.2f}")

@@ -353,9 +353,9 @@ def test_cli_solves_with_ip(capsys):
     assert report["min_link_distance_m"] >= CLEARANCE - 1e-5  # mechanical box: the constraint is on
 
 
-def test_cli_refuses_starts_with_ip(capsys):
-    assert main(["--pitch", "30", "--solver", "ip", "--starts", "2", "--horizon", "0.05"]) == 2
-    captured = capsys.readouterr()
-    assert captured.out == ""
-    assert captured.err.startswith("error: ") and "--starts 2" in captured.err and "--solver ip" in captured.err
-    assert captured.err.count("\n") == 1 and "Traceback" not in captured.err
+def test_cli_multistart_with_ip(capsys):
+    """``--starts`` with the IP: the best of the default and the random starts, every start listed."""
+    assert main(["--pitch", "30", "--solver", "ip", "--starts", "2", "--horizon", "0.05", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["converged"] is True and report["solver"] == "ip"
+    assert report["min_link_distance_m"] >= CLEARANCE - 1e-5
