@@ -369,109 +369,138 @@ class _InteriorPoint:
         barrier = -mu * float(np.log(s_u).sum() + np.log(s_q).sum())
         return infeasibility, self.scale * self.cost(xs, us) + barrier
 
+    def kkt_errors(self, p: _Point, lin: dict, mu: float) -> tuple[float, float]:
+        """Ipopt's scaled KKT errors of the problem and of the barrier problem at mu; records the parts."""
+        stat = self.stationarity(p, lin)
+        primal = float(max(np.abs(lin["gaps"]).max(), np.abs(lin["c_u"] - p.s_u).max(),
+                           np.abs(lin["c_q"] - p.s_q).max()))
+        multipliers = (p.lam_u, p.lam_q, p.nu_dyn)
+        s_d = max(100.0, sum(np.abs(m).sum() for m in multipliers) / sum(m.size for m in multipliers)) / 100.0
+        compl_u, compl_q = p.s_u * p.lam_u, p.s_q * p.lam_q
+        self.errors = {"stationarity": stat, "primal": primal,
+                       "complementarity": float(max(compl_u.max(), compl_q.max()))}
+        barrier = max(np.abs(compl_u - mu).max(), np.abs(compl_q - mu).max())
+        return (max(stat / s_d, primal, self.errors["complementarity"] / s_d),
+                max(stat / s_d, primal, barrier / s_d))
+
+    def regularised_step(self, p: _Point, lin: dict, mu: float) -> dict | None:
+        """The Newton step, with the smallest ``delta I`` (Ipopt's rule) for which the sweep is definite."""
+        curvature = self.curvature(p)
+        step = self.newton_step(p, lin, mu, 0.0, curvature)
+        self.delta = 0.0
+        if step is not None:
+            return step
+        scale = self.options.cost_scale
+        delta = 1e-4 * scale if self.delta_last == 0 else max(1e-20 * scale, self.delta_last / 3)
+        while delta < 1e10:
+            step = self.newton_step(p, lin, mu, delta, curvature)
+            if step is not None:
+                self.delta = self.delta_last = delta
+                return step
+            delta *= 8 if self.delta_last else 100
+        return None
+
+    def line_search(self, p: _Point, lin: dict, step: dict, mu: float, alpha_max: float,
+                    filter_: _Filter) -> tuple[float, tuple] | None:
+        """Backtracking from alpha_max until the filter accepts: (alpha, trial point), or None."""
+        start = time.perf_counter()
+        theta, phi = self.measures(p.xs, p.us, p.s_u, p.s_q, mu, (lin["gaps"], lin["c_u"], lin["c_q"]))
+        filter_.bounds(theta)
+        alpha, result = alpha_max, None
+        while alpha > 1e-12:
+            trial = (p.xs + alpha * step["dxs"], p.us + alpha * step["dus"],
+                     p.s_u + alpha * step["ds_u"], p.s_q + alpha * step["ds_q"])
+            with np.errstate(over="ignore", invalid="ignore"):
+                theta_t, phi_t = self.measures(*trial, mu)
+            if filter_.accepts(theta, phi, theta_t, phi_t, alpha, step["slope"]):
+                result = alpha, trial
+                break
+            alpha *= 0.5
+        self.timers["line_search"] += time.perf_counter() - start
+        return result
+
     def run(self, xs: np.ndarray, us: np.ndarray, mu: float,
             duals: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> tuple[_Point, str, bool, int, dict]:
         """Iterate from (xs, us) (x_0 = x0) at barrier weight mu, with the multipliers ``duals`` if given.
 
         Returns:
             The last iterate, the status, whether it converged, the iteration count
-            and the final KKT errors.
+            and the final KKT errors and barrier weight.
         """
-        N, nx = self.N, self.nx
         _, c_u, c_q = self.constraints(xs, us)
         s_u, s_q = np.maximum(c_u, self.options.bound_push), np.maximum(c_q, self.options.bound_push)
-        p = _Point(xs=xs, us=us, s_u=s_u, s_q=s_q, lam_u=mu / s_u, lam_q=mu / s_q, nu_dyn=np.zeros((N, nx)))
+        p = _Point(xs=xs, us=us, s_u=s_u, s_q=s_q, lam_u=mu / s_u, lam_q=mu / s_q, nu_dyn=np.zeros((self.N, self.nx)))
         if duals is not None:
             p.nu_dyn, p.lam_u, p.lam_q = (np.array(d, dtype=float) for d in duals)
-        delta, delta_last = 0.0, 0.0
-        filter_: list[tuple[float, float]] = []
-        theta_max = theta_min = None
+        self.delta = self.delta_last = 0.0
+        filter_ = _Filter()
         status, converged, iterations = "max_iter", False, 0
-        errors = {}
+        mu_final = self.options.tol / 10
         while True:
             lin = self.linearise(p)
-            stat = self.stationarity(p, lin)
-            primal = float(max(np.abs(lin["gaps"]).max(), np.abs(lin["c_u"] - p.s_u).max(),
-                               np.abs(lin["c_q"] - p.s_q).max()))
-            lam_mean = (np.abs(p.lam_u).sum() + np.abs(p.lam_q).sum() + np.abs(p.nu_dyn).sum()) / (
-                p.lam_u.size + p.lam_q.size + p.nu_dyn.size)
-            s_d = max(100.0, lam_mean) / 100.0
-            compl_u, compl_q = p.s_u * p.lam_u, p.s_q * p.lam_q
-            errors = {"stationarity": stat, "primal": primal,
-                      "complementarity": float(max(compl_u.max(), compl_q.max()))}
-            if max(stat / s_d, primal, errors["complementarity"] / s_d) <= self.options.tol:
+            error, barrier_error = self.kkt_errors(p, lin, mu)
+            if error <= self.options.tol:
                 status, converged = "converged", True
                 break
-            while mu > self.options.tol / 10 and max(stat / s_d, primal, max(np.abs(compl_u - mu).max(),
-                                                                          np.abs(compl_q - mu).max()) / s_d) <= 10 * mu:
-                mu = max(self.options.tol / 10, min(self.options.mu_factor * mu, mu**1.5))
+            while mu > mu_final and barrier_error <= 10 * mu:  # Fiacco-McCormick
+                mu = max(mu_final, min(self.options.mu_factor * mu, mu**1.5))
                 self.counts["mu_updates"] += 1
-                filter_ = []
+                filter_ = _Filter()
+                _, barrier_error = self.kkt_errors(p, lin, mu)
             if iterations >= self.options.max_iter:
                 break
-            curv = self.curvature(p)
-            step = self.newton_step(p, lin, mu, 0.0, curv)
+            step = self.regularised_step(p, lin, mu)
             if step is None:
-                scale = self.options.cost_scale
-                delta = 1e-4 * scale if delta_last == 0 else max(1e-20 * scale, delta_last / 3)
-                while step is None and delta < 1e10:
-                    step = self.newton_step(p, lin, mu, delta, curv)
-                    if step is None:
-                        delta *= 8 if delta_last else 100
-                if step is None:
-                    status = "regularisation_limit"
-                    break
-                delta_last = delta
-            else:
-                delta = 0.0
+                status = "regularisation_limit"
+                break
             iterations += 1
             tau = max(0.99, 1 - mu)
             alpha_max = min(_fraction_to_boundary(p.s_u, step["ds_u"], tau),
                             _fraction_to_boundary(p.s_q, step["ds_q"], tau))
             alpha_dual = min(_fraction_to_boundary(p.lam_u, step["dlam_u"], tau),
                              _fraction_to_boundary(p.lam_q, step["dlam_q"], tau))
-            t0 = time.perf_counter()
-            theta, phi = self.measures(p.xs, p.us, p.s_u, p.s_q, mu, (lin["gaps"], lin["c_u"], lin["c_q"]))
-            if theta_max is None:
-                theta_max, theta_min = 1e4 * max(1.0, theta), 1e-4 * max(1.0, theta)
-            slope = step["slope"]
-            alpha, accepted = alpha_max, False
-            while alpha > 1e-12:
-                trial = (p.xs + alpha * step["dxs"], p.us + alpha * step["dus"],
-                         p.s_u + alpha * step["ds_u"], p.s_q + alpha * step["ds_q"])
-                with np.errstate(over="ignore", invalid="ignore"):
-                    theta_t, phi_t = self.measures(*trial, mu)
-                # Ipopt's filter line search (Wachter and Biegler 2006), without second-order corrections.
-                switching = slope < 0 and alpha * (-slope) ** 2.3 > theta**1.1
-                if not (np.isfinite(phi_t) and theta_t <= theta_max) or any(
-                        theta_t >= th and phi_t >= ph for th, ph in filter_):
-                    ok = False
-                elif switching and theta <= theta_min:
-                    ok = phi_t <= phi + 1e-8 * alpha * slope
-                else:
-                    ok = theta_t <= (1 - 1e-5) * theta or phi_t <= phi - 1e-8 * theta
-                if ok:
-                    accepted = True
-                    if not (switching and phi_t <= phi + 1e-8 * alpha * slope):
-                        filter_.append(((1 - 1e-5) * theta, phi - 1e-8 * theta))
-                    break
-                alpha *= 0.5
-            self.timers["line_search"] += time.perf_counter() - t0
+            found = self.line_search(p, lin, step, mu, alpha_max, filter_)
             if self.options.verbose:
-                print(f"ip {iterations:4d}  f {self.cost(p.xs, p.us):.6e}  stat {stat:.1e}  pr {primal:.1e}  "
-                      f"mu {mu:.1e}  delta {delta:.0e}  alpha {alpha if accepted else 0:.2e} / {alpha_max:.2e}")
-            if not accepted:
+                print(f"ip {iterations:4d}  f {self.cost(p.xs, p.us):.6e}  stat {self.errors['stationarity']:.1e}  "
+                      f"pr {self.errors['primal']:.1e}  mu {mu:.1e}  delta {self.delta:.0e}  "
+                      f"alpha {found[0] if found else 0:.2e} / {alpha_max:.2e}")
+            if found is None:
                 status = "line_search_failed"
                 break
-            p.xs, p.us, p.s_u, p.s_q = trial
-            p.lam_u = p.lam_u + alpha_dual * step["dlam_u"]
-            p.lam_q = p.lam_q + alpha_dual * step["dlam_q"]
-            kappa = 1e10
-            p.lam_u = np.clip(p.lam_u, mu / (kappa * p.s_u), kappa * mu / p.s_u)
-            p.lam_q = np.clip(p.lam_q, mu / (kappa * p.s_q), kappa * mu / p.s_q)
+            alpha, (p.xs, p.us, p.s_u, p.s_q) = found
+            kappa = 1e10  # Ipopt's safeguard: each multiplier within [1/kappa, kappa] of mu / s
+            p.lam_u = np.clip(p.lam_u + alpha_dual * step["dlam_u"], mu / (kappa * p.s_u), kappa * mu / p.s_u)
+            p.lam_q = np.clip(p.lam_q + alpha_dual * step["dlam_q"], mu / (kappa * p.s_q), kappa * mu / p.s_q)
             p.nu_dyn = p.nu_dyn + alpha * (step["nu_qp"] - p.nu_dyn)
-        errors["mu"] = mu
-        return p, status, converged, iterations, errors
+        return p, status, converged, iterations, {**self.errors, "mu": mu}
+
+
+class _Filter:
+    """Ipopt's filter (Wachter and Biegler 2006), without second-order corrections: pairs (theta, phi)."""
+
+    def __init__(self) -> None:
+        self.entries: list[tuple[float, float]] = []
+        self.theta_max = self.theta_min = None
+
+    def bounds(self, theta: float) -> None:
+        """Set the infeasibility bounds from the first point of the barrier problem."""
+        if self.theta_max is None:
+            self.theta_max, self.theta_min = 1e4 * max(1.0, theta), 1e-4 * max(1.0, theta)
+
+    def accepts(self, theta: float, phi: float, theta_t: float, phi_t: float, alpha: float, slope: float) -> bool:
+        """Whether the trial (theta_t, phi_t) at step alpha is acceptable from (theta, phi); augments the filter."""
+        if not (np.isfinite(phi_t) and theta_t <= self.theta_max) or any(
+                theta_t >= th and phi_t >= ph for th, ph in self.entries):
+            return False
+        switching = slope < 0 and alpha * (-slope) ** 2.3 > theta**1.1
+        armijo = phi_t <= phi + 1e-8 * alpha * slope
+        if switching and theta <= self.theta_min:
+            return armijo
+        if not (theta_t <= (1 - 1e-5) * theta or phi_t <= phi - 1e-8 * theta):
+            return False
+        if not (switching and armijo):
+            self.entries.append(((1 - 1e-5) * theta, phi - 1e-8 * theta))
+        return True
 
 
 def _fraction_to_boundary(v: np.ndarray, dv: np.ndarray, tau: float) -> float:
