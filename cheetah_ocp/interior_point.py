@@ -183,7 +183,6 @@ class _Evaluator:
             [(N, nx + nx * nx), (N, nu), (N, nx, nu), (N, 2)])
         self.model = Buffered(model, [(nx,), (N, nz, nx), (N, nu), (N, nx, nu), (N, nx)], [(N, nx), (N, nu)])
 
-
     def margin_hess(self, joints: np.ndarray, mu: np.ndarray) -> np.ndarray:
         """Upper triangles of the Hessians of ``mu_k' h(q_k)`` for a few nodes (n, 4), (n, nc) -> (n, 10).
 
@@ -202,11 +201,11 @@ class _Evaluator:
 
 
 class _InteriorPoint:
-    """One solve: the iterate, its derivatives and the Newton step."""
+    """The iteration for one problem structure: evaluations, Newton step, line search (reused across solves)."""
 
     def __init__(self, problem: Problem, functions: OcpFunctions, options: InteriorPointOptions,
                  compiled: bool) -> None:
-        self.problem, self.functions, self.options = problem, functions, options
+        self.functions, self.options = functions, options
         self.N, self.nx, self.nu, self.nc = problem.N, problem.nx, problem.nu, functions.nc
         self.nz = self.nx + self.nu
         self.ev = _Evaluator(problem, functions, options, compiled)
@@ -218,7 +217,6 @@ class _InteriorPoint:
         eye = np.eye(self.nu)
         self.bound_jac = np.vstack([eye, -eye])  # (2 nu, nu)
         rows, cols = upper_triangle(self.nz)
-        self.upper_rows, self.upper_cols = rows, cols
         q0 = JOINT_ANGLES.start
         joint_entries = (rows >= q0) & (rows < JOINT_ANGLES.stop) & (cols >= q0) & (cols < JOINT_ANGLES.stop)
         self.joint_entries = np.flatnonzero(joint_entries)
@@ -516,7 +514,7 @@ _SOLVERS: dict[tuple, _InteriorPoint] = {}
 
 
 def _solver(problem: Problem, options: InteriorPointOptions, compiled: bool) -> _InteriorPoint:
-    """The solver of a problem's structure and options, built once per process (x0 is set per solve)."""
+    """The solver of a problem's structure and options, built once per process (x0 comes with each run)."""
     fkey = (problem.fingerprint(), compiled)
     if fkey not in _FUNCTIONS:
         _FUNCTIONS[fkey] = build_ocp_functions(problem, compiled=compiled)
@@ -524,7 +522,6 @@ def _solver(problem: Problem, options: InteriorPointOptions, compiled: bool) -> 
     if key not in _SOLVERS:
         _SOLVERS[key] = _InteriorPoint(problem, _FUNCTIONS[fkey], options, compiled)
     solver = _SOLVERS[key]
-    solver.problem = problem
     solver.timers = dict.fromkeys(solver.timers, 0.0)
     solver.counts = dict.fromkeys(solver.counts, 0)
     return solver
