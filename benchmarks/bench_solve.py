@@ -7,7 +7,7 @@ collision-free box's optimum (the default start, its time included); ``ipopt-res
 the same from rest; ``fatrop`` the default problem with FATROP (from rest: the
 collision-free box's optimum is Ipopt's); ``ipopt-box`` and ``fatrop-box`` the
 collision-free box alone (no constraint); ``ip``, ``ip-rest`` and ``ip-box`` the same
-three with the Riccati interior point (``cheetah_ocp.interior_point``, exact Hessian).
+three with the Riccati interior point (``cheetah_ocp.interior_point``, default options).
 Cold: from scratch. Warm: from the solution
 of the drop 5 deg away, its states shifted by the change of x0; for Ipopt and the IP
 also "warm+duals", with that solution's multipliers (for Ipopt, its warm-start options). The first run
@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -43,7 +44,7 @@ CONFIGS = {
 }
 
 
-def _solver(backend: str, start: str, threads: int):
+def _solver(backend: str, start: str, threads: int) -> Callable[..., Solution]:
     """``solve(problem, guess=None, duals=None) -> Solution`` for a configuration."""
     if backend == "ip":
         options = InteriorPointOptions(threads=threads, start=start)
@@ -56,14 +57,6 @@ def _solver(backend: str, start: str, threads: int):
     def solve(problem: Problem, guess=None, duals=None) -> Solution:
         return solve_shooting(problem, options, guess=guess, duals=duals)
     return solve
-
-
-def _timings(solution: Solution) -> dict[str, float]:
-    """Wall time per part of a solve [s], as each solver reports it."""
-    if "timings_s" in solution.stats:
-        return solution.stats["timings_s"]
-    return {key[len("time_"):-len("_s")]: value for key, value in solution.stats.items()
-            if key.startswith("time_") and key.endswith("_s")}
 
 
 def main() -> None:
@@ -100,7 +93,7 @@ def main() -> None:
                 t = statistics.median(r.solve_time for r in runs)
                 rows.append((name, pitch, kind, last.converged, last.iterations, t,
                              t / max(last.iterations, 1), last.cost, np.rad2deg(last.final_pitch),
-                             1e3 * last.min_link_distance, _timings(last)))
+                             1e3 * last.min_link_distance, last.stats.get("timings_s", {})))
     header = (f"{'config':<12}{'pitch':>7}{'start':>11}{'conv':>6}{'iter':>6}{'time s':>9}"
               f"{'ms/iter':>9}{'cost':>11}{'final deg':>10}{'min dist mm':>12}")
     print(header)

@@ -50,7 +50,7 @@ from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.ocp_functions import OcpFunctions, build_ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
-from cheetah_ocp.riccati import Buffered, model_stage, riccati_stage
+from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
 from cheetah_ocp.trajectory import Solution, evaluate
 
 Hessian = Literal["gauss_newton", "exact"]
@@ -274,14 +274,10 @@ class _DDPSolver:
         self._jac = Buffered(mapped(functions.step_jac), [(N, nx), (N, nu)], [(N, nx), (N, nz, nx)])
         self._hess = (Buffered(mapped(functions.step_hess), [(N, nx), (N, nu), (N, nx)], [(N, n_upper)])
                       if options.hessian == "exact" else None)
-        riccati, rollout, model = (stage.mapaccum(N) for stage in
-                                   _sweep_stages(problem, functions, options.box_qp_iter, compiled))
-        self._riccati = Buffered(
-            riccati, [(nx + nx * nx,), (N, nz, nx), (N, nx), (N, nz), (N, nz), (N, n_upper), (N, 2 * nu), (N,)],
-            [(N, nx + nx * nx), (N, nu), (N, nx, nu), (N, 2)])
-        self._rollout = Buffered(rollout, [(nx,), (N, nx), (N, nu), (N, nu), (N, nx, nu), (N, nx)],
-                                  [(N, nx), (N, nu)])
-        self._model = Buffered(model, [(nx,), (N, nz, nx), (N, nu), (N, nx, nu), (N, nx)], [(N, nx), (N, nu)])
+        riccati, rollout, model = _sweep_stages(problem, functions, options.box_qp_iter, compiled)
+        self._riccati, self._model = buffered_sweeps(riccati, model, nx, nu, N)
+        self._rollout = Buffered(rollout.mapaccum(N), [(nx,), (N, nx), (N, nu), (N, nu), (N, nx, nu), (N, nx)],
+                                 [(N, nx), (N, nu)])
         self._zero_curvature = np.zeros((N, n_upper))
         self._joints = np.arange(nx)[JOINT_ANGLES]
         self._upper = upper_rows, upper_cols = upper_triangle(nz)  # as step_hess returns it

@@ -39,7 +39,7 @@ from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.ocp_functions import OcpFunctions, build_ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
-from cheetah_ocp.riccati import Buffered, model_stage, riccati_stage
+from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
 from cheetah_ocp.trajectory import Solution, evaluate
 
 Hessian = Literal["midpoint", "exact", "gauss_newton"]
@@ -53,11 +53,12 @@ class InteriorPointOptions:
     Attributes:
         hessian: the dynamics' curvature (see the module): ``"midpoint"``, ``"exact"``
             or ``"gauss_newton"``. Measured on the +-90 deg drops (default start):
-            midpoint 157 / 141 iterations in 2.6 / 2.7 s, exact 133 / 167 in 4.2 /
+            midpoint 153 / 148 iterations in 2.4 / 2.9 s, exact 133 / 167 in 4.2 /
             6.3 s; Gauss-Newton stalled (a line search failure from rest, 500
             iterations warm).
         curvature_distance: the margins' curvature is evaluated only at the nodes
-            where a margin is below this [m] (40 us a node; farther it is dropped).
+            where a margin (or its slack) is below this [m] (40 us a node; farther it
+            is dropped).
             Measured on the +-90 deg drops from the collision-free box's optimum: 0.01
             m took 48 / 76 iterations in 1.2 / 1.9 s, all nodes 40 / 74 in 1.4 / 2.4 s.
         tol: tolerance on the scaled KKT error.
@@ -66,7 +67,7 @@ class InteriorPointOptions:
         mu_warm: initial barrier weight when a guess is given.
         mu_box_start: initial barrier weight of the solve that starts from the
             collision-free box's optimum (``start="collision_free_box"``). Measured on
-            the +-90 deg drops: 1e-3 took 133 / 167 iterations in all, 1e-5 205 / 226
+            the +-90 deg drops (RK4 curvature): 1e-3 took 133 / 167 iterations in all, 1e-5 205 / 226
             and 1e-1 253 / 154 (and a worse optimum at +90).
         mu_factor: linear factor of the barrier decrease.
         cost_scale: the objective is multiplied by this (the cost is about 1e3).
@@ -104,6 +105,8 @@ class InteriorPointOptions:
             raise SolverError("mu_factor must be in (0, 1); tol and the initial barrier weights positive")
         if self.max_iter < 0 or self.threads < 1:
             raise SolverError("max_iter must be non-negative and threads positive")
+        if not (self.bound_push > 0 and self.cost_scale > 0):
+            raise SolverError("bound_push and cost_scale must be positive")
 
 
 @dataclass
@@ -160,7 +163,7 @@ class _Evaluator:
                  compiled: bool) -> None:
         N, nx, nu, nc = problem.N, problem.nx, problem.nu, functions.nc
         nz = nx + nu
-        self.n_upper = nz * (nz + 1) // 2
+        self.N, self.n_upper = N, nz * (nz + 1) // 2
 
         def mapped(function: ca.Function, n: int = N) -> ca.Function:
             return function.map(n, "thread", options.threads) if options.threads > 1 else function.map(n)
@@ -177,11 +180,7 @@ class _Evaluator:
             self.margin_jac = Buffered(mapped(functions.collision_jac), [(N, nu)], [(N, nc), (N, nu, nc)])
             self._margin_hess: dict[int, Buffered] = {}
             self._collision_hess = functions.collision_hess
-        riccati, model = (stage.mapaccum(N) for stage in _sweep_stages(nx, nu, compiled))
-        self.riccati = Buffered(
-            riccati, [(nx + nx * nx,), (N, nz, nx), (N, nx), (N, nz), (N, nz), (N, self.n_upper), (N, 2 * nu), (N,)],
-            [(N, nx + nx * nx), (N, nu), (N, nx, nu), (N, 2)])
-        self.model = Buffered(model, [(nx,), (N, nz, nx), (N, nu), (N, nx, nu), (N, nx)], [(N, nx), (N, nu)])
+        self.riccati, self.model = buffered_sweeps(*_sweep_stages(nx, nu, compiled), nx, nu, N)
 
     def margin_hess(self, joints: np.ndarray, mu: np.ndarray) -> np.ndarray:
         """Upper triangles of the Hessians of ``mu_k' h(q_k)`` for a few nodes (n, 4), (n, nc) -> (n, 10).
@@ -189,7 +188,7 @@ class _Evaluator:
         Evaluated by a map over the smallest of N/16, N/8, ..., N nodes that holds them (padded).
         """
         n, nu = joints.shape
-        N = self.step.inputs[0].shape[0]
+        N = self.N
         size = next(m for m in (N // 16, N // 8, N // 4, N // 2, N) if m >= n)
         if size not in self._margin_hess:
             self._margin_hess[size] = Buffered(self.mapped(self._collision_hess, size) if size > 1 else
@@ -282,13 +281,14 @@ class _InteriorPoint:
         r_N[JOINT_ANGLES] -= joint_force[-1]
         return float(max(np.abs(r[1:, :nx]).max(initial=0.0), np.abs(r[:, nx:]).max(), np.abs(r_N).max()))
 
-    def curvature(self, p: _Point) -> tuple[np.ndarray, np.ndarray]:
+    def curvature(self, p: _Point, lin: dict) -> tuple[np.ndarray, np.ndarray]:
         """Second-order terms: the dynamics' (N, n_upper) and the margins' on nodes 1..N (N, nu, nu)."""
         start = time.perf_counter()
         dyn = self.zeros_upper if self.ev.step_hess is None else self.ev.step_hess(p.xs[:-1], p.us, p.nu_dyn)[0].copy()
         margins = np.zeros((self.N, self.nu, self.nu))
         if self.nc:
-            near = np.flatnonzero(p.s_q[:, 2 * self.nu:].min(axis=1) < self.options.curvature_distance)
+            margins_now = np.minimum(lin["c_q"][:, 2 * self.nu:], p.s_q[:, 2 * self.nu:])
+            near = np.flatnonzero(margins_now.min(axis=1) < self.options.curvature_distance)
             if len(near):
                 upper = self.ev.margin_hess(p.xs[near + 1, JOINT_ANGLES], -p.lam_q[near, 2 * self.nu:])
                 rows, cols = self.hess4
@@ -368,22 +368,28 @@ class _InteriorPoint:
         return infeasibility, self.scale * self.cost(xs, us) + barrier
 
     def kkt_errors(self, p: _Point, lin: dict, mu: float) -> tuple[float, float]:
-        """Ipopt's scaled KKT errors of the problem and of the barrier problem at mu; records the parts."""
+        """Ipopt's scaled KKT errors of the problem and of the barrier problem at mu; records the parts.
+
+        Stationarity is scaled by ``s_d`` (all multipliers), complementarity by ``s_c`` (those
+        of the inequalities), both ``max(100, mean |multiplier|) / 100``.
+        """
         stat = self.stationarity(p, lin)
         primal = float(max(np.abs(lin["gaps"]).max(), np.abs(lin["c_u"] - p.s_u).max(),
                            np.abs(lin["c_q"] - p.s_q).max()))
-        multipliers = (p.lam_u, p.lam_q, p.nu_dyn)
-        s_d = max(100.0, sum(np.abs(m).sum() for m in multipliers) / sum(m.size for m in multipliers)) / 100.0
+        inequality = np.abs(p.lam_u).sum() + np.abs(p.lam_q).sum()
+        count = p.lam_u.size + p.lam_q.size
+        s_d = max(100.0, (inequality + np.abs(p.nu_dyn).sum()) / (count + p.nu_dyn.size)) / 100.0
+        s_c = max(100.0, inequality / count) / 100.0
         compl_u, compl_q = p.s_u * p.lam_u, p.s_q * p.lam_q
         self.errors = {"stationarity": stat, "primal": primal,
                        "complementarity": float(max(compl_u.max(), compl_q.max()))}
         barrier = max(np.abs(compl_u - mu).max(), np.abs(compl_q - mu).max())
-        return (max(stat / s_d, primal, self.errors["complementarity"] / s_d),
-                max(stat / s_d, primal, barrier / s_d))
+        return (max(stat / s_d, primal, self.errors["complementarity"] / s_c),
+                max(stat / s_d, primal, barrier / s_c))
 
     def regularised_step(self, p: _Point, lin: dict, mu: float) -> dict | None:
         """The Newton step, with the smallest ``delta I`` (Ipopt's rule) for which the sweep is definite."""
-        curvature = self.curvature(p)
+        curvature = self.curvature(p, lin)
         step = self.newton_step(p, lin, mu, 0.0, curvature)
         self.delta = 0.0
         if step is not None:
@@ -443,7 +449,7 @@ class _InteriorPoint:
             while mu > mu_final and barrier_error <= 10 * mu:  # Fiacco-McCormick
                 mu = max(mu_final, min(self.options.mu_factor * mu, mu**1.5))
                 self.counts["mu_updates"] += 1
-                filter_ = _Filter()
+                filter_.reset()
                 _, barrier_error = self.kkt_errors(p, lin, mu)
             if iterations >= self.options.max_iter:
                 break
@@ -479,6 +485,10 @@ class _Filter:
     def __init__(self) -> None:
         self.entries: list[tuple[float, float]] = []
         self.theta_max = self.theta_min = None
+
+    def reset(self) -> None:
+        """Forget the entries (a new barrier problem); the infeasibility bounds stay, as in Ipopt."""
+        self.entries = []
 
     def bounds(self, theta: float) -> None:
         """Set the infeasibility bounds from the first point of the barrier problem."""
@@ -518,10 +528,11 @@ def _solver(problem: Problem, options: InteriorPointOptions, compiled: bool) -> 
     fkey = (problem.fingerprint(), compiled)
     if fkey not in _FUNCTIONS:
         _FUNCTIONS[fkey] = build_ocp_functions(problem, compiled=compiled)
-    key = (*fkey, options)
+    key = (*fkey, options.hessian, options.threads, options.cost_scale)  # what the evaluations depend on
     if key not in _SOLVERS:
         _SOLVERS[key] = _InteriorPoint(problem, _FUNCTIONS[fkey], options, compiled)
     solver = _SOLVERS[key]
+    solver.options = options
     solver.timers = dict.fromkeys(solver.timers, 0.0)
     solver.counts = dict.fromkeys(solver.counts, 0)
     return solver
@@ -554,35 +565,23 @@ def solve_interior_point(
     Returns:
         The ``Solution`` (``solver="ip"``, ``duals`` its multipliers); ``converged``
         is True only when the KKT error met ``tol``. ``stats`` holds the final KKT errors, the barrier
-        weight, the time per part [s] and counters.
+        weight, the time per part [s] (``timings_s``) and counters of the last stage, and
+        ``start``, the first stage's, when the cold start solved the collision-free box first.
 
     Raises:
         SolverError: the guess or the duals have the wrong shape or values, or x0
             violates the self-collision constraint.
     """
     N, nx, nu = problem.N, problem.nx, problem.nu
-    stats: dict = {"hessian": options.hessian}
-    iterations, solve_time = 0, 0.0
-    if guess is None:
-        xs, us = problem.cold_start_guess()
-        mu = options.mu_init
-        inner = problem.in_collision_free_box() if options.start == "collision_free_box" else None
-        if inner is not None:
-            first = solve_interior_point(inner, options, compiled=compiled)
-            xs, us, mu = first.xs, first.us, options.mu_box_start
-            iterations, solve_time = first.iterations, first.solve_time
-            stats["start"] = {"box": "collision_free", "status": first.status, "iterations": first.iterations,
-                              "solve_time_s": first.solve_time, "cost": first.cost}
-    else:
-        xs, us = guess
-        mu = options.mu_warm
-    xs, us = np.array(xs, dtype=float), np.array(us, dtype=float)
-    if xs.shape != (N + 1, nx) or us.shape != (N, nu):
-        raise SolverError(f"warm start must be xs ({N + 1}, {nx}) and us ({N}, {nu}), got {xs.shape} and {us.shape}")
-    if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
-        raise SolverError("warm start holds non-finite values")
     solver = _solver(problem, options, compiled)
     functions = solver.functions
+    if guess is not None:
+        xs, us = (np.array(a, dtype=float) for a in guess)
+        if xs.shape != (N + 1, nx) or us.shape != (N, nu):
+            raise SolverError(f"warm start must be xs ({N + 1}, {nx}) and us ({N}, {nu}), "
+                              f"got {xs.shape} and {us.shape}")
+        if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
+            raise SolverError("warm start holds non-finite values")
     if duals is not None:
         shapes = [(N, nx), (N, 2 * nu), (N, 2 * nu + functions.nc)]
         if len(duals) != 3 or [np.shape(d) for d in duals] != shapes:
@@ -593,11 +592,24 @@ def solve_interior_point(
     if functions.nc and np.asarray(functions.collision(problem.x0[JOINT_ANGLES])).min() < 0:
         raise SolverError("the initial joint angles violate the self-collision constraint "
                           f"(links closer than {problem.limits.self_collision_clearance} m)")
+    stats: dict = {"hessian": options.hessian}
+    iterations, solve_time, mu = 0, 0.0, options.mu_warm
+    if guess is None:
+        xs, us = (np.array(a, dtype=float) for a in problem.cold_start_guess())
+        mu = options.mu_init
+        inner = problem.in_collision_free_box() if options.start == "collision_free_box" else None
+        if inner is not None:
+            first = solve_interior_point(inner, options, compiled=compiled)
+            xs, us, mu = first.xs.copy(), first.us.copy(), options.mu_box_start
+            iterations, solve_time = first.iterations, first.solve_time
+            stats["start"] = {"box": "collision_free", "status": first.status, "iterations": first.iterations,
+                              "solve_time_s": first.solve_time, "cost": first.cost,
+                              "timings_s": first.stats["timings_s"]}
     xs[0] = problem.x0
     start = time.perf_counter()
     p, status, converged, count, errors = solver.run(xs, us, mu, duals)
     stats.update(errors)
-    stats.update({f"time_{name}_s": float(value) for name, value in solver.timers.items()})
+    stats["timings_s"] = {name: float(value) for name, value in solver.timers.items()}
     stats.update({name: int(value) for name, value in solver.counts.items()})
     return evaluate(problem, p.xs, p.us, functions.step, cost=solver.cost(p.xs, p.us), status=status,
                     converged=converged, iterations=iterations + count,

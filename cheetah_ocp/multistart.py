@@ -86,9 +86,10 @@ def _solver(options: ShootingOptions | InteriorPointOptions,
             compiled: bool) -> Callable[[Problem, tuple[np.ndarray, np.ndarray] | None], Solution]:
     """``solve(problem, guess)`` with the options' solver; a random guess is solved as a cold start.
 
-    The interior point starts a guess at ``mu_warm``, for a neighbour's optimum: a random
-    rollout starts at ``mu_init`` (measured on the +90 deg drop, seed 0: at 1e-3 two of
-    four random starts ended in line-search failures, at ``mu_init`` none did).
+    The interior point starts a guess at ``mu_warm``, meant for a neighbour's optimum; a
+    random rollout is none, and starts at ``mu_init`` (measured on the +90 deg drop, seed
+    0: started at a small weight, 1e-3, two of four random starts ended in line-search
+    failures; at ``mu_init`` none did).
     """
     if isinstance(options, InteriorPointOptions):
         random_options = dataclasses.replace(options, mu_warm=options.mu_init)

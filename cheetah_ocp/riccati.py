@@ -130,7 +130,7 @@ def riccati_stage(nx: int, nu: int, box_iter: int, line_steps: int = 10) -> ca.F
     Vxx_new = Qxx + K.T @ Quu @ K + K.T @ Qux + Qux.T @ K
     Vxx_new = 0.5 * (Vxx_new + Vxx_new.T)
     flags = ca.vertcat(ca.mmin(ca.vertcat(*pivots)), ca.mmax(ca.fabs(free * grad)))
-    return ca.Function("ddp_riccati", [V, F, gap, lz, h_diag, h_upper, box, reg],
+    return ca.Function("riccati_stage", [V, F, gap, lz, h_diag, h_upper, box, reg],
                        [ca.vertcat(Vx_new, ca.vec(Vxx_new)), k, K, flags],
                        ["V", "F", "f", "lz", "h_diag", "h_upper", "box", "reg"], ["V_prev", "k", "K", "flags"])
 
@@ -143,7 +143,7 @@ def model_stage(nx: int, nu: int) -> ca.Function:
     s, gap, k = ca.SX.sym("s", nx), ca.SX.sym("f", nx), ca.SX.sym("k", nu)
     F, K = ca.SX.sym("F", nx, nx + nu), ca.SX.sym("K", nu, nx)
     du = k + K @ s
-    return ca.Function("ddp_model", [s, F, k, K, gap], [F @ ca.vertcat(s, du) + gap, du],
+    return ca.Function("riccati_model", [s, F, k, K, gap], [F @ ca.vertcat(s, du) + gap, du],
                        ["s", "F", "k", "K", "f"], ["s_next", "du"])
 
 
@@ -174,3 +174,25 @@ class Buffered:
             array[...] = value
         self._eval()
         return self.outputs
+
+
+def buffered_sweeps(riccati: ca.Function, model: ca.Function, nx: int, nu: int,
+                    N: int) -> tuple[Buffered, Buffered]:
+    """The backward sweep and the linear rollout over N stages, evaluated in place.
+
+    Args:
+        riccati, model: a ``riccati_stage`` and a ``model_stage`` (compiled or not).
+        nx, nu: state and input dimensions; N: number of stages.
+
+    Returns:
+        ``riccati(V_N, F', f, l_z, h_diag, h_upper, box, reg)`` over the stages in reverse
+        order (inputs (nx + nx^2,), (N, nz, nx), (N, nx), (N, nz), (N, nz), (N, nz (nz+1)/2),
+        (N, 2 nu), (N,); outputs V (N, nx + nx^2), k (N, nu), K' (N, nx, nu), flags (N, 2)),
+        and ``model(s_0, F', k, K', f)`` forwards (outputs s_{k+1} (N, nx), du (N, nu)).
+    """
+    nz = nx + nu
+    n_upper = nz * (nz + 1) // 2
+    sweep = Buffered(riccati.mapaccum(N), [(nx + nx * nx,), (N, nz, nx), (N, nx), (N, nz), (N, nz), (N, n_upper),
+                                           (N, 2 * nu), (N,)], [(N, nx + nx * nx), (N, nu), (N, nx, nu), (N, 2)])
+    rollout = Buffered(model.mapaccum(N), [(nx,), (N, nz, nx), (N, nu), (N, nx, nu), (N, nx)], [(N, nx), (N, nu)])
+    return sweep, rollout
