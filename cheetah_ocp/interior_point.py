@@ -53,7 +53,7 @@ class InteriorPointOptions:
     Attributes:
         hessian: the dynamics' curvature (see the module): ``"midpoint"``, ``"exact"``
             or ``"gauss_newton"``. Measured on the +-90 deg drops (default start):
-            midpoint 153 / 148 iterations in 2.4 / 2.9 s, exact 133 / 167 in 4.2 /
+            midpoint 160 / 150 iterations in 2.4 / 2.7 s, exact 133 / 167 in 4.2 /
             6.3 s; Gauss-Newton stalled (a line search failure from rest, 500
             iterations warm).
         curvature_distance: the margins' curvature is evaluated only at the nodes
