@@ -19,7 +19,8 @@ mapped call of the compiled stage functions. Nothing runs in Python per stage.
   sweep is definite (Ipopt's inertia correction, read from the Riccati pivots).
 - Globalisation: Ipopt's filter line search (Wachter and Biegler 2006) on the
   infeasibility ``|gaps|_1 + |c - s|_1`` and the barrier objective ``f - mu sum log s``,
-  fraction to the boundary for slacks and multipliers.
+  fraction to the boundary for slacks and multipliers; where it fails, a feasibility
+  step instead of Ipopt's restoration phase (``feasibility_step``).
 - Barrier: Fiacco-McCormick (monotone) updates ``mu <- max(tol / 10, min(kappa mu,
   mu^1.5))`` once the barrier problem's KKT error is below ``10 mu``.
 - Stops when the KKT error of the original problem (stationarity, scaled as Ipopt
@@ -224,7 +225,7 @@ class _InteriorPoint:
         self.zeros_upper = np.zeros((self.N, self.ev.n_upper))
         self.box = np.hstack([np.full((self.N, self.nu), -np.inf), np.full((self.N, self.nu), np.inf)])
         self.timers = {"derivatives": 0.0, "riccati": 0.0, "line_search": 0.0}
-        self.counts = {"riccati_sweeps": 0, "trial_points": 0, "mu_updates": 0}
+        self.counts = {"riccati_sweeps": 0, "trial_points": 0, "mu_updates": 0, "feasibility_steps": 0}
 
     # --- constraint values -------------------------------------------------------------
     def constraints(self, xs: np.ndarray, us: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -387,9 +388,9 @@ class _InteriorPoint:
         return (max(stat / s_d, primal, self.errors["complementarity"] / s_c),
                 max(stat / s_d, primal, barrier / s_c))
 
-    def regularised_step(self, p: _Point, lin: dict, mu: float) -> dict | None:
+    def regularised_step(self, p: _Point, lin: dict, mu: float,
+                         curvature: tuple[np.ndarray, np.ndarray]) -> dict | None:
         """The Newton step, with the smallest ``delta I`` (Ipopt's rule) for which the sweep is definite."""
-        curvature = self.curvature(p, lin)
         step = self.newton_step(p, lin, mu, 0.0, curvature)
         self.delta = 0.0
         if step is not None:
@@ -402,6 +403,37 @@ class _InteriorPoint:
                 self.delta = self.delta_last = delta
                 return step
             delta *= 8 if self.delta_last else 100
+        return None
+
+    def feasibility_step(self, p: _Point, lin: dict, mu: float, curvature: tuple[np.ndarray, np.ndarray],
+                         tau: float) -> tuple[float, tuple, dict] | None:
+        """When the line search fails: a step toward the linearised constraints, or None.
+
+        The Newton step without the objective's gradient (in the metric of the same,
+        definite, Hessian), backtracked from the fraction to the boundary until it reduces
+        the infeasibility by 0.1 %: a cheap stand-in for Ipopt's restoration phase.
+        Measured: it rescued the warm start of the +90 deg drop from the unshifted
+        neighbouring optimum (no multipliers), whose line search failed after 11
+        iterations; it does not rescue starts whose links overlap.
+
+        Returns:
+            (alpha, trial point, step), or None when no such step exists.
+        """
+        flat = {**lin, "grad": np.zeros_like(lin["grad"]), "grad_N": np.zeros_like(lin["grad_N"])}
+        step = self.newton_step(p, flat, mu, self.delta, curvature)
+        if step is None:
+            return None
+        theta, _ = self.measures(p.xs, p.us, p.s_u, p.s_q, mu, (lin["gaps"], lin["c_u"], lin["c_q"]))
+        alpha = min(_fraction_to_boundary(p.s_u, step["ds_u"], tau), _fraction_to_boundary(p.s_q, step["ds_q"], tau))
+        while alpha > 1e-8:
+            trial = (p.xs + alpha * step["dxs"], p.us + alpha * step["dus"],
+                     p.s_u + alpha * step["ds_u"], p.s_q + alpha * step["ds_q"])
+            with np.errstate(over="ignore", invalid="ignore"):
+                theta_t, phi_t = self.measures(*trial, mu)
+            if np.isfinite(phi_t) and theta_t <= (1 - 1e-3) * theta:
+                self.counts["feasibility_steps"] += 1
+                return alpha, trial, step
+            alpha *= 0.5
         return None
 
     def line_search(self, p: _Point, lin: dict, step: dict, mu: float, alpha_max: float,
@@ -453,7 +485,8 @@ class _InteriorPoint:
                 _, barrier_error = self.kkt_errors(p, lin, mu)
             if iterations >= self.options.max_iter:
                 break
-            step = self.regularised_step(p, lin, mu)
+            curvature = self.curvature(p, lin)
+            step = self.regularised_step(p, lin, mu, curvature)
             if step is None:
                 status = "regularisation_limit"
                 break
@@ -461,9 +494,12 @@ class _InteriorPoint:
             tau = max(0.99, 1 - mu)
             alpha_max = min(_fraction_to_boundary(p.s_u, step["ds_u"], tau),
                             _fraction_to_boundary(p.s_q, step["ds_q"], tau))
-            alpha_dual = min(_fraction_to_boundary(p.lam_u, step["dlam_u"], tau),
-                             _fraction_to_boundary(p.lam_q, step["dlam_q"], tau))
             found = self.line_search(p, lin, step, mu, alpha_max, filter_)
+            if found is None:
+                rescue = self.feasibility_step(p, lin, mu, curvature, tau)
+                if rescue is not None:
+                    *found, step = rescue
+                    filter_.reset()
             if self.options.verbose:
                 print(f"ip {iterations:4d}  f {self.cost(p.xs, p.us):.6e}  stat {self.errors['stationarity']:.1e}  "
                       f"pr {self.errors['primal']:.1e}  mu {mu:.1e}  delta {self.delta:.0e}  "
@@ -472,6 +508,8 @@ class _InteriorPoint:
                 status = "line_search_failed"
                 break
             alpha, (p.xs, p.us, p.s_u, p.s_q) = found
+            alpha_dual = min(_fraction_to_boundary(p.lam_u, step["dlam_u"], tau),
+                             _fraction_to_boundary(p.lam_q, step["dlam_q"], tau))
             kappa = 1e10  # Ipopt's safeguard: each multiplier within [1/kappa, kappa] of mu / s
             p.lam_u = np.clip(p.lam_u + alpha_dual * step["dlam_u"], mu / (kappa * p.s_u), kappa * mu / p.s_u)
             p.lam_q = np.clip(p.lam_q + alpha_dual * step["dlam_q"], mu / (kappa * p.s_q), kappa * mu / p.s_q)

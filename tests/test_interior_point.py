@@ -359,3 +359,17 @@ def test_cli_multistart_with_ip(capsys):
     report = json.loads(capsys.readouterr().out)
     assert report["converged"] is True and report["solver"] == "ip"
     assert report["min_link_distance_m"] >= CLEARANCE - 1e-5
+
+
+def test_feasibility_step_rescues_a_failed_line_search(planar_model):
+    """Full size (N = 500): the +90 deg drop warm-started from the 85 deg optimum as it is (not
+    shifted, no multipliers). Without the feasibility step its line search failed after 11
+    iterations (cost 1340.9, infeasible); with it, one such step and convergence to the
+    optimum of the cold start (measured: 45 iterations, cost 1555.69 against 1555.64)."""
+    problem = Problem(model=planar_model).with_initial_pitch(np.deg2rad(90.0))
+    neighbour = solve_interior_point(problem.with_initial_pitch(np.deg2rad(85.0)))
+    warm = solve_interior_point(problem, guess=(neighbour.xs, neighbour.us))
+    assert neighbour.converged and warm.converged, warm.status
+    assert warm.stats["feasibility_steps"] >= 1
+    assert warm.cost == pytest.approx(solve_interior_point(problem).cost, rel=1e-3)
+    assert warm.min_link_distance >= CLEARANCE - 1e-5
