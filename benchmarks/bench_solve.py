@@ -22,14 +22,13 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from collections.abc import Callable
 
 import numpy as np
 
-from cheetah_ocp.interior_point import InteriorPointOptions, solve_interior_point
+from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.problem import Limits, Problem
-from cheetah_ocp.shooting import ShootingOptions, shooting_nlp, solve_shooting
-from cheetah_ocp.trajectory import Solution
+from cheetah_ocp.shooting import ShootingOptions, shooting_nlp
+from cheetah_ocp.solvers import SolverOptions, solve
 
 #: name -> (backend, joint box, start of the cold solve)
 CONFIGS = {
@@ -44,19 +43,11 @@ CONFIGS = {
 }
 
 
-def _solver(backend: str, start: str, threads: int) -> Callable[..., Solution]:
-    """``solve(problem, guess=None, duals=None) -> Solution`` for a configuration."""
+def _options(backend: str, start: str, threads: int) -> SolverOptions:
+    """The solver options of a configuration."""
     if backend == "ip":
-        options = InteriorPointOptions(threads=threads, start=start)
-
-        def solve(problem: Problem, guess=None, duals=None) -> Solution:
-            return solve_interior_point(problem, options, guess=guess, duals=duals)
-        return solve
-    options = ShootingOptions(backend=backend, threads=threads, start=start)
-
-    def solve(problem: Problem, guess=None, duals=None) -> Solution:
-        return solve_shooting(problem, options, guess=guess, duals=duals)
-    return solve
+        return InteriorPointOptions(threads=threads, start=start)
+    return ShootingOptions(backend=backend, threads=threads, start=start)
 
 
 def main() -> None:
@@ -76,17 +67,17 @@ def main() -> None:
         if backend != "ip":
             shooting_nlp(base, threads=args.threads)
         print(f"{name}: build (compile or load stage functions, assemble NLP): {time.perf_counter() - start:.1f} s")
-        solve = _solver(backend, start_from, args.threads)
+        options = _options(backend, start_from, args.threads)
         for pitch in args.pitches:
             problem = base.with_initial_pitch(np.deg2rad(pitch))
             neighbour = base.with_initial_pitch(np.deg2rad(pitch - np.sign(pitch or 1) * 5.0))
-            reference = solve(neighbour)  # first: a process's first solve also builds the solver
-            colds = [solve(problem) for _ in range(args.repeats)]
+            reference = solve(neighbour, options)  # first: a process's first solve also builds the solver
+            colds = [solve(problem, options) for _ in range(args.repeats)]
             shifted = reference.xs + (problem.x0 - neighbour.x0)
             guess = (shifted, reference.us)
-            kinds = [("cold", colds), ("warm", [solve(problem, guess=guess) for _ in range(args.repeats)])]
+            kinds = [("cold", colds), ("warm", [solve(problem, options, guess=guess) for _ in range(args.repeats)])]
             if backend in ("ipopt", "ip"):  # these also take the neighbour's multipliers
-                kinds.append(("warm+duals", [solve(problem, guess=guess, duals=reference.duals)
+                kinds.append(("warm+duals", [solve(problem, options, guess=guess, duals=reference.duals)
                                              for _ in range(args.repeats)]))
             for kind, runs in kinds:
                 last = runs[-1]

@@ -23,6 +23,9 @@ _LAZY = {
     "solve_shooting": "cheetah_ocp.shooting",
     "DDPOptions": "cheetah_ocp.ddp",
     "solve_ddp": "cheetah_ocp.ddp",
+    "InteriorPointOptions": "cheetah_ocp.interior_point",
+    "solve_interior_point": "cheetah_ocp.interior_point",
+    "solve": "cheetah_ocp.solvers",
     "solve_multistart": "cheetah_ocp.multistart",
     "Solution": "cheetah_ocp.trajectory",
     "save_solution": "cheetah_ocp.trajectory",
@@ -32,6 +35,7 @@ _LAZY = {
 __all__ = [
     "CheetahOcpError",
     "DDPOptions",
+    "InteriorPointOptions",
     "Limits",
     "ModelError",
     "PlanarModel",
@@ -48,7 +52,9 @@ __all__ = [
     "load_solution",
     "reduce_to_sagittal",
     "save_solution",
+    "solve",
     "solve_ddp",
+    "solve_interior_point",
     "solve_multistart",
     "solve_shooting",
 ]

@@ -48,7 +48,7 @@ import numpy as np
 
 from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.ocp_functions import OcpFunctions, build_ocp_functions, upper_triangle
+from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
 from cheetah_ocp.trajectory import Solution, evaluate
@@ -443,7 +443,8 @@ def solve_ddp(
             from (a previous solution, a neighbour's); ``Problem.cold_start_guess`` when None. The
             first state is replaced by x0, joint angles are pushed inside their
             bounds by ``options.bound_push`` and torques are clipped to their box.
-        functions: the stage functions; built (and compiled, if asked) when None.
+        functions: the stage functions; ``ocp_functions(problem)`` (built and compiled once
+            per process) when None.
         compiled: compile to C (cached on disk) the DDP's own sweeps and, when they
             are built here, the stage functions.
 
@@ -456,7 +457,7 @@ def solve_ddp(
         SolverError: the guess has the wrong shape.
     """
     if functions is None:
-        functions = build_ocp_functions(problem, compiled=compiled)
+        functions = ocp_functions(problem, compiled)
     N, nx, nu = problem.N, problem.nx, problem.nu
     if guess is None:
         xs, us = problem.cold_start_guess()

@@ -38,7 +38,7 @@ import numpy as np
 
 from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.ocp_functions import OcpFunctions, build_ocp_functions, upper_triangle
+from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
 from cheetah_ocp.trajectory import Solution, evaluate
@@ -230,20 +230,15 @@ class _InteriorPoint:
     # --- constraint values -------------------------------------------------------------
     def constraints(self, xs: np.ndarray, us: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Gaps (N, nx), torque-bound values (N, 2 nu), joint-bound and margin values (N, 2 nu + nc)."""
-        gaps = self.ev.step(xs[:-1], us)[0] - xs[1:]
-        c_u = np.hstack([us + self.torque, self.torque - us])
         q = xs[1:, JOINT_ANGLES]
-        parts = [q - self.q_lower, self.q_upper - q]
-        if self.nc:
-            parts.append(self.ev.margin(q)[0])
-        return gaps, c_u, np.hstack(parts)
+        return (self.ev.step(xs[:-1], us)[0] - xs[1:],
+                *self.inequalities(us, q, self.ev.margin(q)[0] if self.nc else None))
 
-    def cost(self, xs: np.ndarray, us: np.ndarray) -> float:
-        """The task cost, unscaled."""
-        fns = self.functions
-        dx = xs - fns.x_des
-        running = 0.5 * np.einsum("ki,ij,kj->", np.hstack([dx[:-1], us]), fns.running_hess, np.hstack([dx[:-1], us]))
-        return float(running + 0.5 * dx[-1] @ fns.terminal_hess @ dx[-1])
+    def inequalities(self, us: np.ndarray, q: np.ndarray,
+                     margins: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """Torque-bound values (N, 2 nu) [N m]; joint-bound values [rad] and margins [m] (N, 2 nu + nc)."""
+        parts = [q - self.q_lower, self.q_upper - q] + ([margins] if margins is not None else [])
+        return np.hstack([us + self.torque, self.torque - us]), np.hstack(parts)
 
     # --- the Newton step -----------------------------------------------------------------
     def linearise(self, p: _Point) -> dict:
@@ -253,16 +248,16 @@ class _InteriorPoint:
         x_next, jac_t = self.ev.step_jac(p.xs[:-1], p.us)
         q = p.xs[1:, JOINT_ANGLES]
         J_q = np.broadcast_to(self.bound_jac, (N, 2 * nu, nu))
-        parts = [q - self.q_lower, self.q_upper - q]
+        margin = None
         if self.nc:
             margin, margin_jac_t = self.ev.margin_jac(q)
-            parts.append(margin.copy())
             J_q = np.concatenate([J_q, margin_jac_t.transpose(0, 2, 1)], axis=1)
+        c_u, c_q = self.inequalities(p.us, q, margin)
         lin = {
             "gaps": x_next - p.xs[1:],
             "jac_t": jac_t.copy(),
-            "c_u": np.hstack([p.us + self.torque, self.torque - p.us]),
-            "c_q": np.hstack(parts),
+            "c_u": c_u,
+            "c_q": c_q,
             "J_q": np.ascontiguousarray(J_q),
             "grad": self.scale * fns.running_grad(p.xs[:-1], p.us),
             "grad_N": self.scale * fns.terminal_grad(p.xs[-1]),
@@ -366,7 +361,7 @@ class _InteriorPoint:
         gaps, c_u, c_q = values
         infeasibility = float(np.abs(gaps).sum() + np.abs(c_u - s_u).sum() + np.abs(c_q - s_q).sum())
         barrier = -mu * float(np.log(s_u).sum() + np.log(s_q).sum())
-        return infeasibility, self.scale * self.cost(xs, us) + barrier
+        return infeasibility, self.scale * self.functions.cost(xs, us) + barrier
 
     def kkt_errors(self, p: _Point, lin: dict, mu: float) -> tuple[float, float]:
         """Ipopt's scaled KKT errors of the problem and of the barrier problem at mu; records the parts.
@@ -501,8 +496,9 @@ class _InteriorPoint:
                     *found, step = rescue
                     filter_.reset()
             if self.options.verbose:
-                print(f"ip {iterations:4d}  f {self.cost(p.xs, p.us):.6e}  stat {self.errors['stationarity']:.1e}  "
-                      f"pr {self.errors['primal']:.1e}  mu {mu:.1e}  delta {self.delta:.0e}  "
+                print(f"ip {iterations:4d}  f {self.functions.cost(p.xs, p.us):.6e}  "
+                      f"stat {self.errors['stationarity']:.1e}  pr {self.errors['primal']:.1e}  "
+                      f"mu {mu:.1e}  delta {self.delta:.0e}  "
                       f"alpha {found[0] if found else 0:.2e} / {alpha_max:.2e}")
             if found is None:
                 status = "line_search_failed"
@@ -557,18 +553,15 @@ def _fraction_to_boundary(v: np.ndarray, dv: np.ndarray, tau: float) -> float:
     return float(min(1.0, np.min(-tau * v[shrinking] / dv[shrinking])))
 
 
-_FUNCTIONS: dict[tuple[str, bool], OcpFunctions] = {}
 _SOLVERS: dict[tuple, _InteriorPoint] = {}
 
 
 def _solver(problem: Problem, options: InteriorPointOptions, compiled: bool) -> _InteriorPoint:
     """The solver of a problem's structure and options, built once per process (x0 comes with each run)."""
-    fkey = (problem.fingerprint(), compiled)
-    if fkey not in _FUNCTIONS:
-        _FUNCTIONS[fkey] = build_ocp_functions(problem, compiled=compiled)
-    key = (*fkey, options.hessian, options.threads, options.cost_scale)  # what the evaluations depend on
+    key = (problem.fingerprint(), compiled, options.hessian, options.threads,
+           options.cost_scale)  # what the evaluations depend on
     if key not in _SOLVERS:
-        _SOLVERS[key] = _InteriorPoint(problem, _FUNCTIONS[fkey], options, compiled)
+        _SOLVERS[key] = _InteriorPoint(problem, ocp_functions(problem, compiled), options, compiled)
     solver = _SOLVERS[key]
     solver.options = options
     solver.timers = dict.fromkeys(solver.timers, 0.0)
@@ -649,7 +642,7 @@ def solve_interior_point(
     stats.update(errors)
     stats["timings_s"] = {name: float(value) for name, value in solver.timers.items()}
     stats.update({name: int(value) for name, value in solver.counts.items()})
-    return evaluate(problem, p.xs, p.us, functions.step, cost=solver.cost(p.xs, p.us), status=status,
+    return evaluate(problem, p.xs, p.us, functions.step, cost=functions.cost(p.xs, p.us), status=status,
                     converged=converged, iterations=iterations + count,
                     solve_time=solve_time + time.perf_counter() - start, solver="ip", stats=stats,
                     duals=(p.nu_dyn, p.lam_u, p.lam_q))

@@ -13,21 +13,22 @@ default start had reached the best optimum found.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 
 import numpy as np
 
 from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.interior_point import InteriorPointOptions, solve_interior_point
+from cheetah_ocp.interior_point import InteriorPointOptions
+from cheetah_ocp.ocp_functions import ocp_functions
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
-from cheetah_ocp.shooting import ShootingOptions, shooting_nlp, solve_shooting
+from cheetah_ocp.shooting import ShootingOptions
+from cheetah_ocp.solvers import solve
 from cheetah_ocp.trajectory import Solution
 
 
 def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float = 0.006,
                   torque_fraction: float = 0.1, max_draws: int = 2000,
-                  compiled: bool = True, threads: int = 1) -> list[tuple[np.ndarray, np.ndarray]]:
+                  compiled: bool = True) -> list[tuple[np.ndarray, np.ndarray]]:
     """Random dynamically feasible, collision-free guesses for a drop.
 
     Each is the rollout (the problem's RK4 step) of smooth random torques, three
@@ -44,8 +45,8 @@ def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float 
         clearance: distance the guesses keep between links [m].
         torque_fraction: amplitude of each sinusoid, as a fraction of the torque bounds.
         max_draws: give up after this many rollouts.
-        compiled, threads: of the problem's NLP (``shooting.shooting_nlp``), whose step
-            rolls the torques out; the solves of the same options reuse it.
+        compiled: of the problem's stage functions (``ocp_functions.ocp_functions``, shared
+            with the solves), whose RK4 step rolls the torques out.
 
     Returns:
         ``count`` pairs of states (N+1, 10) [rad, rad/s] and pair torques (N, 4) [N m].
@@ -58,7 +59,7 @@ def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float 
         raise SolverError(f"torque_fraction must be in (0, 1/3] (three sinusoids stay within the bounds), "
                           f"got {torque_fraction}")
     rng = np.random.default_rng(seed)
-    rollout = shooting_nlp(problem, compiled=compiled, threads=threads).functions.step.mapaccum(problem.N)
+    rollout = ocp_functions(problem, compiled).step.mapaccum(problem.N)
     checker = collision_checker(problem.model.urdf)
     t = problem.times[:-1, None]
     lim = problem.limits
@@ -82,22 +83,6 @@ def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float 
     return starts
 
 
-def _solver(options: ShootingOptions | InteriorPointOptions,
-            compiled: bool) -> Callable[[Problem, tuple[np.ndarray, np.ndarray] | None], Solution]:
-    """``solve(problem, guess)`` with the options' solver; a random guess is solved as a cold start.
-
-    The interior point starts a guess at ``mu_warm``, meant for a neighbour's optimum; a
-    random rollout is none, and starts at ``mu_init`` (measured on the +90 deg drop, seed
-    0: started at a small weight, 1e-3, two of four random starts ended in line-search
-    failures; at ``mu_init`` none did).
-    """
-    if isinstance(options, InteriorPointOptions):
-        random_options = dataclasses.replace(options, mu_warm=options.mu_init)
-        return lambda problem, guess: solve_interior_point(
-            problem, options if guess is None else random_options, guess=guess, compiled=compiled)
-    return lambda problem, guess: solve_shooting(problem, options, guess=guess, compiled=compiled)
-
-
 def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
                      options: ShootingOptions | InteriorPointOptions | None = None,
                      compiled: bool = True) -> Solution:
@@ -117,10 +102,14 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
         ``stats["starts"]`` lists each start's cost, final pitch [deg] and status.
     """
     options = options if options is not None else ShootingOptions()
-    solve = _solver(options, compiled)
-    solutions = [solve(problem, None)]
-    solutions += [solve(problem, guess)
-                  for guess in random_starts(problem, starts, seed, compiled=compiled, threads=options.threads)]
+    # The interior point starts a guess at mu_warm, meant for a neighbour's optimum; a random
+    # rollout is none: it starts at mu_init (measured on the +90 deg drop, seed 0: at a small
+    # weight, 1e-3, two of four random starts ended in line-search failures; at mu_init none did).
+    random_options = (dataclasses.replace(options, mu_warm=options.mu_init)
+                      if isinstance(options, InteriorPointOptions) else options)
+    solutions = [solve(problem, options, compiled=compiled)]
+    solutions += [solve(problem, random_options, guess=guess, compiled=compiled)
+                  for guess in random_starts(problem, starts, seed, compiled=compiled)]
     converged = [s for s in solutions if s.converged]
     best = min(converged or solutions, key=lambda s: s.cost)
     summary = [{"start": "default" if i == 0 else f"random {i}", "cost": s.cost, "converged": s.converged,

@@ -80,6 +80,12 @@ class OcpFunctions:
         """Gradients of the running cost at each stage, (N, nz), for states (N, nx), inputs (N, nu)."""
         return np.hstack([xs - self.x_des, us]) @ self.running_hess
 
+    def cost(self, xs: np.ndarray, us: np.ndarray) -> float:
+        """The task cost of states (N+1, nx) and inputs (N, nu): running plus terminal."""
+        z = np.hstack([xs[:-1] - self.x_des, us])
+        dx = xs[-1] - self.x_des
+        return float(0.5 * np.einsum("ki,ij,kj->", z, self.running_hess, z) + 0.5 * dx @ self.terminal_hess @ dx)
+
     def terminal_grad(self, x: np.ndarray) -> np.ndarray:
         """Gradient of the terminal cost, (nx,)."""
         return self.terminal_hess @ (x - self.x_des)
@@ -147,6 +153,21 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
         x_des=np.asarray(problem.x_des),
         **collision,
     )
+
+
+_CACHE: dict[tuple[str, bool], OcpFunctions] = {}
+
+
+def ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions:
+    """``build_ocp_functions``, once per process and problem structure (``Problem.fingerprint``).
+
+    Building costs about a second even when the compiled libraries are cached on disk
+    (the C code is generated and hashed); problems that differ only in x0 share one.
+    """
+    key = (problem.fingerprint(), compiled)
+    if key not in _CACHE:
+        _CACHE[key] = build_ocp_functions(problem, compiled=compiled)
+    return _CACHE[key]
 
 
 def _collision_functions(problem: Problem, compiled: bool) -> dict:

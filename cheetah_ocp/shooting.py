@@ -24,7 +24,7 @@ import numpy as np
 
 from cheetah_ocp.codegen import compiled_library, compiler
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.ocp_functions import OcpFunctions, build_ocp_functions, upper_triangle
+from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.trajectory import Solution, evaluate
 
@@ -119,7 +119,7 @@ class ShootingNLP:
                  compiled: bool = False) -> None:
         self.problem = problem
         self._compiled = compiled
-        self.functions = functions if functions is not None else build_ocp_functions(problem)
+        self.functions = functions if functions is not None else ocp_functions(problem)
         fns = self.functions
         nx, nu, N = problem.nx, problem.nu, problem.N
         nz, nc = nx + nu, fns.nc
@@ -377,8 +377,7 @@ def shooting_nlp(problem: Problem, compiled: bool = True, threads: int = 1) -> S
     """
     key = (problem.fingerprint(), compiled, threads)
     if key not in _NLP_CACHE:
-        _NLP_CACHE[key] = ShootingNLP(problem, build_ocp_functions(problem, compiled=compiled), threads=threads,
-                                      compiled=compiled)
+        _NLP_CACHE[key] = ShootingNLP(problem, ocp_functions(problem, compiled), threads=threads, compiled=compiled)
     return _NLP_CACHE[key]
 
 

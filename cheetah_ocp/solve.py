@@ -82,18 +82,17 @@ def _solve(problem: Problem, solver: str, compiled: bool, starts: int) -> Soluti
         from cheetah_ocp.ddp import solve_ddp
 
         return solve_ddp(problem, compiled=compiled)
-    from cheetah_ocp.interior_point import InteriorPointOptions, solve_interior_point
+    from cheetah_ocp.interior_point import InteriorPointOptions
     from cheetah_ocp.multistart import solve_multistart
-    from cheetah_ocp.shooting import ShootingOptions, solve_shooting
+    from cheetah_ocp.shooting import ShootingOptions
+    from cheetah_ocp.solvers import solve
 
     threads = min(2, os.cpu_count() or 1)
     options = (InteriorPointOptions(threads=threads) if solver == "ip" else
                ShootingOptions(backend=solver, threads=threads))
     if starts:
         return solve_multistart(problem, starts, options=options, compiled=compiled)
-    if solver == "ip":
-        return solve_interior_point(problem, options, compiled=compiled)
-    return solve_shooting(problem, options, compiled=compiled)
+    return solve(problem, options, compiled=compiled)
 
 
 def human_report(solution: Solution) -> str:

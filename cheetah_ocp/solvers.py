@@ -1,0 +1,37 @@
+"""One entry to the solvers of the multiple-shooting NLP, chosen by the type of their options.
+
+``ShootingOptions`` solve with Ipopt or FATROP (``shooting``), ``InteriorPointOptions``
+with the Riccati interior point (``interior_point``); the CLI, the multi-start and the
+benchmarks call this instead of choosing themselves.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cheetah_ocp.interior_point import InteriorPointOptions, solve_interior_point
+from cheetah_ocp.problem import Problem
+from cheetah_ocp.shooting import ShootingOptions, solve_shooting
+from cheetah_ocp.trajectory import Solution
+
+SolverOptions = ShootingOptions | InteriorPointOptions
+
+
+def solve(problem: Problem, options: SolverOptions, guess: tuple[np.ndarray, np.ndarray] | None = None,
+          duals: tuple[np.ndarray, ...] | None = None, compiled: bool = True) -> Solution:
+    """Solve a drop with the solver the options are of.
+
+    Args:
+        problem: the drop.
+        options: ``ShootingOptions`` (Ipopt, FATROP) or ``InteriorPointOptions``.
+        guess: states (N+1, 10) [rad, rad/s] and pair torques (N, 4) [N m] to start from;
+            the solver's cold start when None.
+        duals: ``Solution.duals`` of an earlier solve of the same solver.
+        compiled: compile the stage functions (cached on disk).
+
+    Returns:
+        The solver's ``Solution``.
+    """
+    if isinstance(options, InteriorPointOptions):
+        return solve_interior_point(problem, options, guess=guess, duals=duals, compiled=compiled)
+    return solve_shooting(problem, options, guess=guess, duals=duals, compiled=compiled)
