@@ -340,8 +340,8 @@ class _DDPSolver:
             return np.zeros((nodes, self.nu)), np.zeros((nodes, self.nu, self.nu))
         margin, jac_t = self._collision(xs[:, JOINT_ANGLES])
         scale = mu * self._node_weight[:, None]
-        return (np.einsum("kjc,kc->kj", jac_t, -scale / margin),
-                np.einsum("kic,kc,kjc->kij", jac_t, scale / margin**2, jac_t))
+        return ((jac_t @ (-scale / margin)[:, :, None])[:, :, 0],
+                (jac_t * (scale / margin**2)[:, None, :]) @ jac_t.transpose(0, 2, 1))
 
     def backward(self, it: _Iterate, mu: float, reg: float, curvature: bool) -> _Policy | None:
         """The Riccati recursion with box-QP feedforwards, in one call; None when a ``Q_uu`` is not definite.

@@ -37,6 +37,7 @@ import casadi as ca
 import numpy as np
 
 from cheetah_ocp.codegen import compile_functions
+from cheetah_ocp.dynamics import rk4
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
@@ -71,6 +72,7 @@ class InteriorPointOptions:
             the +-90 deg drops (RK4 curvature): 1e-3 took 133 / 167 iterations in all, 1e-5 205 / 226
             and 1e-1 253 / 154 (and a worse optimum at +90).
         mu_factor: linear factor of the barrier decrease.
+        mu_superlinear: superlinear power of the barrier decrease (Ipopt's 1.5).
         cost_scale: the objective is multiplied by this (the cost is about 1e3).
         bound_push: slacks start at least this far from zero.
         threads: threads over which the stage derivatives are evaluated.
@@ -89,6 +91,7 @@ class InteriorPointOptions:
     mu_warm: float = 1e-5
     mu_box_start: float = 1e-3
     mu_factor: float = 0.2
+    mu_superlinear: float = 1.25
     cost_scale: float = 1e-3
     bound_push: float = 1e-2
     threads: int = 2
@@ -102,8 +105,10 @@ class InteriorPointOptions:
             raise SolverError(f"curvature_distance must be >= 0, got {self.curvature_distance}")
         if self.start not in ("collision_free_box", "rest"):
             raise SolverError(f"unknown start '{self.start}' (expected collision_free_box or rest)")
-        if not (0 < self.mu_factor < 1 and min(self.mu_init, self.mu_warm, self.mu_box_start, self.tol) > 0):
-            raise SolverError("mu_factor must be in (0, 1); tol and the initial barrier weights positive")
+        if not (0 < self.mu_factor < 1 and self.mu_superlinear > 1
+                and min(self.mu_init, self.mu_warm, self.mu_box_start, self.tol) > 0):
+            raise SolverError("mu_factor must be in (0, 1) and mu_superlinear > 1; tol and the initial "
+                              "barrier weights positive")
         if self.max_iter < 0 or self.threads < 1:
             raise SolverError("max_iter must be non-negative and threads positive")
         if not (self.bound_push > 0 and self.cost_scale > 0):
@@ -135,26 +140,33 @@ def _sweep_stages(nx: int, nu: int, compiled: bool) -> list[ca.Function]:
     return _STAGES[key]
 
 
-_CURVATURES: dict[tuple[str, bool], ca.Function] = {}
+_MIDPOINT: dict[tuple[str, bool], ca.Function] = {}
 
 
-def _midpoint_curvature(problem: Problem, functions: OcpFunctions, compiled: bool) -> ca.Function:
-    """``(x, u, nu) -> h``: upper triangle of the Hessian of ``nu' F_mid(x, u)`` w.r.t. z, per stage.
+def _midpoint_derivatives(problem: Problem, functions: OcpFunctions, compiled: bool) -> ca.Function:
+    """``(x, u, nu) -> (x_next, dF/dz, h)``: the RK4 step and its Jacobian, and the midpoint step's curvature.
 
-    ``F_mid = x + dt f(x + dt/2 f(x, u), u)``, the explicit midpoint step, whose
-    curvature differs from RK4's by O(dt^3) (the order of ``upper_triangle(nz)``).
+    ``h`` is the upper triangle of the Hessian of ``nu' F_mid(x, u)`` w.r.t. z (in the
+    order of ``upper_triangle(nz)``), ``F_mid = x + dt f(x + dt/2 f(x, u), u)`` the
+    explicit midpoint step, whose curvature differs from RK4's by O(dt^3). One SX
+    Function, so that the compiler shares the evaluations of f and of its derivatives
+    at x and at the midpoint between the two: measured, 5.0 ms for the 500 stages
+    against 6.3 ms for ``step_jac`` and the curvature apart (two threads).
     """
     key = (problem.fingerprint(), compiled)
-    if key not in _CURVATURES:
+    if key not in _MIDPOINT:
         nx, nu, dt, f = problem.nx, problem.nu, problem.dt, functions.dynamics.f
         x, u, lam = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("nu", nx)
         z = ca.vertcat(x, u)
+        x_next = rk4(f, x, u, dt)
         hess = ca.densify(ca.hessian(ca.dot(lam, dt * f(x + 0.5 * dt * f(x, u), u)), z)[0])
         rows, cols = upper_triangle(nx + nu)
         upper = ca.vertcat(*[hess[int(r), int(c)] for r, c in zip(rows, cols, strict=True)])
-        function = ca.Function("cat_midpoint_hess", [x, u, lam], [upper], ["x", "u", "nu"], ["hess_upper"])
-        _CURVATURES[key] = compile_functions([function], "cheetah_ocp_midpoint")[0] if compiled else function
-    return _CURVATURES[key]
+        function = ca.Function("cat_step_jac_midpoint_hess", [x, u, lam],
+                               [x_next, ca.densify(ca.jacobian(x_next, z)), upper],
+                               ["x", "u", "nu"], ["x_next", "jac", "hess_upper"])
+        _MIDPOINT[key] = compile_functions([function], "cheetah_ocp_midpoint")[0] if compiled else function
+    return _MIDPOINT[key]
 
 
 class _Evaluator:
@@ -170,11 +182,15 @@ class _Evaluator:
             return function.map(n, "thread", options.threads) if options.threads > 1 else function.map(n)
 
         self.step = Buffered(mapped(functions.step), [(N, nx), (N, nu)], [(N, nx)])
-        self.step_jac = Buffered(mapped(functions.step_jac), [(N, nx), (N, nu)], [(N, nx), (N, nz, nx)])
-        curvature = {"exact": functions.step_hess, "midpoint": _midpoint_curvature(problem, functions, compiled),
-                     "gauss_newton": None}[options.hessian]
-        self.step_hess = (Buffered(mapped(curvature), [(N, nx), (N, nu), (N, nx)], [(N, self.n_upper)])
-                          if curvature is not None else None)
+        self.hessian = options.hessian
+        shapes = [(N, nx), (N, nu), (N, nx)]
+        if self.hessian == "midpoint":
+            self.step_derivatives = Buffered(mapped(_midpoint_derivatives(problem, functions, compiled)), shapes,
+                                             [(N, nx), (N, nz, nx), (N, self.n_upper)])
+        else:
+            self.step_jac = Buffered(mapped(functions.step_jac), shapes[:2], [(N, nx), (N, nz, nx)])
+        if self.hessian == "exact":
+            self.step_hess = Buffered(mapped(functions.step_hess), shapes, [(N, self.n_upper)])
         self.mapped = mapped
         if nc:
             self.margin = Buffered(mapped(functions.collision), [(N, nu)], [(N, nc)])
@@ -183,14 +199,26 @@ class _Evaluator:
             self._collision_hess = functions.collision_hess
         self.riccati, self.model = buffered_sweeps(*_sweep_stages(nx, nu, compiled), nx, nu, N)
 
+    def dynamics(self, xs: np.ndarray, us: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """RK4 steps (N, nx), their Jacobians transposed (N, nz, nx) and the dynamics' curvature (N, n_upper).
+
+        The curvature is that of ``nu' F``, F as ``hessian`` says (zero for Gauss-Newton).
+        """
+        if self.hessian == "midpoint":
+            return tuple(out.copy() for out in self.step_derivatives(xs, us, nu))
+        x_next, jac_t = (out.copy() for out in self.step_jac(xs, us))
+        curvature = (self.step_hess(xs, us, nu)[0].copy() if self.hessian == "exact" else
+                     np.zeros((self.N, self.n_upper)))
+        return x_next, jac_t, curvature
+
     def margin_hess(self, joints: np.ndarray, mu: np.ndarray) -> np.ndarray:
         """Upper triangles of the Hessians of ``mu_k' h(q_k)`` for a few nodes (n, 4), (n, nc) -> (n, 10).
 
-        Evaluated by a map over the smallest of N/16, N/8, ..., N nodes that holds them (padded).
+        Evaluated by a map over the smallest multiple of N/16 nodes that holds them (padded).
         """
         n, nu = joints.shape
-        N = self.N
-        size = next(m for m in (N // 16, N // 8, N // 4, N // 2, N) if m >= n)
+        chunk = max(1, self.N // 16)
+        size = min(self.N, chunk * -(-n // chunk))
         if size not in self._margin_hess:
             self._margin_hess[size] = Buffered(self.mapped(self._collision_hess, size) if size > 1 else
                                                self._collision_hess, [(size, nu), (size, mu.shape[1])],
@@ -222,7 +250,6 @@ class _InteriorPoint:
         self.joint_entries = np.flatnonzero(joint_entries)
         self.joint_pairs = (rows[joint_entries] - q0, cols[joint_entries] - q0)
         self.hess4 = upper_triangle(self.nu)  # the order of collision_hess's entries
-        self.zeros_upper = np.zeros((self.N, self.ev.n_upper))
         self.box = np.hstack([np.full((self.N, self.nu), -np.inf), np.full((self.N, self.nu), np.inf)])
         self.timers = {"derivatives": 0.0, "riccati": 0.0, "line_search": 0.0}
         self.counts = {"riccati_sweeps": 0, "trial_points": 0, "mu_updates": 0, "feasibility_steps": 0}
@@ -245,7 +272,7 @@ class _InteriorPoint:
         """Constraint values and first derivatives at p, and the scaled cost gradient."""
         start = time.perf_counter()
         fns, N, nu = self.functions, self.N, self.nu
-        x_next, jac_t = self.ev.step_jac(p.xs[:-1], p.us)
+        x_next, jac_t, dyn_curvature = self.ev.dynamics(p.xs[:-1], p.us, p.nu_dyn)
         q = p.xs[1:, JOINT_ANGLES]
         J_q = np.broadcast_to(self.bound_jac, (N, 2 * nu, nu))
         margin = None
@@ -255,7 +282,8 @@ class _InteriorPoint:
         c_u, c_q = self.inequalities(p.us, q, margin)
         lin = {
             "gaps": x_next - p.xs[1:],
-            "jac_t": jac_t.copy(),
+            "jac_t": jac_t,
+            "dyn_curvature": dyn_curvature,
             "c_u": c_u,
             "c_q": c_q,
             "J_q": np.ascontiguousarray(J_q),
@@ -268,10 +296,10 @@ class _InteriorPoint:
     def stationarity(self, p: _Point, lin: dict) -> float:
         """Largest entry of the gradient of the Lagrangian w.r.t. the free variables (x_0 is fixed)."""
         nx, nu = self.nx, self.nu
-        r = lin["grad"] + np.einsum("kzi,ki->kz", lin["jac_t"], p.nu_dyn)
+        r = lin["grad"] + (lin["jac_t"] @ p.nu_dyn[:, :, None])[:, :, 0]
         r[1:, :nx] -= p.nu_dyn[:-1]
         r[:, nx:] -= p.lam_u[:, :nu] - p.lam_u[:, nu:]
-        joint_force = np.einsum("kcj,kc->kj", lin["J_q"], p.lam_q)  # (N, nu) on nodes 1..N
+        joint_force = (p.lam_q[:, None, :] @ lin["J_q"])[:, 0]  # (N, nu) on nodes 1..N
         r[1:, JOINT_ANGLES] -= joint_force[:-1]
         r_N = lin["grad_N"] - p.nu_dyn[-1]
         r_N[JOINT_ANGLES] -= joint_force[-1]
@@ -280,7 +308,6 @@ class _InteriorPoint:
     def curvature(self, p: _Point, lin: dict) -> tuple[np.ndarray, np.ndarray]:
         """Second-order terms: the dynamics' (N, n_upper) and the margins' on nodes 1..N (N, nu, nu)."""
         start = time.perf_counter()
-        dyn = self.zeros_upper if self.ev.step_hess is None else self.ev.step_hess(p.xs[:-1], p.us, p.nu_dyn)[0].copy()
         margins = np.zeros((self.N, self.nu, self.nu))
         if self.nc:
             margins_now = np.minimum(lin["c_q"][:, 2 * self.nu:], p.s_q[:, 2 * self.nu:])
@@ -293,7 +320,7 @@ class _InteriorPoint:
                 block[:, cols, rows] = upper
                 margins[near] = block
         self.timers["derivatives"] += time.perf_counter() - start
-        return dyn, margins
+        return lin["dyn_curvature"], margins
 
     def newton_step(self, p: _Point, lin: dict, mu: float, delta: float,
                     curvature: tuple[np.ndarray, np.ndarray]) -> dict | None:
@@ -306,8 +333,8 @@ class _InteriorPoint:
         gamma_u = mu / p.s_u - sigma_u * r_u
         gamma_q = mu / p.s_q - sigma_q * r_q
         J_q = lin["J_q"]
-        joint_grad = -np.einsum("kcj,kc->kj", J_q, gamma_q)  # (N, nu), nodes 1..N
-        joint_hess = np.einsum("kci,kc,kcj->kij", J_q, sigma_q, J_q)  # (N, nu, nu), nodes 1..N
+        joint_grad = -(gamma_q[:, None, :] @ J_q)[:, 0]  # (N, nu), nodes 1..N
+        joint_hess = (J_q * sigma_q[:, :, None]).transpose(0, 2, 1) @ J_q  # (N, nu, nu), nodes 1..N
         dyn_curv, margin_curv = curvature
         joint_hess = joint_hess + margin_curv
         lz = lin["grad"].copy()
@@ -334,10 +361,10 @@ class _InteriorPoint:
         dxs = np.vstack([np.zeros((1, nx)), dx_next])
         Vx = np.vstack([V_rev[::-1, :nx][1:], lx_N[None]])  # nodes 1..N
         Vxx = np.concatenate([V_rev[::-1, nx:].reshape(N, nx, nx)[1:], Hxx_N[None]])
-        nu_qp = Vx + np.einsum("kij,kj->ki", Vxx, dxs[1:])
+        nu_qp = Vx + (Vxx @ dxs[1:, :, None])[:, :, 0]
         dq = dxs[1:, JOINT_ANGLES]
         ds_u = np.hstack([du, -du]) + r_u
-        ds_q = np.einsum("kcj,kj->kc", J_q, dq) + r_q
+        ds_q = (J_q @ dq[:, :, None])[:, :, 0] + r_q
         step = {
             "dxs": dxs, "dus": du.copy(), "ds_u": ds_u, "ds_q": ds_q,
             "dlam_u": mu / p.s_u - p.lam_u - sigma_u * ds_u,
@@ -474,7 +501,7 @@ class _InteriorPoint:
                 status, converged = "converged", True
                 break
             while mu > mu_final and barrier_error <= 10 * mu:  # Fiacco-McCormick
-                mu = max(mu_final, min(self.options.mu_factor * mu, mu**1.5))
+                mu = max(mu_final, min(self.options.mu_factor * mu, mu**self.options.mu_superlinear))
                 self.counts["mu_updates"] += 1
                 filter_.reset()
                 _, barrier_error = self.kkt_errors(p, lin, mu)

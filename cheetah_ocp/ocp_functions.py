@@ -84,7 +84,7 @@ class OcpFunctions:
         """The task cost of states (N+1, nx) and inputs (N, nu): running plus terminal."""
         z = np.hstack([xs[:-1] - self.x_des, us])
         dx = xs[-1] - self.x_des
-        return float(0.5 * np.einsum("ki,ij,kj->", z, self.running_hess, z) + 0.5 * dx @ self.terminal_hess @ dx)
+        return float(0.5 * np.sum((z @ self.running_hess) * z) + 0.5 * dx @ self.terminal_hess @ dx)
 
     def terminal_grad(self, x: np.ndarray) -> np.ndarray:
         """Gradient of the terminal cost, (nx,)."""
