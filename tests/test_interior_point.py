@@ -16,8 +16,8 @@ import pytest
 
 from cheetah_ocp.collision import CLEARANCE
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.interior_point import InteriorPointOptions, solve_interior_point
-from cheetah_ocp.ocp_functions import build_ocp_functions
+from cheetah_ocp.interior_point import InteriorPointOptions, _midpoint_derivatives, solve_interior_point
+from cheetah_ocp.ocp_functions import build_ocp_functions, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Limits, Problem, standing_state
 from cheetah_ocp.shooting import ShootingOptions, solve_shooting
 from cheetah_ocp.solve import main
@@ -224,6 +224,36 @@ def test_other_hessians_reach_the_same_optimum(hessian, name, rel, problems, ip)
     _assert_within_limits(solution)
 
 
+def test_midpoint_derivatives_are_rk4s_jacobian_and_the_midpoint_steps_curvature(boxed, functions):
+    """The fused stage Function (compiled, as the solver uses it): its step and Jacobian are
+    ``step_jac``'s (uncompiled MX), its curvature the finite-difference Hessian of nu' F_mid."""
+    fns = functions["boxed"]
+    fused = _midpoint_derivatives(boxed, ocp_functions(boxed), compiled=True)
+    f, dt = fns.dynamics.f, boxed.dt
+    rows, cols = upper_triangle(14)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        x = boxed.x0 + rng.normal(scale=[0.3, 2.0, 0.3, 0.3, 0.3, 0.3, 5.0, 5.0, 5.0, 5.0])
+        u, lam = rng.uniform(-30.0, 30.0, 4), rng.normal(size=10)
+        x_next, jac, upper = (np.asarray(out) for out in fused(x, u, lam))
+        ref_next, ref_jac = (np.asarray(out) for out in fns.step_jac(x, u))
+        np.testing.assert_allclose(x_next, ref_next, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(jac, ref_jac, rtol=1e-10, atol=1e-10)
+
+        def phi(z, lam=lam):
+            xz, uz = z[:10], z[10:]
+            return float(lam @ (xz + dt * np.asarray(f(xz + 0.5 * dt * np.asarray(f(xz, uz)).ravel(), uz)).ravel()))
+
+        z, h = np.concatenate([x, u]), 1e-4
+        hess = np.zeros((14, 14))
+        for i in range(14):
+            for j in range(i, 14):
+                ei, ej = h * np.eye(14)[i], h * np.eye(14)[j]
+                hess[i, j] = (phi(z + ei + ej) - phi(z + ei - ej) - phi(z - ei + ej) + phi(z - ei - ej)) / (4 * h * h)
+        expected = hess[rows, cols]
+        assert np.abs(upper.ravel() - expected).max() <= 1e-5 * max(1.0, np.abs(expected).max())
+
+
 # --- 4. warm starts ------------------------------------------------------------------------------
 
 def test_warm_start_from_a_neighbouring_drop_in_the_box(boxed, ip):
@@ -308,6 +338,7 @@ def test_bad_duals_are_refused(easy, ip):
     ({"start": "x"}, "unknown start 'x'"),
     ({"mu_factor": 1.5}, r"mu_factor must be in \(0, 1\)"),
     ({"mu_factor": 0.0}, r"mu_factor must be in \(0, 1\)"),
+    ({"mu_superlinear": 1.0}, "mu_superlinear > 1"),
     ({"tol": 0.0}, "tol and the initial barrier weights positive"),
     ({"mu_init": -1.0}, "tol and the initial barrier weights positive"),
     ({"max_iter": -1}, "max_iter must be non-negative"),
