@@ -13,16 +13,19 @@ mapped call of the compiled stage functions. Nothing runs in Python per stage.
 - Hessian: the cost's (constant), the barrier's ``J' Sigma J``, the margins'
   curvature ``-lam' d2 h`` at the nodes within ``curvature_distance`` of contact, and
   the dynamics' curvature ``nu' d2 F``: of the explicit midpoint step by default
-  (``"midpoint"``: it differs from RK4's by O(dt^3), and costs 2 ms for the 500
-  stages against 14 ms for RK4's own, ``"exact"``), or none (``"gauss_newton"``,
-  definite by construction). Regularised by ``delta I`` until every ``Q_uu`` of the
-  sweep is definite (Ipopt's inertia correction, read from the Riccati pivots).
+  (``"midpoint"``: it differs from RK4's by O(dt^3); evaluated with the RK4 step and
+  its Jacobian in one compiled Function, 1.3 ms more than the Jacobian alone for the
+  500 stages, against 14 ms for RK4's own curvature, ``"exact"``), or none
+  (``"gauss_newton"``, definite by construction). Regularised by ``delta I`` until
+  every ``Q_uu`` of the sweep is definite (Ipopt's inertia correction, read from the
+  Riccati pivots).
 - Globalisation: Ipopt's filter line search (Wachter and Biegler 2006) on the
   infeasibility ``|gaps|_1 + |c - s|_1`` and the barrier objective ``f - mu sum log s``,
   fraction to the boundary for slacks and multipliers; where it fails, a feasibility
   step instead of Ipopt's restoration phase (``feasibility_step``).
 - Barrier: Fiacco-McCormick (monotone) updates ``mu <- max(tol / 10, min(kappa mu,
-  mu^1.5))`` once the barrier problem's KKT error is below ``10 mu``.
+  mu^theta))`` (``mu_factor``, ``mu_superlinear``) once the barrier problem's KKT error
+  is below ``10 mu``.
 - Stops when the KKT error of the original problem (stationarity, scaled as Ipopt
   does; gaps and slacks; complementarity) is below ``tol``.
 """
@@ -54,25 +57,28 @@ class InteriorPointOptions:
 
     Attributes:
         hessian: the dynamics' curvature (see the module): ``"midpoint"``, ``"exact"``
-            or ``"gauss_newton"``. Measured on the +-90 deg drops (default start):
-            midpoint 160 / 150 iterations in 2.4 / 2.7 s, exact 133 / 167 in 4.2 /
-            6.3 s; Gauss-Newton stalled (a line search failure from rest, 500
-            iterations warm).
+            or ``"gauss_newton"``. Measured on the +-90 deg drops (default start, both
+            stages): midpoint 129 / 128 iterations in 1.7 / 2.0 s, exact 126 / 126 in
+            3.4 / 3.9 s; Gauss-Newton did not converge (500 iterations per stage).
         curvature_distance: the margins' curvature is evaluated only at the nodes
             where a margin (or its slack) is below this [m] (40 us a node; farther it
             is dropped).
-            Measured on the +-90 deg drops from the collision-free box's optimum: 0.01
-            m took 48 / 76 iterations in 1.2 / 1.9 s, all nodes 40 / 74 in 1.4 / 2.4 s.
+            Measured on the +-90 deg drops (default start, both stages): 0.01 m took
+            129 / 128 iterations in 1.6 / 1.9 s, 0.005 m 137 / 127 in 1.8 / 1.9 s,
+            every node 137 / 125 in 2.2 / 2.4 s; none 190 at +90 and a line-search
+            failure at -90.
         tol: tolerance on the scaled KKT error.
         max_iter: iteration cap.
         mu_init: initial barrier weight (of the scaled objective).
         mu_warm: initial barrier weight when a guess is given.
         mu_box_start: initial barrier weight of the solve that starts from the
             collision-free box's optimum (``start="collision_free_box"``). Measured on
-            the +-90 deg drops (RK4 curvature): 1e-3 took 133 / 167 iterations in all, 1e-5 205 / 226
-            and 1e-1 253 / 154 (and a worse optimum at +90).
+            the +-90 deg drops: 1e-3 took 129 / 128 iterations in all, 1e-4 183 / 215
+            and 1e-2 156 / 126.
         mu_factor: linear factor of the barrier decrease.
-        mu_superlinear: superlinear power of the barrier decrease (Ipopt's 1.5).
+        mu_superlinear: superlinear power of the barrier decrease (Ipopt's is 1.5).
+            Measured on 13 drops (-90 to 90 deg every 15 deg): 1.25 took 1423
+            iterations in all, 1.5 1715, 1.1 / 1.2 / 1.3 1610 / 1652 / 1608.
         cost_scale: the objective is multiplied by this (the cost is about 1e3).
         bound_push: slacks start at least this far from zero.
         threads: threads over which the stage derivatives are evaluated.
@@ -622,8 +628,8 @@ def solve_interior_point(
         duals: ``Solution.duals`` of an earlier interior-point solve (a neighbouring
             drop's): the multipliers of the gaps (N, 10), of the torque bounds (N, 8) and
             of the joint bounds and margins (N, 8 + nc), all but the first positive.
-            Measured from the drop 5 deg closer to level: 27 / 42 iterations at +-90
-            deg against 42 / 49 without.
+            Measured from the drop 5 deg closer to level (its states shifted by the
+            change of x0): 24 / 47 iterations at +-90 deg against 34 / 51 without.
         compiled: compile the stage functions and the sweeps to C (cached on disk).
 
     Returns:
