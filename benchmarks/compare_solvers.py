@@ -2,12 +2,14 @@
 
 Run: ``python benchmarks/compare_solvers.py [--set acceptance|beyond] [--solvers ip ipopt]``.
 ``acceptance`` (default): the seven drops of the acceptance tests (-90 to 90 deg every 30
-deg, at rest), default problem. ``beyond``: 24 harder drops, on the hardware and paper
-models (the paper's point-mass boots, no armature), in the mechanical box (with the
-self-collision constraint), the paper box (with it) and the collision-free box (without),
-from 90, -90, 150 and -170 deg at rest and from 45 deg at 200 deg/s and -45 deg at -200
-deg/s. Each solve is cold with the solver's default options and default start, in one
-process (the first solve of a problem structure, which builds its solver, is not timed).
+deg, at rest), default problem. ``beyond``: 24 harder drops: the hardware model in the
+mechanical box (with the self-collision constraint), the paper box (with it) and the
+collision-free box (without), and the paper model (the paper's point-mass boots, no
+armature) in the mechanical box; each from 90, -90, 150 and -170 deg at rest and from 45
+deg at 200 deg/s and -45 deg at -200 deg/s. Each solve is cold, with the default start
+and each solver's default options but two threads for both, in one process (the first
+solve of a problem structure, which builds its solver, is not timed). A solve that
+raises is reported in its row, and the run goes on.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import itertools
 
 import numpy as np
 
+from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.model import load_planar_model
 from cheetah_ocp.problem import Limits, Problem
@@ -64,7 +67,11 @@ def main() -> None:
             if (name, base.fingerprint()) not in built:  # build (and compile or load) outside the timing
                 solve(base.with_initial_pitch(0.1), SOLVERS[name])
                 built.add((name, base.fingerprint()))
-            s = solve(problem, SOLVERS[name])
+            try:
+                s = solve(problem, SOLVERS[name])
+            except SolverError as error:
+                row += f"{'error':>16}  {error}"
+                continue
             totals[name][0] += s.converged
             totals[name][1] += s.solve_time
             row += (f"{s.status[:15]:>16}{s.iterations:>6}{s.solve_time:>8.2f}{s.cost:>11.2f}"

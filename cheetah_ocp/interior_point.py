@@ -58,13 +58,13 @@ class InteriorPointOptions:
     Attributes:
         hessian: the dynamics' curvature (see the module): ``"midpoint"``, ``"exact"``
             or ``"gauss_newton"``. Measured on the +-90 deg drops (default start, both
-            stages): midpoint 129 / 128 iterations in 1.7 / 2.0 s, exact 126 / 126 in
+            stages): midpoint 129 / 128 iterations in 1.6-1.7 / 1.9-2.0 s, exact 126 / 126 in
             3.4 / 3.9 s; Gauss-Newton did not converge (500 iterations per stage).
         curvature_distance: the margins' curvature is evaluated only at the nodes
             where a margin (or its slack) is below this [m] (40 us a node; farther it
             is dropped).
             Measured on the +-90 deg drops (default start, both stages): 0.01 m took
-            129 / 128 iterations in 1.6 / 1.9 s, 0.005 m 137 / 127 in 1.8 / 1.9 s,
+            129 / 128 iterations in 1.6-1.7 / 1.9-2.0 s, 0.005 m 137 / 127 in 1.8 / 1.9 s,
             every node 137 / 125 in 2.2 / 2.4 s; none 190 at +90 and a line-search
             failure at -90.
         tol: tolerance on the scaled KKT error.
@@ -421,8 +421,10 @@ class _InteriorPoint:
         """The Newton step, with the smallest ``delta I`` (Ipopt's rule) for which the sweep is definite.
 
         After a regularised iteration the first trial is ``delta_last / 3``, not zero (as Ipopt
-        does once it has found the Hessian degenerate). Measured on 13 drops (-90 to 90 deg):
-        19.4 s in all against 21.1 s when zero is tried first.
+        does once it has found the Hessian degenerate): from the first regularised iteration
+        on, every step is regularised, ``delta`` shrinking by 3 an iteration (down to
+        ``1e-20 cost_scale``) and growing again where a trial is not definite. Measured on
+        13 drops (-90 to 90 deg): 19.4 s in all against 21.1 s when zero is tried first.
         """
         previous, self.delta = self.delta, 0.0
         if previous == 0.0:

@@ -16,7 +16,7 @@ import pytest
 
 from cheetah_ocp.collision import CLEARANCE
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.interior_point import InteriorPointOptions, _midpoint_derivatives, solve_interior_point
+from cheetah_ocp.interior_point import InteriorPointOptions, _midpoint_derivatives, _solver, solve_interior_point
 from cheetah_ocp.ocp_functions import build_ocp_functions, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Limits, Problem, standing_state
 from cheetah_ocp.shooting import ShootingOptions, solve_shooting
@@ -252,6 +252,67 @@ def test_midpoint_derivatives_are_rk4s_jacobian_and_the_midpoint_steps_curvature
                 hess[i, j] = (phi(z + ei + ej) - phi(z + ei - ej) - phi(z - ei + ej) + phi(z - ei - ej)) / (4 * h * h)
         expected = hess[rows, cols]
         assert np.abs(upper.ravel() - expected).max() <= 1e-5 * max(1.0, np.abs(expected).max())
+
+
+@pytest.mark.parametrize("hessian", ["midpoint", "exact", "gauss_newton"])
+def test_evaluator_returns_each_hessians_dynamics_derivatives(hessian, easy, functions):
+    """What the solver evaluates for all stages at once, against the uncompiled stage functions
+    called stage by stage: the RK4 step, its Jacobian (transposed) and the chosen curvature."""
+    fns = functions["easy"]
+    evaluator = _solver(easy, InteriorPointOptions(hessian=hessian), compiled=True).ev
+    rng = np.random.default_rng(4)
+    xs = easy.x0 + rng.normal(scale=0.2, size=(easy.N, 10))
+    us, nu = rng.uniform(-20.0, 20.0, (easy.N, 4)), rng.normal(size=(easy.N, 10))
+    x_next, jac_t, curvature = evaluator.dynamics(xs, us, nu)
+    rows, cols = upper_triangle(14)
+    for k in (0, 17, easy.N - 1):
+        ref_next, ref_jac = (np.asarray(out) for out in fns.step_jac(xs[k], us[k]))
+        np.testing.assert_allclose(x_next[k], ref_next.ravel(), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(jac_t[k], ref_jac.T, rtol=1e-10, atol=1e-10)
+        rk4_curvature = np.asarray(fns.step_hess(xs[k], us[k], nu[k])).ravel()
+        if hessian == "gauss_newton":
+            assert np.all(curvature[k] == 0.0)
+        elif hessian == "exact":
+            np.testing.assert_allclose(curvature[k], rk4_curvature, rtol=1e-10, atol=1e-10)
+        else:  # the midpoint step's: close to RK4's (O(dt^3)), not equal
+            gap = np.abs(curvature[k] - rk4_curvature).max()
+            assert 0.0 < gap <= 1e-2 * np.abs(rk4_curvature).max()
+    assert len(rows) == curvature.shape[1] == len(cols)
+
+
+def test_inertia_correction_follows_ipopts_rule(easy, monkeypatch):
+    """The sequence of delta trials, with a stub sweep that is definite from a threshold on:
+    zero first, then 1e-4 cost_scale growing by 100; after a regularised iteration delta_last / 3
+    first (never zero), growing by 8; None and delta = 0 when no trial is definite."""
+    solver = _solver(easy, InteriorPointOptions(), compiled=True)
+    scale = solver.options.cost_scale
+    trials, threshold = [], [1e-3 * scale]
+
+    def sweep(p, lin, mu, delta, curvature):
+        trials.append(delta)
+        return {"delta": delta} if delta >= threshold[0] else None
+
+    monkeypatch.setattr(solver, "newton_step", sweep)
+    solver.delta = solver.delta_last = 0.0
+
+    def step() -> list[float]:
+        trials.clear()
+        solver.regularised_step(None, None, 1e-3, None)
+        return list(trials)
+
+    assert step() == pytest.approx([0.0, 1e-4 * scale, 1e-2 * scale])
+    assert solver.delta == solver.delta_last == pytest.approx(1e-2 * scale)
+    assert step() == pytest.approx([1e-2 * scale / 3])
+    assert step() == pytest.approx([1e-2 * scale / 9])
+    assert step() == pytest.approx([1e-2 * scale / 27, 8e-2 * scale / 27])  # below the threshold: x8
+    threshold[0] = 0.0  # definite from now on: delta keeps shrinking, zero is not tried
+    assert step()[0] == pytest.approx(8e-2 * scale / 81)
+    solver.delta = 0.0  # an unregularised iteration: zero first again
+    assert step() == [0.0]
+    threshold[0] = np.inf
+    solver.delta = 0.0
+    assert solver.regularised_step(None, None, 1e-3, None) is None
+    assert solver.delta == 0.0
 
 
 # --- 4. warm starts ------------------------------------------------------------------------------
