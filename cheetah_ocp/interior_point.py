@@ -22,7 +22,8 @@ mapped call of the compiled stage functions. Nothing runs in Python per stage.
 - Globalisation: Ipopt's filter line search (Wachter and Biegler 2006) on the
   infeasibility ``|gaps|_1 + |c - s|_1`` and the barrier objective ``f - mu sum log s``,
   fraction to the boundary for slacks and multipliers; where it fails, a feasibility
-  step instead of Ipopt's restoration phase (``feasibility_step``).
+  step instead of Ipopt's restoration phase (``feasibility_step``). A trial's margins are
+  evaluated only where it passes the filter without them (``margin_infeasibility``).
 - Barrier: Fiacco-McCormick (monotone) updates ``mu <- max(tol / 10, min(kappa mu,
   mu^theta))`` (``mu_factor``, ``mu_superlinear``) once the barrier problem's KKT error
   is below ``10 mu``.
@@ -257,15 +258,20 @@ class _InteriorPoint:
         self.joint_pairs = (rows[joint_entries] - q0, cols[joint_entries] - q0)
         self.hess4 = upper_triangle(self.nu)  # the order of collision_hess's entries
         self.box = np.hstack([np.full((self.N, self.nu), -np.inf), np.full((self.N, self.nu), np.inf)])
+        self.margin_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (q, margins, Jacobian)
         self.timers = {"derivatives": 0.0, "riccati": 0.0, "line_search": 0.0}
         self.counts = {"riccati_sweeps": 0, "trial_points": 0, "mu_updates": 0, "feasibility_steps": 0}
 
     # --- constraint values -------------------------------------------------------------
-    def constraints(self, xs: np.ndarray, us: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Gaps (N, nx), torque-bound values (N, 2 nu), joint-bound and margin values (N, 2 nu + nc)."""
+    def constraints(self, xs: np.ndarray, us: np.ndarray,
+                    margins: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Gaps (N, nx), torque-bound values (N, 2 nu), joint-bound and margin values (N, 2 nu + nc).
+
+        Without ``margins``, the last holds the joint bounds only (N, 2 nu).
+        """
         q = xs[1:, JOINT_ANGLES]
         return (self.ev.step(xs[:-1], us)[0] - xs[1:],
-                *self.inequalities(us, q, self.ev.margin(q)[0] if self.nc else None))
+                *self.inequalities(us, q, self.ev.margin(q)[0] if self.nc and margins else None))
 
     def inequalities(self, us: np.ndarray, q: np.ndarray,
                      margins: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
@@ -283,7 +289,9 @@ class _InteriorPoint:
         J_q = np.broadcast_to(self.bound_jac, (N, 2 * nu, nu))
         margin = None
         if self.nc:
-            margin, margin_jac_t = self.ev.margin_jac(q)
+            cached, self.margin_cache = self.margin_cache, None
+            margin, margin_jac_t = (cached[1:] if cached is not None and np.array_equal(cached[0], q)
+                                    else self.ev.margin_jac(q))
             J_q = np.concatenate([J_q, margin_jac_t.transpose(0, 2, 1)], axis=1)
         c_u, c_q = self.inequalities(p.us, q, margin)
         lin = {
@@ -386,13 +394,15 @@ class _InteriorPoint:
                  values: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> tuple[float, float]:
         """The filter's two measures of a point: infeasibility ``|gaps|_1 + |c - s|_1`` and barrier objective.
 
-        ``values``: the point's (gaps, c_u, c_q) when known; evaluated otherwise.
+        ``values``: the point's (gaps, c_u, c_q) when known, evaluated otherwise; a c_q of
+        the joint bounds only (no margins) gives the infeasibility without the margins'.
         """
         if values is None:
             self.counts["trial_points"] += 1
             values = self.constraints(xs, us)
         gaps, c_u, c_q = values
-        infeasibility = float(np.abs(gaps).sum() + np.abs(c_u - s_u).sum() + np.abs(c_q - s_q).sum())
+        infeasibility = float(np.abs(gaps).sum() + np.abs(c_u - s_u).sum()
+                              + np.abs(c_q - s_q[:, :c_q.shape[1]]).sum())
         barrier = -mu * float(np.log(s_u).sum() + np.log(s_q).sum())
         return infeasibility, self.scale * self.functions.cost(xs, us) + barrier
 
@@ -472,22 +482,40 @@ class _InteriorPoint:
             alpha *= 0.5
         return None
 
+    def margin_infeasibility(self, xs: np.ndarray, s_q: np.ndarray, jacobian: bool) -> float:
+        """``|margins - their slacks|_1`` of states xs (N+1, nx), slacks s_q (N, 2 nu + nc).
+
+        With ``jacobian``, the margins' Jacobian is evaluated with them and kept for
+        ``linearise`` (the first trial of a line search is most often accepted).
+        """
+        q = xs[1:, JOINT_ANGLES]
+        if jacobian:
+            margin, jac_t = (out.copy() for out in self.ev.margin_jac(q))
+            self.margin_cache = (q.copy(), margin, jac_t)
+        else:
+            margin = self.ev.margin(q)[0]
+        return float(np.abs(margin - s_q[:, 2 * self.nu:]).sum())
+
     def line_search(self, p: _Point, lin: dict, step: dict, mu: float, alpha_max: float,
                     filter_: _Filter) -> tuple[float, tuple] | None:
         """Backtracking from alpha_max until the filter accepts: (alpha, trial point), or None."""
         start = time.perf_counter()
         theta, phi = self.measures(p.xs, p.us, p.s_u, p.s_q, mu, (lin["gaps"], lin["c_u"], lin["c_q"]))
         filter_.bounds(theta)
-        alpha, result = alpha_max, None
+        alpha, result, first = alpha_max, None, True
         while alpha > 1e-12:
-            trial = (p.xs + alpha * step["dxs"], p.us + alpha * step["dus"],
-                     p.s_u + alpha * step["ds_u"], p.s_q + alpha * step["ds_q"])
+            trial = xs, us, _, s_q = (p.xs + alpha * step["dxs"], p.us + alpha * step["dus"],
+                                      p.s_u + alpha * step["ds_u"], p.s_q + alpha * step["ds_q"])
+            self.counts["trial_points"] += 1
             with np.errstate(over="ignore", invalid="ignore"):
-                theta_t, phi_t = self.measures(*trial, mu)
+                theta_t, phi_t = self.measures(*trial, mu, self.constraints(xs, us, margins=False))
+                if self.nc:  # the margins only add to theta_t: evaluated where the trial may pass
+                    theta_t = (theta_t + self.margin_infeasibility(xs, s_q, jacobian=first)
+                               if filter_.acceptable(theta, phi, theta_t, phi_t, alpha, step["slope"]) else np.inf)
             if filter_.accepts(theta, phi, theta_t, phi_t, alpha, step["slope"]):
                 result = alpha, trial
                 break
-            alpha *= 0.5
+            alpha, first = 0.5 * alpha, False
         self.timers["line_search"] += time.perf_counter() - start
         return result
 
@@ -505,6 +533,7 @@ class _InteriorPoint:
         if duals is not None:
             p.nu_dyn, p.lam_u, p.lam_q = (np.array(d, dtype=float) for d in duals)
         self.delta = self.delta_last = 0.0
+        self.margin_cache = None
         filter_ = _Filter()
         status, converged, iterations = "max_iter", False, 0
         mu_final = self.options.tol / 10
@@ -570,20 +599,33 @@ class _Filter:
         if self.theta_max is None:
             self.theta_max, self.theta_min = 1e4 * max(1.0, theta), 1e-4 * max(1.0, theta)
 
-    def accepts(self, theta: float, phi: float, theta_t: float, phi_t: float, alpha: float, slope: float) -> bool:
-        """Whether the trial (theta_t, phi_t) at step alpha is acceptable from (theta, phi); augments the filter."""
+    def _verdict(self, theta: float, phi: float, theta_t: float, phi_t: float, alpha: float,
+                 slope: float) -> tuple[bool, bool]:
+        """Whether the trial is acceptable, and whether accepting it augments the filter.
+
+        Acceptance can only be lost as theta_t grows (``line_search`` relies on it).
+        """
         if not (np.isfinite(phi_t) and theta_t <= self.theta_max) or any(
                 theta_t >= th and phi_t >= ph for th, ph in self.entries):
-            return False
+            return False, False
         switching = slope < 0 and alpha * (-slope) ** 2.3 > theta**1.1
         armijo = phi_t <= phi + 1e-8 * alpha * slope
         if switching and theta <= self.theta_min:
-            return armijo
+            return armijo, False
         if not (theta_t <= (1 - 1e-5) * theta or phi_t <= phi - 1e-8 * theta):
-            return False
-        if not (switching and armijo):
+            return False, False
+        return True, not (switching and armijo)
+
+    def acceptable(self, theta: float, phi: float, theta_t: float, phi_t: float, alpha: float, slope: float) -> bool:
+        """Whether the trial (theta_t, phi_t) at step alpha would be accepted from (theta, phi)."""
+        return self._verdict(theta, phi, theta_t, phi_t, alpha, slope)[0]
+
+    def accepts(self, theta: float, phi: float, theta_t: float, phi_t: float, alpha: float, slope: float) -> bool:
+        """Whether the trial (theta_t, phi_t) at step alpha is acceptable from (theta, phi); augments the filter."""
+        accepted, augment = self._verdict(theta, phi, theta_t, phi_t, alpha, slope)
+        if augment:
             self.entries.append(((1 - 1e-5) * theta, phi - 1e-8 * theta))
-        return True
+        return accepted
 
 
 def _fraction_to_boundary(v: np.ndarray, dv: np.ndarray, tau: float) -> float:

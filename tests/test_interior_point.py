@@ -16,7 +16,13 @@ import pytest
 
 from cheetah_ocp.collision import CLEARANCE
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.interior_point import InteriorPointOptions, _midpoint_derivatives, _solver, solve_interior_point
+from cheetah_ocp.interior_point import (
+    InteriorPointOptions,
+    _Filter,
+    _midpoint_derivatives,
+    _solver,
+    solve_interior_point,
+)
 from cheetah_ocp.ocp_functions import build_ocp_functions, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Limits, Problem, standing_state
 from cheetah_ocp.shooting import ShootingOptions, solve_shooting
@@ -313,6 +319,23 @@ def test_inertia_correction_follows_ipopts_rule(easy, monkeypatch):
     solver.delta = 0.0
     assert solver.regularised_step(None, None, 1e-3, None) is None
     assert solver.delta == 0.0
+
+
+def test_filter_acceptance_is_only_lost_as_the_infeasibility_grows():
+    """The line search skips the margins of trials that fail without them (they only add to
+    theta): that needs a filter verdict monotone in theta_t, and ``acceptable`` free of effects."""
+    rng = np.random.default_rng(5)
+    filter_ = _Filter()
+    filter_.bounds(1.0)
+    filter_.entries = [(0.5, -1.0), (0.1, 0.5), (0.02, 2.0)]
+    for _ in range(20000):
+        theta, phi = 10.0 ** rng.uniform(-6, 1), rng.uniform(-2, 3)
+        theta_t, phi_t = 10.0 ** rng.uniform(-7, 5), rng.uniform(-2, 3)
+        alpha, slope = 10.0 ** rng.uniform(-6, 0), rng.normal() * 10.0 ** rng.uniform(-4, 2)
+        grown = theta_t * (1.0 + 10.0 ** rng.uniform(-8, 2))
+        if not filter_.acceptable(theta, phi, theta_t, phi_t, alpha, slope):
+            assert not filter_.acceptable(theta, phi, grown, phi_t, alpha, slope)
+    assert filter_.entries == [(0.5, -1.0), (0.1, 0.5), (0.02, 2.0)]
 
 
 # --- 4. warm starts ------------------------------------------------------------------------------
