@@ -59,14 +59,14 @@ class InteriorPointOptions:
     Attributes:
         hessian: the dynamics' curvature (see the module): ``"midpoint"``, ``"exact"``
             or ``"gauss_newton"``. Measured on the +-90 deg drops (default start, both
-            stages): midpoint 129 / 128 iterations in 1.6-1.7 / 1.9-2.0 s, exact 126 / 126 in
-            3.4 / 3.9 s; Gauss-Newton did not converge (500 iterations per stage).
+            stages): midpoint 129 / 128 iterations in 1.5 / 1.7 s, exact 126 / 126 in
+            3.1 / 3.2 s; Gauss-Newton did not converge (500 iterations per stage).
         curvature_distance: the margins' curvature is evaluated only at the nodes
             where a margin (or its slack) is below this [m] (40 us a node; farther it
             is dropped).
             Measured on the +-90 deg drops (default start, both stages): 0.01 m took
-            129 / 128 iterations in 1.6-1.7 / 1.9-2.0 s, 0.005 m 137 / 127 in 1.8 / 1.9 s,
-            every node 137 / 125 in 2.2 / 2.4 s; none 190 at +90 and a line-search
+            129 / 128 iterations in 1.5 / 1.8 s, 0.005 m 137 / 127 in 1.7 / 1.7 s,
+            every node 137 / 125 in 2.1 / 2.3 s; none 190 at +90 and a line-search
             failure at -90.
         tol: tolerance on the scaled KKT error.
         max_iter: iteration cap.
