@@ -147,7 +147,7 @@ def _sweep_stages(nx: int, nu: int, compiled: bool) -> list[ca.Function]:
     return _STAGES[key]
 
 
-_MIDPOINT: dict[tuple[str, bool], ca.Function] = {}
+_MIDPOINT: dict[tuple[str, float, bool], ca.Function] = {}
 
 
 def _midpoint_derivatives(problem: Problem, functions: OcpFunctions, compiled: bool) -> ca.Function:
@@ -160,7 +160,7 @@ def _midpoint_derivatives(problem: Problem, functions: OcpFunctions, compiled: b
     at x and at the midpoint between the two: measured, 5.0 ms for the 500 stages
     against 6.3 ms for ``step_jac`` and the curvature apart (two threads).
     """
-    key = (problem.fingerprint(), compiled)
+    key = (problem.model_fingerprint(), problem.dt, compiled)
     if key not in _MIDPOINT:
         nx, nu, dt, f = problem.nx, problem.nu, problem.dt, functions.dynamics.f
         x, u, lam = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("nu", nx)

@@ -8,7 +8,9 @@ Ipopt/FATROP through an MX graph of one stage, DDP numerically.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeVar
 
 import casadi as ca
 import numpy as np
@@ -17,6 +19,8 @@ from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.collision_constraints import CollisionConstraints
 from cheetah_ocp.dynamics import FallingCatDynamics, falling_cat_dynamics, rk4
 from cheetah_ocp.problem import Problem
+
+T = TypeVar("T")
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,6 +113,10 @@ def _upper(matrix: ca.SX | ca.MX, n: int) -> ca.SX | ca.MX:
 def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions:
     """Build (and compile, unless told not to) the stage functions of a problem.
 
+    The dynamics' and the self-collision margins' functions are built once per process
+    and model, dt or clearance (``Problem.model_fingerprint``): problems that differ in their joint box,
+    weights or horizon share them (a cold start solves two such problems).
+
     Args:
         problem: its model, dt, weights and x_des are used; x0 is not.
         compiled: generate C and compile it (cached on disk) for speed.
@@ -116,25 +124,12 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
     Returns:
         The ``OcpFunctions``.
     """
-    dynamics = falling_cat_dynamics(problem.model)
     nx, nu = problem.nx, problem.nu
+    dynamics, step, step_graph, step_jac, step_hess = _shared(
+        ("steps", problem.model_fingerprint(), problem.dt, compiled), lambda: _step_functions(problem, compiled))
+    collision = _shared(("collision", problem.model_fingerprint(), problem.limits.self_collision_clearance, compiled),
+                        lambda: _collision_functions(problem, compiled))
     x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
-    step = ca.Function("cat_step", [x, u], [dynamics.step(x, u, problem.dt)], ["x", "u"], ["x_next"])
-    # Derivatives through an MX graph of four calls of f: built from f's own
-    # derivatives, they stay small (an inlined SX Hessian is ~130k instructions).
-    xm, um, lam = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("lam", nx)
-    z = ca.vertcat(xm, um)
-    x_next = rk4(dynamics.f, xm, um, problem.dt)
-    hess = ca.densify(ca.hessian(ca.dot(lam, x_next), z)[0])
-    upper = _upper(hess, nx + nu)
-    step_jac = ca.Function("cat_step_jac", [xm, um], [x_next, ca.densify(ca.jacobian(x_next, z))],
-                           ["x", "u"], ["x_next", "jac"])
-    step_hess = ca.Function("cat_step_hess", [xm, um, lam], [upper], ["x", "u", "lam"], ["hess_upper"])
-    step_graph = ca.Function("cat_step_graph", [xm, um], [x_next], ["x", "u"], ["x_next"])
-    if compiled:
-        step, step_jac, step_hess = compile_functions([step, step_jac, step_hess], "cheetah_ocp_stage")
-    collision = _collision_functions(problem, compiled)
-
     dx = x - ca.DM(problem.x_des)
     w = problem.weights
     running = ca.Function("running_cost", [x, u], [
@@ -153,6 +148,38 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
         x_des=np.asarray(problem.x_des),
         **collision,
     )
+
+
+def _step_functions(problem: Problem, compiled: bool) -> tuple:
+    """The dynamics of the problem's model, and its RK4 step of dt with the step's derivatives."""
+    dynamics = falling_cat_dynamics(problem.model)
+    nx, nu = problem.nx, problem.nu
+    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+    step = ca.Function("cat_step", [x, u], [dynamics.step(x, u, problem.dt)], ["x", "u"], ["x_next"])
+    # Derivatives through an MX graph of four calls of f: built from f's own
+    # derivatives, they stay small (an inlined SX Hessian is ~130k instructions).
+    xm, um, lam = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("lam", nx)
+    z = ca.vertcat(xm, um)
+    x_next = rk4(dynamics.f, xm, um, problem.dt)
+    hess = ca.densify(ca.hessian(ca.dot(lam, x_next), z)[0])
+    upper = _upper(hess, nx + nu)
+    step_jac = ca.Function("cat_step_jac", [xm, um], [x_next, ca.densify(ca.jacobian(x_next, z))],
+                           ["x", "u"], ["x_next", "jac"])
+    step_hess = ca.Function("cat_step_hess", [xm, um, lam], [upper], ["x", "u", "lam"], ["hess_upper"])
+    step_graph = ca.Function("cat_step_graph", [xm, um], [x_next], ["x", "u"], ["x_next"])
+    if compiled:
+        step, step_jac, step_hess = compile_functions([step, step_jac, step_hess], "cheetah_ocp_stage")
+    return dynamics, step, step_graph, step_jac, step_hess
+
+
+_PARTS: dict[tuple, object] = {}
+
+
+def _shared(key: tuple, build: Callable[[], T]) -> T:
+    """``build()``, once per process and key."""
+    if key not in _PARTS:
+        _PARTS[key] = build()
+    return _PARTS[key]
 
 
 _CACHE: dict[tuple[str, bool], OcpFunctions] = {}

@@ -303,8 +303,19 @@ class Problem:
         """Hash of everything but the initial state: solutions of one fingerprint are comparable."""
         spec = self.to_dict()
         spec.pop("x0")
-        spec["model"]["urdf_sha256"] = self.model.urdf_sha256
-        return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
+        spec["model"] = self._model_spec()
+        return _digest(spec)
+
+    def model_fingerprint(self) -> str:
+        """Hash of the model alone (variant, URDF and its content, armature): what the dynamics depend on."""
+        return _digest(self._model_spec())
+
+    def _model_spec(self) -> dict:
+        return {**self.to_dict()["model"], "urdf_sha256": self.model.urdf_sha256}
+
+
+def _digest(spec: dict) -> str:
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def problem_from_dict(spec: dict, model: PlanarModel | None = None) -> Problem:

@@ -2,6 +2,8 @@ import numpy as np
 import pytest
 
 from cheetah_ocp.exceptions import ProblemError
+from cheetah_ocp.model import load_planar_model
+from cheetah_ocp.ocp_functions import build_ocp_functions
 from cheetah_ocp.problem import JOINT_BOXES, STANDING_JOINTS, Limits, Problem, Weights, problem_from_dict
 
 
@@ -59,3 +61,19 @@ def test_round_trip_and_fingerprint(planar_model):
     assert problem.with_initial_pitch(-0.5).fingerprint() == problem.fingerprint()
     other = Problem(model=planar_model, weights=Weights.paper("printed"))
     assert other.fingerprint() != problem.fingerprint()
+
+
+def test_model_fingerprint_is_the_models_alone(planar_model):
+    """Problems that differ in box, weights or horizon share the model's fingerprint (and so the
+    compiled dynamics, ``ocp_functions``); another model variant does not."""
+    problem = Problem(model=planar_model, horizon=0.01)
+    boxed = Problem(model=planar_model, horizon=0.02, weights=Weights.paper("printed"),
+                    limits=Limits.for_model(planar_model, "collision_free"))
+    assert boxed.fingerprint() != problem.fingerprint()
+    assert boxed.model_fingerprint() == problem.model_fingerprint()
+    paper = load_planar_model("paper")
+    assert Problem(model=paper, limits=Limits.for_model(paper)).model_fingerprint() != problem.model_fingerprint()
+    a, b = build_ocp_functions(problem, compiled=False), build_ocp_functions(boxed, compiled=False)
+    assert a.step is b.step and a.dynamics is b.dynamics
+    assert a.collision is not None and b.collision is None
+    assert build_ocp_functions(Problem(model=planar_model, horizon=0.01, dt=5e-4), compiled=False).step is not a.step
