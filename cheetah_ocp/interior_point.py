@@ -43,7 +43,7 @@ import numpy as np
 from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.dynamics import rk4
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_triangle
+from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_entries, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
 from cheetah_ocp.trajectory import Solution, evaluate
@@ -167,10 +167,8 @@ def _midpoint_derivatives(problem: Problem, functions: OcpFunctions, compiled: b
         z = ca.vertcat(x, u)
         x_next = rk4(f, x, u, dt)
         hess = ca.densify(ca.hessian(ca.dot(lam, dt * f(x + 0.5 * dt * f(x, u), u)), z)[0])
-        rows, cols = upper_triangle(nx + nu)
-        upper = ca.vertcat(*[hess[int(r), int(c)] for r, c in zip(rows, cols, strict=True)])
         function = ca.Function("cat_step_jac_midpoint_hess", [x, u, lam],
-                               [x_next, ca.densify(ca.jacobian(x_next, z)), upper],
+                               [x_next, ca.densify(ca.jacobian(x_next, z)), upper_entries(hess, nx + nu)],
                                ["x", "u", "nu"], ["x_next", "jac", "hess_upper"])
         _MIDPOINT[key] = compile_functions([function], "cheetah_ocp_midpoint")[0] if compiled else function
     return _MIDPOINT[key]
@@ -319,8 +317,11 @@ class _InteriorPoint:
         r_N[JOINT_ANGLES] -= joint_force[-1]
         return float(max(np.abs(r[1:, :nx]).max(initial=0.0), np.abs(r[:, nx:]).max(), np.abs(r_N).max()))
 
-    def curvature(self, p: _Point, lin: dict) -> tuple[np.ndarray, np.ndarray]:
-        """Second-order terms: the dynamics' (N, n_upper) and the margins' on nodes 1..N (N, nu, nu)."""
+    def margin_curvature(self, p: _Point, lin: dict) -> np.ndarray:
+        """The margins' curvature ``-lam' d2 h`` on nodes 1..N (N, nu, nu), zero far from contact.
+
+        (The dynamics' curvature comes with the linearisation, ``lin["dyn_curvature"]``.)
+        """
         start = time.perf_counter()
         margins = np.zeros((self.N, self.nu, self.nu))
         if self.nc:
@@ -334,38 +335,52 @@ class _InteriorPoint:
                 block[:, cols, rows] = upper
                 margins[near] = block
         self.timers["derivatives"] += time.perf_counter() - start
-        return lin["dyn_curvature"], margins
+        return margins
 
-    def newton_step(self, p: _Point, lin: dict, mu: float, delta: float,
-                    curvature: tuple[np.ndarray, np.ndarray]) -> dict | None:
-        """The condensed Newton step of the barrier problem by one Riccati sweep; None if not definite."""
+    def condense(self, p: _Point, lin: dict, mu: float, margin_curvature: np.ndarray) -> dict:
+        """The barrier problem's Newton system at p condensed into the sweep's inputs, but for ``delta``.
+
+        Computed once per iteration; ``newton_step`` adds the regularisation of each trial.
+        """
         start = time.perf_counter()
-        N, nx, nu = self.N, self.nx, self.nu
-        fns = self.functions
+        nx, nu = self.nx, self.nu
         sigma_u, sigma_q = p.lam_u / p.s_u, p.lam_q / p.s_q
         r_u, r_q = lin["c_u"] - p.s_u, lin["c_q"] - p.s_q
         gamma_u = mu / p.s_u - sigma_u * r_u
         gamma_q = mu / p.s_q - sigma_q * r_q
         J_q = lin["J_q"]
         joint_grad = -(gamma_q[:, None, :] @ J_q)[:, 0]  # (N, nu), nodes 1..N
-        joint_hess = (J_q * sigma_q[:, :, None]).transpose(0, 2, 1) @ J_q  # (N, nu, nu), nodes 1..N
-        dyn_curv, margin_curv = curvature
-        joint_hess = joint_hess + margin_curv
+        joint_hess = (J_q * sigma_q[:, :, None]).transpose(0, 2, 1) @ J_q + margin_curvature  # nodes 1..N
         lz = lin["grad"].copy()
         lz[:, nx:] -= gamma_u[:, :nu] - gamma_u[:, nu:]
         lz[1:, JOINT_ANGLES] += joint_grad[:-1]
-        h_diag = np.tile(self.scale * np.diag(fns.running_hess) + delta, (N, 1))
-        h_diag[:, nx:] += sigma_u[:, :nu] + sigma_u[:, nu:]
-        h_upper = dyn_curv.copy()
+        h_upper = lin["dyn_curvature"].copy()
         rows, cols = self.joint_pairs
         h_upper[1:, self.joint_entries] += joint_hess[:-1, rows, cols]
         lx_N = lin["grad_N"].copy()
         lx_N[JOINT_ANGLES] += joint_grad[-1]
+        self.timers["riccati"] += time.perf_counter() - start
+        return {"sigma_u": sigma_u, "sigma_q": sigma_q, "r_u": r_u, "r_q": r_q, "lz_rev": lz[::-1],
+                "torque_diag": sigma_u[:, :nu] + sigma_u[:, nu:], "h_upper_rev": h_upper[::-1],
+                "lx_N": lx_N, "joint_hess_N": joint_hess[-1]}
+
+    def newton_step(self, p: _Point, lin: dict, mu: float, delta: float, system: dict) -> dict | None:
+        """The condensed Newton step of the barrier problem by one Riccati sweep; None if not definite.
+
+        ``system``: ``condense``'s terms at p; ``delta I`` is added to the Hessian.
+        """
+        start = time.perf_counter()
+        N, nx = self.N, self.nx
+        fns = self.functions
+        sigma_u, sigma_q, r_u, r_q = system["sigma_u"], system["sigma_q"], system["r_u"], system["r_q"]
+        J_q, lx_N = lin["J_q"], system["lx_N"]
+        h_diag = np.tile(self.scale * np.diag(fns.running_hess) + delta, (N, 1))
+        h_diag[:, nx:] += system["torque_diag"]
         Hxx_N = self.scale * fns.terminal_hess + delta * np.eye(nx)
-        Hxx_N[JOINT_ANGLES, JOINT_ANGLES] += joint_hess[-1]
+        Hxx_N[JOINT_ANGLES, JOINT_ANGLES] += system["joint_hess_N"]
         V_rev, k_rev, K_rev, flags = self.ev.riccati(
-            np.concatenate([lx_N, Hxx_N.ravel()]), lin["jac_t"][::-1], lin["gaps"][::-1], lz[::-1], h_diag[::-1],
-            h_upper[::-1], self.box, np.zeros(N))
+            np.concatenate([lx_N, Hxx_N.ravel()]), lin["jac_t"][::-1], lin["gaps"][::-1], system["lz_rev"],
+            h_diag[::-1], system["h_upper_rev"], self.box, np.zeros(N))
         self.counts["riccati_sweeps"] += 1
         if not (np.all(flags[:, 0] > 0) and np.all(np.isfinite(V_rev))):
             self.timers["riccati"] += time.perf_counter() - start
@@ -427,8 +442,8 @@ class _InteriorPoint:
                 max(stat / s_d, primal, barrier / s_c))
 
     def regularised_step(self, p: _Point, lin: dict, mu: float,
-                         curvature: tuple[np.ndarray, np.ndarray]) -> dict | None:
-        """The Newton step, with the smallest ``delta I`` (Ipopt's rule) for which the sweep is definite.
+                         system: dict) -> dict | None:
+        """The Newton step from ``condense``'s system, with the smallest definite ``delta I`` (Ipopt's rule).
 
         After a regularised iteration the first trial is ``delta_last / 3``, not zero (as Ipopt
         does once it has found the Hessian degenerate): from the first regularised iteration
@@ -438,20 +453,20 @@ class _InteriorPoint:
         """
         previous, self.delta = self.delta, 0.0
         if previous == 0.0:
-            step = self.newton_step(p, lin, mu, 0.0, curvature)
+            step = self.newton_step(p, lin, mu, 0.0, system)
             if step is not None:
                 return step
         scale = self.options.cost_scale
         delta = 1e-4 * scale if self.delta_last == 0 else max(1e-20 * scale, self.delta_last / 3)
         while delta < 1e10:
-            step = self.newton_step(p, lin, mu, delta, curvature)
+            step = self.newton_step(p, lin, mu, delta, system)
             if step is not None:
                 self.delta = self.delta_last = delta
                 return step
             delta *= 8 if self.delta_last else 100
         return None
 
-    def feasibility_step(self, p: _Point, lin: dict, mu: float, curvature: tuple[np.ndarray, np.ndarray],
+    def feasibility_step(self, p: _Point, lin: dict, mu: float, margin_curvature: np.ndarray,
                          tau: float) -> tuple[float, tuple, dict] | None:
         """When the line search fails: a step toward the linearised constraints, or None.
 
@@ -466,7 +481,7 @@ class _InteriorPoint:
             (alpha, trial point, step), or None when no such step exists.
         """
         flat = {**lin, "grad": np.zeros_like(lin["grad"]), "grad_N": np.zeros_like(lin["grad_N"])}
-        step = self.newton_step(p, flat, mu, self.delta, curvature)
+        step = self.newton_step(p, flat, mu, self.delta, self.condense(p, flat, mu, margin_curvature))
         if step is None:
             return None
         theta, _ = self.measures(p.xs, p.us, p.s_u, p.s_q, mu, (lin["gaps"], lin["c_u"], lin["c_q"]))
@@ -550,8 +565,8 @@ class _InteriorPoint:
                 _, barrier_error = self.kkt_errors(p, lin, mu)
             if iterations >= self.options.max_iter:
                 break
-            curvature = self.curvature(p, lin)
-            step = self.regularised_step(p, lin, mu, curvature)
+            margin_curvature = self.margin_curvature(p, lin)
+            step = self.regularised_step(p, lin, mu, self.condense(p, lin, mu, margin_curvature))
             if step is None:
                 status = "regularisation_limit"
                 break
@@ -561,7 +576,7 @@ class _InteriorPoint:
                             _fraction_to_boundary(p.s_q, step["ds_q"], tau))
             found = self.line_search(p, lin, step, mu, alpha_max, filter_)
             if found is None:
-                rescue = self.feasibility_step(p, lin, mu, curvature, tau)
+                rescue = self.feasibility_step(p, lin, mu, margin_curvature, tau)
                 if rescue is not None:
                     *found, step = rescue
                     filter_.reset()

@@ -105,7 +105,7 @@ def upper_triangle(n: int) -> tuple[np.ndarray, np.ndarray]:
     return rows[order], cols[order]
 
 
-def _upper(matrix: ca.SX | ca.MX, n: int) -> ca.SX | ca.MX:
+def upper_entries(matrix: ca.SX | ca.MX, n: int) -> ca.SX | ca.MX:
     """The entries of ``matrix``'s upper triangle in the order of ``upper_triangle(n)``."""
     return ca.vertcat(*[matrix[: j + 1, j] for j in range(n)])
 
@@ -162,7 +162,7 @@ def _step_functions(problem: Problem, compiled: bool) -> tuple:
     z = ca.vertcat(xm, um)
     x_next = rk4(dynamics.f, xm, um, problem.dt)
     hess = ca.densify(ca.hessian(ca.dot(lam, x_next), z)[0])
-    upper = _upper(hess, nx + nu)
+    upper = upper_entries(hess, nx + nu)
     step_jac = ca.Function("cat_step_jac", [xm, um], [x_next, ca.densify(ca.jacobian(x_next, z))],
                            ["x", "u"], ["x_next", "jac"])
     step_hess = ca.Function("cat_step_hess", [xm, um, lam], [upper], ["x", "u", "lam"], ["hess_upper"])
@@ -215,7 +215,7 @@ def _collision_functions(problem: Problem, compiled: bool) -> dict:
         ca.Function("collision", [joints], [margin], ["joints"], ["margin"]),
         ca.Function("collision_jac", [joints], [margin, ca.densify(ca.jacobian(margin, joints))],
                     ["joints"], ["margin", "jac"]),
-        ca.Function("collision_hess", [joints, mu], [_upper(hess, problem.nu)],
+        ca.Function("collision_hess", [joints, mu], [upper_entries(hess, problem.nu)],
                     ["joints", "mu"], ["hess_upper"]),
     ]
     graph = functions[0]
