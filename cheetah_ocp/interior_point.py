@@ -257,7 +257,9 @@ class _InteriorPoint:
         self.hess4 = upper_triangle(self.nu)  # the order of collision_hess's entries
         self.box = np.hstack([np.full((self.N, self.nu), -np.inf), np.full((self.N, self.nu), np.inf)])
         self.margin_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (q, margins, Jacobian)
-        self.timers = {"derivatives": 0.0, "riccati": 0.0, "line_search": 0.0}
+        # dynamics: steps, Jacobians, curvature; margins: the margins' values, Jacobians and curvature
+        # (with the constraint values and cost gradient) at the iterates, the trials' in line_search
+        self.timers = {"dynamics": 0.0, "margins": 0.0, "riccati": 0.0, "line_search": 0.0}
         self.counts = {"riccati_sweeps": 0, "trial_points": 0, "mu_updates": 0, "feasibility_steps": 0}
 
     # --- constraint values -------------------------------------------------------------
@@ -283,6 +285,8 @@ class _InteriorPoint:
         start = time.perf_counter()
         fns, N, nu = self.functions, self.N, self.nu
         x_next, jac_t, dyn_curvature = self.ev.dynamics(p.xs[:-1], p.us, p.nu_dyn)
+        self.timers["dynamics"] += time.perf_counter() - start
+        start = time.perf_counter()
         q = p.xs[1:, JOINT_ANGLES]
         J_q = np.broadcast_to(self.bound_jac, (N, 2 * nu, nu))
         margin = None
@@ -302,7 +306,7 @@ class _InteriorPoint:
             "grad": self.scale * fns.running_grad(p.xs[:-1], p.us),
             "grad_N": self.scale * fns.terminal_grad(p.xs[-1]),
         }
-        self.timers["derivatives"] += time.perf_counter() - start
+        self.timers["margins"] += time.perf_counter() - start
         return lin
 
     def stationarity(self, p: _Point, lin: dict) -> float:
@@ -334,7 +338,7 @@ class _InteriorPoint:
                 block[:, rows, cols] = upper
                 block[:, cols, rows] = upper
                 margins[near] = block
-        self.timers["derivatives"] += time.perf_counter() - start
+        self.timers["margins"] += time.perf_counter() - start
         return margins
 
     def condense(self, p: _Point, lin: dict, mu: float, margin_curvature: np.ndarray) -> dict:
@@ -694,7 +698,8 @@ def solve_interior_point(
     Returns:
         The ``Solution`` (``solver="ip"``, ``duals`` its multipliers); ``converged``
         is True only when the KKT error met ``tol``. ``stats`` holds the final KKT errors, the barrier
-        weight, the time per part [s] (``timings_s``) and counters of the last stage, and
+        weight, the time per part [s] (``timings_s``: ``dynamics``, ``margins``, ``riccati``,
+        ``line_search``) and counters of the last stage, and
         ``start``, the first stage's, when the cold start solved the collision-free box first.
 
     Raises:
