@@ -19,5 +19,13 @@ class TrajectoryFileError(CheetahOcpError):
     """A trajectory file is missing, malformed or cannot be written."""
 
 
+class OutputFileError(CheetahOcpError):
+    """An output file cannot be written where asked."""
+
+
 class SolverError(CheetahOcpError):
     """A solver was asked for something it cannot do (unknown backend, bad warm start)."""
+
+
+class SolverFailedError(CheetahOcpError):
+    """A solver ran on a valid problem but ended without a solution (its backend raised an error)."""

@@ -7,17 +7,24 @@ from pathlib import Path
 import numpy as np
 
 from cheetah_ocp.collision import collision_checker
+from cheetah_ocp.exceptions import OutputFileError
+from cheetah_ocp.files import atomic_write
 from cheetah_ocp.problem import JOINT_ANGLES
 from cheetah_ocp.simulation import angular_momentum
 from cheetah_ocp.trajectory import Solution
 
 
 def plot_solution(solution: Solution, path: str | Path) -> Path:
-    """Write a six-panel PNG of a solution (degrees, per-motor torques), atomically.
+    """Write a PNG of five panels against time [s] (degrees, per-motor torques), atomically.
 
-    Panels: pitch over time; joint angles with their bounds; motor torques with
-    their bounds; centroidal angular momentum of trunk, legs and their sum; the
-    smallest distance between links (coal) with the clearance kept [mm].
+    The panels, on a 2 x 3 grid whose last cell is empty: pitch; joint angles with
+    their bounds; motor torques with their bounds [N m]; centroidal angular momentum
+    of trunk, legs and their sum [kg m²/s]; the smallest distance between links
+    (coal) with the clearance kept [mm]. The file is replaced atomically
+    (``files.atomic_write``).
+
+    Raises:
+        OutputFileError: the PNG cannot be written at ``path``.
     """
     import matplotlib
 
@@ -50,13 +57,14 @@ def plot_solution(solution: Solution, path: str | Path) -> Path:
         ax.step(t[:-1], tau[:, i], where="post", color=colors[i], label=name)
         ax.axhline(lim.torque[i] / 2, ls="--", lw=0.8, color=colors[i])
         ax.axhline(-lim.torque[i] / 2, ls="--", lw=0.8, color=colors[i])
-    ax.set(xlabel="time [s]", ylabel="motor torque [N m]")
+    ax.set(ylabel="motor torque [N m]")
+    ax.legend(fontsize=8)
 
     ax = axes[1, 1]
     momentum = angular_momentum(problem.model, solution.q, solution.v)
     for key, style in (("trunk", "-"), ("legs", "-"), ("total", "k--")):
         ax.plot(t, momentum[key], style, label=key)
-    ax.set(xlabel="time [s]", ylabel="angular momentum about COM [kg m²/s]")
+    ax.set(ylabel="angular momentum about COM [kg m²/s]")
     ax.legend(fontsize=8)
 
     ax = axes[0, 2]
@@ -66,14 +74,18 @@ def plot_solution(solution: Solution, path: str | Path) -> Path:
     if clearance is not None:
         ax.axhline(1e3 * clearance, ls="--", color="tab:red", label="clearance kept")
     ax.axhline(0.0, ls=":", color="gray")
-    ax.set(xlabel="time [s]", ylabel="smallest distance between links [mm]")
-    ax.tick_params(labelbottom=True)
+    ax.set(ylabel="smallest distance between links [mm]")
     ax.legend(fontsize=8)
-    axes[1, 2].axis("off")
 
+    for ax in axes.flat[:5]:
+        ax.set(xlabel="time [s]")
+        ax.tick_params(labelbottom=True)
+    axes[1, 2].axis("off")
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
+    try:
+        atomic_write(path, lambda handle: fig.savefig(handle, format="png", dpi=110))
+    except OSError as exc:
+        raise OutputFileError(f"{path}: cannot write ({exc.strerror or exc})") from None
+    finally:
+        plt.close(fig)
     return path

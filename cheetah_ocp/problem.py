@@ -15,6 +15,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -64,12 +65,19 @@ JOINT_BOXES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
 #: Boxes whose every configuration is free of self-collision, proven in the tests.
 SELF_COLLISION_FREE_BOXES: tuple[str, ...] = ("collision_free",)
 DEFAULT_BOX: JointBox = "mechanical"
+#: Most RK4 intervals a problem may have (horizon / dt), 100 times the default 500
+#: (500 000 ran out of memory while Ipopt's NLP was built, on a 24 GiB machine).
+MAX_INTERVALS = 50_000
 
 
 def _vector(name: str, value, size: int) -> np.ndarray:
-    array = np.array(value, dtype=float).reshape(-1) if np.ndim(value) else np.full(size, float(value))
+    """A read-only float vector of ``size`` entries, or a ProblemError naming what is wrong."""
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ProblemError(f"{name} must be {size} numbers, got {value!r}") from None
     if array.shape != (size,):
-        raise ProblemError(f"{name} must have {size} entries, got {np.shape(value)}")
+        raise ProblemError(f"{name} must have {size} entries (shape ({size},)), got shape {array.shape}")
     if not np.all(np.isfinite(array)):
         raise ProblemError(f"{name} must be finite, got {array.tolist()}")
     array.setflags(write=False)
@@ -176,7 +184,7 @@ class Problem:
     Attributes:
         model: the sagittal model (variant, URDF, armature).
         horizon: duration T [s].
-        dt: RK4 step [s]; must divide the horizon.
+        dt: RK4 step [s]; must divide the horizon, in at most ``MAX_INTERVALS`` steps.
         x0: initial state (10,) [rad, rad/s]; pitch within [-pi, pi], joints in the box.
         x_des: desired state (10,).
         weights: cost weights.
@@ -199,17 +207,23 @@ class Problem:
                                f"{self.model.n_joints}")
         for name in ("horizon", "dt"):
             value = getattr(self, name)
-            if not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) \
+                    or value <= 0:
                 raise ProblemError(f"{name} must be a positive finite number of seconds, got {value!r}")
+            object.__setattr__(self, name, float(value))
         steps = self.horizon / self.dt
+        if steps > MAX_INTERVALS + 0.5:
+            raise ProblemError(f"horizon / dt = {steps:.3g} intervals; at most {MAX_INTERVALS} are supported")
         if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
             raise ProblemError(f"dt = {self.dt} s does not divide the horizon {self.horizon} s")
         object.__setattr__(self, "x0", _vector("x0", self.x0, NX))
         object.__setattr__(self, "x_des", _vector("x_des", self.x_des, NX))
         if self.limits is None:
             object.__setattr__(self, "limits", Limits.for_model(self.model))
+        if not isinstance(self.limits, Limits):
+            raise ProblemError(f"limits must be a Limits or None, got {type(self.limits).__name__}")
         if not isinstance(self.weights, Weights):
-            raise ProblemError("weights must be a Weights")
+            raise ProblemError(f"weights must be a Weights, got {type(self.weights).__name__}")
         if abs(self.x0[0]) > math.pi:
             raise ProblemError(f"initial pitch {self.x0[0]:.4g} rad is outside [-pi, pi]")
         joints = self.x0[JOINT_ANGLES]
@@ -346,5 +360,5 @@ def problem_from_dict(spec: dict, model: PlanarModel | None = None) -> Problem:
                           torque=np.asarray(limits["pair_torque_nm"]),
                           self_collision_clearance=limits.get("self_collision_clearance_m")),
         )
-    except (KeyError, TypeError) as exc:
+    except (KeyError, TypeError, ValueError) as exc:  # ValueError: a number field holding another string
         raise ProblemError(f"problem description lacks or garbles field {exc}") from None

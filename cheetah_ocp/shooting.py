@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from cheetah_ocp.codegen import compiled_library, compiler
-from cheetah_ocp.exceptions import SolverError
+from cheetah_ocp.exceptions import SolverError, SolverFailedError
 from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.trajectory import Solution, evaluate
@@ -338,15 +338,20 @@ class ShootingNLP:
             solver_options = ShootingOptions(**{**options.__dict__, "extra": extra})
         solver = self.solver(solver_options)
         start = time.perf_counter()
-        out = solver(**args)
+        try:
+            out = solver(**args)
+        except RuntimeError as exc:  # CasADi's wrapping of an exception inside the backend
+            last = next((line.strip() for line in reversed(str(exc).splitlines()) if line.strip()), "")
+            raise SolverFailedError(f"{options.backend} raised an error, no solution: {last}") from None
         elapsed = time.perf_counter() - start
         stats = solver.stats()
         xs_opt, us_opt = self.unpack(np.asarray(out["x"]).ravel())
+        status = stats.get("return_status", "unknown")
         return RawResult(
             xs=xs_opt,
             us=us_opt,
             cost=float(out["f"]),
-            status=str(stats.get("return_status", "unknown")),
+            status=f"return flag {status}" if isinstance(status, int) else str(status),
             converged=bool(stats.get("success", False)),
             iterations=int(stats.get("iter_count", -1)),
             solve_time=elapsed,

@@ -1,26 +1,38 @@
 """Solve one drop: ``python -m cheetah_ocp.solve --pitch DEG``.
 
 Angles on the command line are in degrees; the package's API uses radians.
-Exit codes: 0 converged, 1 not converged (a written file says so), 2 bad input.
+Exit codes: 0 converged, 1 not converged (a written file says so; also a solver that
+raised, with one line), 2 bad input (one line, nothing solved or written).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from cheetah_ocp.exceptions import CheetahOcpError
+from cheetah_ocp.ddp import DDPOptions
+from cheetah_ocp.exceptions import CheetahOcpError, SolverFailedError
+from cheetah_ocp.files import to_json
+from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.model import VARIANTS, load_planar_model
+from cheetah_ocp.multistart import solve_multistart
 from cheetah_ocp.problem import DEFAULT_BOX, JOINT_BOXES, SELF_COLLISION_FREE_BOXES, Limits, Problem, standing_state
+from cheetah_ocp.shooting import ShootingOptions
+from cheetah_ocp.solvers import SolverOptions, solve
 from cheetah_ocp.trajectory import Solution, save_solution
 
 SOLVERS = ("ipopt", "fatrop", "ddp", "ip")
+#: Largest initial pitch rate the command line takes [deg/s]: ten turns a second.
+MAX_PITCH_RATE_DEG_S = 3600.0
+#: Options that take a number, which may be negative ("--pitch -1e2").
+_NUMERIC = ("--pitch", "--pitch-rate", "--horizon", "--dt", "--starts", "--max-iter")
+_EXIT_CODES = "exit codes: 0 converged, 1 not converged (a file written says so), 2 bad input"
 
 
 class _InputError(Exception):
@@ -42,13 +54,35 @@ def _finite(text: str) -> float:
     return value
 
 
+def _attach_negative_values(argv: list[str]) -> list[str]:
+    """Join a numeric option and a negative value argparse would take for an option.
+
+    argparse reads "-1e2" or "-inf" after ``--pitch`` as an option (it recognises only
+    "-12" and "-1.5" as negative numbers); "--pitch=-1e2" is unambiguous.
+    """
+    joined: list[str] = []
+    for token in argv:
+        if joined and joined[-1] in _NUMERIC and token.startswith("-"):
+            try:
+                float(token)
+            except ValueError:
+                pass
+            else:
+                joined[-1] = f"{joined[-1]}={token}"
+                continue
+        joined.append(token)
+    return joined
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command-line parser (degrees and seconds)."""
-    parser = _Parser(prog="python -m cheetah_ocp.solve",
+    parser = _Parser(prog="python -m cheetah_ocp.solve", epilog=_EXIT_CODES,
+                     formatter_class=argparse.ArgumentDefaultsHelpFormatter,
                      description="Solve the falling-cat problem for one drop (angles in degrees).")
     parser.add_argument("--pitch", type=_finite, required=True,
                         help="initial pitch [deg], in [-180, 180]; positive is nose down")
-    parser.add_argument("--pitch-rate", type=_finite, default=0.0, help="initial pitch rate [deg/s]")
+    parser.add_argument("--pitch-rate", type=_finite, default=0.0,
+                        help=f"initial pitch rate [deg/s], within +-{MAX_PITCH_RATE_DEG_S:g}")
     parser.add_argument("--solver", default="ipopt",
                         help=f"one of {', '.join(SOLVERS)} (ip: the Riccati interior point)")
     parser.add_argument("--model", default="hardware", help=f"model variant, one of {', '.join(VARIANTS)}")
@@ -58,6 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--starts", type=int, default=0,
                         help="random starts besides the default one; the lowest-cost optimum is kept "
                              "(ipopt, fatrop and ip)")
+    parser.add_argument("--max-iter", type=int, default=None,
+                        help="iteration cap of each solver stage (default: the solver's own, 500)")
     parser.add_argument("--horizon", type=_finite, default=0.5, help="horizon [s]")
     parser.add_argument("--dt", type=_finite, default=1e-3, help="RK4 step [s]")
     parser.add_argument("--out", type=Path, help="write the solution to FILE.npz")
@@ -69,27 +105,34 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _check_writable(path: Path | None, flag: str) -> None:
+def _check_writable(path: Path | None, flag: str, suffix: str) -> None:
+    """Refuse an output path of the wrong kind, or where no file can be created (tried)."""
     if path is None:
         return
+    if path.suffix != suffix:
+        raise _InputError(f"{flag} {path}: the file name must end in {suffix}")
     directory = path.parent if str(path.parent) else Path(".")
-    if not directory.is_dir() or not os.access(directory, os.W_OK) or path.is_dir():
-        raise _InputError(f"{flag} {path}: cannot write there")
+    if path.is_dir():
+        raise _InputError(f"{flag} {path}: is a directory")
+    try:
+        with tempfile.TemporaryFile(dir=directory):
+            pass
+    except OSError as exc:
+        raise _InputError(f"{flag} {path}: cannot write there ({exc.strerror or exc})") from None
 
 
-def _solve(problem: Problem, solver: str, compiled: bool, starts: int) -> Solution:
-    if solver == "ddp":
-        from cheetah_ocp.ddp import solve_ddp
-
-        return solve_ddp(problem, compiled=compiled)
-    from cheetah_ocp.interior_point import InteriorPointOptions
-    from cheetah_ocp.multistart import solve_multistart
-    from cheetah_ocp.shooting import ShootingOptions
-    from cheetah_ocp.solvers import solve
-
+def _options(args: argparse.Namespace) -> SolverOptions:
+    """The solver options the command line asks for."""
     threads = min(2, os.cpu_count() or 1)
-    options = (InteriorPointOptions(threads=threads) if solver == "ip" else
-               ShootingOptions(backend=solver, threads=threads))
+    cap = {} if args.max_iter is None else {"max_iter": args.max_iter}
+    if args.solver == "ddp":
+        return DDPOptions(**cap)
+    if args.solver == "ip":
+        return InteriorPointOptions(threads=threads, **cap)
+    return ShootingOptions(backend=args.solver, threads=threads, **cap)
+
+
+def _solve(problem: Problem, options: SolverOptions, compiled: bool, starts: int) -> Solution:
     if starts:
         return solve_multistart(problem, starts, options=options, compiled=compiled)
     return solve(problem, options, compiled=compiled)
@@ -127,19 +170,24 @@ def _collision_text(solution: Solution) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code (0 converged, 1 not, 2 bad input)."""
     try:
-        args = build_parser().parse_args(argv)
+        args = build_parser().parse_args(_attach_negative_values(sys.argv[1:] if argv is None else argv))
         if not -180.0 <= args.pitch <= 180.0:
-            raise _InputError(f"--pitch {args.pitch:g} deg is outside [-180, 180]")
+            raise _InputError(f"--pitch {args.pitch!r} deg is outside [-180, 180]")
+        if abs(args.pitch_rate) > MAX_PITCH_RATE_DEG_S:
+            raise _InputError(f"--pitch-rate {args.pitch_rate!r} deg/s is outside "
+                              f"[-{MAX_PITCH_RATE_DEG_S:g}, {MAX_PITCH_RATE_DEG_S:g}]")
         if args.solver not in SOLVERS:
             raise _InputError(f"unknown --solver '{args.solver}' (expected one of: {', '.join(SOLVERS)})")
         if args.model not in VARIANTS:
             raise _InputError(f"unknown --model '{args.model}' (expected one of: {', '.join(VARIANTS)})")
         if args.starts < 0 or (args.starts and args.solver == "ddp"):
             raise _InputError(f"--starts {args.starts}: must be >= 0, and 0 with --solver ddp")
+        if args.max_iter is not None and args.max_iter < 0:
+            raise _InputError(f"--max-iter {args.max_iter}: must be >= 0")
         if args.box not in JOINT_BOXES:
             raise _InputError(f"unknown --box '{args.box}' (expected one of: {', '.join(JOINT_BOXES)})")
-        _check_writable(args.out, "--out")
-        _check_writable(args.plot, "--plot")
+        _check_writable(args.out, "--out", ".npz")
+        _check_writable(args.plot, "--plot", ".png")
         model = load_planar_model(args.model)
         problem = Problem(
             model=model,
@@ -148,12 +196,20 @@ def main(argv: list[str] | None = None) -> int:
             dt=args.dt,
             x0=standing_state(np.deg2rad(args.pitch), np.deg2rad(args.pitch_rate)),
         )
+        options = _options(args)
     except (_InputError, CheetahOcpError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
     try:
-        solution = _solve(problem, args.solver, compiled=not args.no_compile, starts=args.starts)
+        solution = _solve(problem, options, compiled=not args.no_compile, starts=args.starts)
+    except SolverFailedError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except CheetahOcpError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    try:
         if args.out is not None:
             save_solution(solution, args.out)
         if args.plot is not None:
@@ -164,11 +220,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if args.json:
-        print(json.dumps(solution.report()))
+        print(to_json(solution.report()))
     elif not args.quiet:
         print(human_report(solution))
     return 0 if solution.converged else 1
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    try:
+        code = main()
+        sys.stdout.flush()
+    except BrokenPipeError:  # the reader closed the pipe (``| head``): no traceback
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        code = 1
+    raise SystemExit(code)

@@ -1,20 +1,25 @@
 """One entry to the solvers of the multiple-shooting NLP, chosen by the type of their options.
 
 ``ShootingOptions`` solve with Ipopt or FATROP (``shooting``), ``InteriorPointOptions``
-with the Riccati interior point (``interior_point``); the CLI, the multi-start and the
-benchmarks call this instead of choosing themselves.
+with the Riccati interior point (``interior_point``), ``DDPOptions`` by DDP (``ddp``);
+the CLI, the multi-start and the benchmarks call this instead of choosing themselves.
+The options go into the solution's ``stats["options"]`` (and so into a saved file's meta).
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
+from cheetah_ocp.ddp import DDPOptions, solve_ddp
+from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.interior_point import InteriorPointOptions, solve_interior_point
 from cheetah_ocp.problem import Problem
 from cheetah_ocp.shooting import ShootingOptions, solve_shooting
 from cheetah_ocp.trajectory import Solution
 
-SolverOptions = ShootingOptions | InteriorPointOptions
+SolverOptions = ShootingOptions | InteriorPointOptions | DDPOptions
 
 
 def solve(problem: Problem, options: SolverOptions, guess: tuple[np.ndarray, np.ndarray] | None = None,
@@ -23,15 +28,24 @@ def solve(problem: Problem, options: SolverOptions, guess: tuple[np.ndarray, np.
 
     Args:
         problem: the drop.
-        options: ``ShootingOptions`` (Ipopt, FATROP) or ``InteriorPointOptions``.
+        options: ``ShootingOptions`` (Ipopt, FATROP), ``InteriorPointOptions`` or ``DDPOptions``.
         guess: states (N+1, 10) [rad, rad/s] and pair torques (N, 4) [N m] to start from;
             the solver's cold start when None.
-        duals: ``Solution.duals`` of an earlier solve of the same solver.
+        duals: ``Solution.duals`` of an earlier solve of the same solver (not DDP's).
         compiled: compile the stage functions (cached on disk).
 
     Returns:
-        The solver's ``Solution``.
+        The solver's ``Solution``, its options in ``stats["options"]``.
+
+    Raises:
+        SolverError: a bad guess or duals (or duals for DDP).
     """
     if isinstance(options, InteriorPointOptions):
-        return solve_interior_point(problem, options, guess=guess, duals=duals, compiled=compiled)
-    return solve_shooting(problem, options, guess=guess, duals=duals, compiled=compiled)
+        solution = solve_interior_point(problem, options, guess=guess, duals=duals, compiled=compiled)
+    elif isinstance(options, DDPOptions):
+        if duals is not None:
+            raise SolverError("DDP takes no multipliers (duals)")
+        solution = solve_ddp(problem, options, guess=guess, compiled=compiled)
+    else:
+        solution = solve_shooting(problem, options, guess=guess, duals=duals, compiled=compiled)
+    return dataclasses.replace(solution, stats={**solution.stats, "options": dataclasses.asdict(options)})

@@ -10,21 +10,33 @@ drift of the centroidal angular momentum. The file format is documented in
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import CheetahOcpError, TrajectoryFileError
+from cheetah_ocp.files import atomic_write, to_json
 from cheetah_ocp.model import COORDINATES
 from cheetah_ocp.problem import JOINT_ANGLES, Problem, problem_from_dict
 from cheetah_ocp.simulation import angular_momentum, full_trajectory, rollout
 
 FORMAT_VERSION = 1
+
+#: The arrays of a trajectory file, ``meta`` (a JSON string) last.
+_KEYS = ("t", "q", "v", "x", "u", "meta")
+
+#: The kinds of value a meta field may be, named for messages; a number may be null (NaN).
+_NUMBER = (int, float, type(None))
+_KIND_NAMES = {dict: "an object", list: "an array", str: "a string", bool: "true or false", int: "an integer",
+               _NUMBER: "a number or null"}
+
+#: Default of ``_entry``: the field is required.
+_REQUIRED = object()
 
 
 @dataclass(frozen=True, eq=False)
@@ -154,23 +166,11 @@ def evaluate(problem: Problem, xs: np.ndarray, us: np.ndarray, step, **report) -
     )
 
 
-def _atomic_write(path: Path, write) -> None:
-    path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    if not directory.is_dir():
-        raise TrajectoryFileError(f"{path}: directory {directory} does not exist")
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            write(handle)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def save_solution(solution: Solution, path: str | Path) -> Path:
-    """Write a solution as ``.npz`` (t, q, v, x, u, meta), atomically.
+    """Write a solution as ``.npz`` (t, q, v, x, u, meta), atomically (``files.atomic_write``).
+
+    ``meta`` is strict JSON: a non-finite value (the cost or re-simulation gap of a
+    failed solve) is written as null.
 
     Raises:
         TrajectoryFileError: the path cannot be written.
@@ -191,48 +191,139 @@ def save_solution(solution: Solution, path: str | Path) -> Path:
         "optimal": bool(solution.converged),
     }
     arrays = {"t": solution.t, "q": solution.q, "v": solution.v, "x": solution.xs, "u": solution.us,
-              "meta": np.array(json.dumps(meta))}
+              "meta": np.array(to_json(meta))}
     try:
-        _atomic_write(path, lambda handle: np.savez(handle, **arrays))
+        atomic_write(path, lambda handle: np.savez(handle, **arrays))
     except OSError as exc:
         raise TrajectoryFileError(f"{path}: cannot write ({exc.strerror or exc})") from None
     return path
 
 
 def load_solution(path: str | Path) -> Solution:
-    """Read a solution written by ``save_solution``.
+    """Read a solution written by ``save_solution``; a null number in ``meta`` reads as NaN.
 
     Raises:
-        TrajectoryFileError: the file is missing, not an npz of this format, or inconsistent.
+        TrajectoryFileError: the file is missing, a directory, unreadable, not an npz
+            of this format, or inconsistent (array shapes, arrays not real floating
+            point or not finite, meta fields missing or of the wrong type).
     """
     path = Path(path)
-    if not path.is_file():
-        raise TrajectoryFileError(f"{path}: file not found")
+    arrays = _read_arrays(path)
+    meta = _read_meta(path, arrays["meta"])
+    spec = _entry(path, meta, "problem", dict)
     try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {key: np.asarray(data[key]) for key in ("t", "q", "v", "x", "u", "meta")}
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
-        raise TrajectoryFileError(f"{path}: not a cheetah_ocp trajectory file ({exc})") from None
-    try:
-        meta = json.loads(str(arrays["meta"]))
-        problem = problem_from_dict(meta["problem"])
-        solver = meta["solver"]
-    except (json.JSONDecodeError, KeyError, CheetahOcpError) as exc:
-        raise TrajectoryFileError(f"{path}: malformed meta ({exc})") from None
+        problem = problem_from_dict(spec)
+    except CheetahOcpError as exc:
+        reason = " ".join(str(exc).split())  # on one line, though it may quote an array
+        raise TrajectoryFileError(f"{path}: malformed meta 'problem' ({reason})") from None
     N = problem.N
     expected = {"t": (N + 1,), "q": (N + 1, 7), "v": (N + 1, 7), "x": (N + 1, 10), "u": (N, 4)}
     for key, shape in expected.items():
-        if arrays[key].shape != shape:
-            raise TrajectoryFileError(f"{path}: '{key}' has shape {arrays[key].shape}, expected {shape}")
-        if not np.all(np.isfinite(arrays[key])):
+        array = arrays[key]
+        if array.dtype.kind != "f":
+            raise TrajectoryFileError(f"{path}: '{key}' has dtype {array.dtype}, expected real floating point")
+        if array.shape != shape:
+            raise TrajectoryFileError(f"{path}: '{key}' has shape {array.shape}, expected {shape}")
+        if not np.all(np.isfinite(array)):
             raise TrajectoryFileError(f"{path}: '{key}' holds non-finite values")
+    solver = _entry(path, meta, "solver", dict)
+    closest_links = _entry(path, solver, "solver.closest_links", list, ["", ""])
+    if len(closest_links) != 2 or not all(isinstance(link, str) for link in closest_links):
+        raise TrajectoryFileError(f"{path}: meta 'solver.closest_links' is {_shown(closest_links)}, "
+                                  "expected two link names")
     return Solution(
         problem=problem, xs=arrays["x"], us=arrays["u"], q=arrays["q"], v=arrays["v"],
-        cost=float(solver["cost"]), status=str(solver["status"]), converged=bool(meta["optimal"]),
-        iterations=int(solver["iterations"]), solve_time=float(solver["solve_time_s"]),
-        solver=str(solver["solver"]), max_constraint_violation=float(solver["max_constraint_violation"]),
-        resimulation_gap_deg=float(solver["resimulation_gap_deg"]),
-        angular_momentum_drift=float(solver["angular_momentum_drift"]),
-        min_link_distance=float(solver.get("min_link_distance_m", float("nan"))),
-        closest_links=tuple(solver.get("closest_links", ("", ""))), stats=dict(solver.get("stats", {})),
+        cost=_number(path, solver, "solver.cost"),
+        status=_entry(path, solver, "solver.status", str),
+        converged=_entry(path, meta, "optimal", bool),
+        iterations=_entry(path, solver, "solver.iterations", int),
+        solve_time=_number(path, solver, "solver.solve_time_s"),
+        solver=_entry(path, solver, "solver.solver", str),
+        max_constraint_violation=_number(path, solver, "solver.max_constraint_violation"),
+        resimulation_gap_deg=_number(path, solver, "solver.resimulation_gap_deg"),
+        angular_momentum_drift=_number(path, solver, "solver.angular_momentum_drift"),
+        min_link_distance=_number(path, solver, "solver.min_link_distance_m", None),
+        closest_links=tuple(closest_links),
+        stats=_entry(path, solver, "solver.stats", dict, {}),
     )
+
+
+def _read_arrays(path: Path) -> dict[str, np.ndarray]:
+    """The arrays ``_KEYS`` of the npz file ``path``.
+
+    Raises:
+        TrajectoryFileError: the file is missing, a directory, unreadable, not an npz
+            (zip) archive, or lacks one of the arrays.
+    """
+    if not path.is_file():
+        kind = "is a directory" if path.is_dir() else "not a regular file" if path.exists() else "file not found"
+        raise TrajectoryFileError(f"{path}: {kind}")
+    try:
+        with open(path, "rb") as handle:
+            if not zipfile.is_zipfile(handle):
+                raise TrajectoryFileError(f"{path}: not a cheetah_ocp trajectory file (not an npz/zip archive)")
+            handle.seek(0)
+            with np.load(handle, allow_pickle=False) as data:
+                missing = [key for key in _KEYS if key not in data.files]
+                if missing:
+                    raise TrajectoryFileError(f"{path}: not a cheetah_ocp trajectory file "
+                                              f"(lacks {', '.join(missing)})")
+                return {key: np.asarray(data[key]) for key in _KEYS}
+    except OSError as exc:
+        raise TrajectoryFileError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    except (ValueError, zipfile.BadZipFile, zlib.error) as exc:
+        raise TrajectoryFileError(f"{path}: not a cheetah_ocp trajectory file ({exc})") from None
+
+
+def _read_meta(path: Path, meta: np.ndarray) -> dict:
+    """The JSON object held by the ``meta`` array of ``path``.
+
+    Raises:
+        TrajectoryFileError: ``meta`` is not a string, not JSON, or not a JSON object.
+    """
+    if meta.dtype.kind != "U" or meta.shape != ():
+        raise TrajectoryFileError(f"{path}: 'meta' has dtype {meta.dtype} and shape {meta.shape}, "
+                                  "expected a JSON string")
+    try:
+        value = json.loads(str(meta))
+    except json.JSONDecodeError as exc:
+        raise TrajectoryFileError(f"{path}: malformed meta ({exc})") from None
+    if not isinstance(value, dict):
+        raise TrajectoryFileError(f"{path}: meta is {_shown(value)}, expected an object")
+    return value
+
+
+def _entry(path: Path, mapping: dict, name: str, kind: type | tuple[type, ...], default: object = _REQUIRED) -> Any:
+    """The field ``name`` of meta (dotted, e.g. ``solver.cost``; its last part is the key in ``mapping``).
+
+    Args:
+        path: the file, for messages.
+        mapping: the JSON object holding the field.
+        name: the field's dotted name.
+        kind: a key of ``_KIND_NAMES``; true and false are no integers or numbers.
+        default: the value of a missing field; ``_REQUIRED``: the field must be present.
+
+    Raises:
+        TrajectoryFileError: the field is missing (and required) or not of ``kind``.
+    """
+    key = name.rpartition(".")[2]
+    if key not in mapping:
+        if default is _REQUIRED:
+            raise TrajectoryFileError(f"{path}: meta lacks '{name}'")
+        return default
+    value = mapping[key]
+    if not isinstance(value, kind) or (isinstance(value, bool) and kind is not bool):
+        raise TrajectoryFileError(f"{path}: meta '{name}' is {_shown(value)}, expected {_KIND_NAMES[kind]}")
+    return value
+
+
+def _number(path: Path, mapping: dict, name: str, default: object = _REQUIRED) -> float:
+    """The number field ``name`` of meta (see ``_entry``), NaN where it is null."""
+    value = _entry(path, mapping, name, _NUMBER, default)
+    return float("nan") if value is None else float(value)
+
+
+def _shown(value: object) -> str:
+    """A JSON value as a short one-line excerpt for messages."""
+    text = json.dumps(value)
+    return text if len(text) <= 40 else f"{text[:37]}..."

@@ -77,3 +77,24 @@ def test_model_fingerprint_is_the_models_alone(planar_model):
     assert a.step is b.step and a.dynamics is b.dynamics
     assert a.collision is not None and b.collision is None
     assert build_ocp_functions(Problem(model=planar_model, horizon=0.01, dt=5e-4), compiled=False).step is not a.step
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"x0": np.zeros((2, 5))}, r"x0 must have 10 entries \(shape \(10,\)\), got shape \(2, 5\)"),
+    ({"x0": 0.3}, r"x0 must have 10 entries"),
+    ({"x0": ["a"] * 10}, "x0 must be 10 numbers"),
+    ({"x0": None}, "x0 must have 10 entries"),
+    ({"horizon": True, "dt": True}, "horizon must be a positive finite number"),
+    ({"dt": 1e-300}, "at most 50000 are supported"),
+    ({"horizon": 1e300, "dt": 1.0}, "at most 50000 are supported"),
+    ({"limits": "x"}, "limits must be a Limits or None, got str"),
+    ({"weights": None}, "weights must be a Weights, got NoneType"),
+])
+def test_malformed_fields_get_one_line_errors(planar_model, kwargs, message):
+    with pytest.raises(ProblemError, match=message):
+        Problem(model=planar_model, **kwargs)
+
+
+def test_numpy_scalars_are_accepted_as_seconds(planar_model):
+    problem = Problem(model=planar_model, horizon=np.float32(0.5), dt=np.int64(1) / 1000)
+    assert problem.N == 500 and type(problem.horizon) is float

@@ -47,14 +47,45 @@ def test_fatrop_on_the_collision_free_box(capsys):
     assert report["converged"] and report["min_link_distance_m"] >= 0.005
 
 
-def test_not_converged_exits_1(tmp_path, capsys, monkeypatch):
-    from cheetah_ocp import shooting
-
-    original = shooting.ShootingOptions
-    monkeypatch.setattr(shooting, "ShootingOptions", lambda **kw: original(**kw, max_iter=1))
+@pytest.mark.parametrize("solver", ["ipopt", "ip", "ddp"])
+def test_not_converged_exits_1(solver, tmp_path, capsys):
     out = tmp_path / "short.npz"
-    assert main(["--pitch", "30", *FAST, "--quiet", "--out", str(out)]) == 1
-    assert not load_solution(out).converged
+    assert main(["--pitch", "30", *FAST, "--solver", solver, "--max-iter", "1", "--json", "--out", str(out)]) == 1
+    report = json.loads(capsys.readouterr().out, parse_constant=_refuse)
+    saved = load_solution(out)
+    assert not report["converged"] and not saved.converged
+    assert saved.stats["options"]["max_iter"] == 1
+
+
+def _refuse(constant: str) -> None:
+    raise AssertionError(f"not strict JSON: {constant}")
+
+
+def test_negative_numbers_in_any_notation(capsys):
+    assert main(["--pitch", "-1e1", "--pitch-rate", "-1.5e1", *FAST, "--json"]) == 0
+    report = json.loads(capsys.readouterr().out, parse_constant=_refuse)
+    assert report["initial_pitch_deg"] == pytest.approx(-10.0)
+
+
+def test_a_solver_that_raises_exits_1_with_one_line(monkeypatch, capsys):
+    from cheetah_ocp import solve as cli
+    from cheetah_ocp.exceptions import SolverFailedError
+
+    def fail(*args, **kwargs):
+        raise SolverFailedError("fatrop raised an error, no solution: An exception was raised in the solver.")
+
+    monkeypatch.setattr(cli, "solve", fail)
+    assert main(["--pitch", "30", *FAST, "--json"]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.count("\n") == 1 and "no solution" in captured.err
+
+
+def test_help_states_units_defaults_and_exit_codes(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["--help"])
+    assert exit_.value.code == 0
+    text = capsys.readouterr().out
+    assert "[deg]" in text and "default: 0.001" in text and "exit codes: 0 converged" in text
 
 
 @pytest.mark.parametrize(("argv", "message"), [
@@ -69,6 +100,16 @@ def test_not_converged_exits_1(tmp_path, capsys, monkeypatch):
     (["--pitch", "10", "--starts", "-1"], "--starts -1: must be >= 0"),
     (["--pitch", "10", "--starts", "2", "--solver", "ddp"], "0 with --solver ddp"),
     (["--pitch", "10", "--out", "/nonexistent/dir/x.npz"], "cannot write there"),
+    (["--pitch", "10", "--plot", "/proc/x.png"], "cannot write there"),
+    (["--pitch", "10", "--out", "/tmp"], "must end in .npz"),
+    (["--pitch", "10", "--out", "drop.txt"], "must end in .npz"),
+    (["--pitch", "10", "--plot", "drop.pdf"], "must end in .png"),
+    (["--pitch", "-inf"], "must be finite"),
+    (["--pitch", "-1e400"], "must be finite"),
+    (["--pitch", "-180.0001"], "--pitch -180.0001 deg is outside"),
+    (["--pitch", "10", "--pitch-rate", "-4000"], "--pitch-rate -4000.0 deg/s is outside [-3600, 3600]"),
+    (["--pitch", "10", "--dt", "1e-300"], "at most 50000 are supported"),
+    (["--pitch", "10", "--max-iter", "-1"], "--max-iter -1: must be >= 0"),
     ([], "the following arguments are required: --pitch"),
 ])
 def test_bad_input_exits_2_with_one_line(argv, message, capsys):

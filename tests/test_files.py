@@ -1,0 +1,196 @@
+import dataclasses
+import json
+import math
+import os
+import struct
+import zipfile
+
+import numpy as np
+import pytest
+
+from cheetah_ocp.exceptions import OutputFileError, TrajectoryFileError
+from cheetah_ocp.files import to_json
+from cheetah_ocp.plotting import plot_solution
+from cheetah_ocp.problem import Problem
+from cheetah_ocp.shooting import solve_shooting
+from cheetah_ocp.trajectory import load_solution, save_solution
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def solution(planar_model):
+    """A 20 ms drop from rest in 10 intervals: solved in about a second."""
+    return solve_shooting(Problem(model=planar_model, horizon=0.02, dt=0.002), compiled=False)
+
+
+@pytest.fixture(scope="module")
+def saved(solution, tmp_path_factory):
+    """The arrays and the meta dict of ``solution`` as ``save_solution`` writes them."""
+    path = save_solution(solution, tmp_path_factory.mktemp("saved") / "drop.npz")
+    with np.load(path) as data:
+        arrays = {key: data[key] for key in data.files}
+    return arrays, json.loads(str(arrays["meta"]))
+
+
+def _strict_json(text):
+    def refuse(constant):
+        raise ValueError(f"not JSON: {constant}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def _with(path, arrays, **changes):
+    np.savez(path, **{**arrays, **changes})
+
+
+def _with_meta(path, arrays, meta, edit):
+    meta = json.loads(json.dumps(meta))
+    edit(meta)
+    _with(path, arrays, meta=np.array(json.dumps(meta)))
+
+
+def _empty(path, arrays, meta):
+    path.write_bytes(b"")
+
+
+def _npy(path, arrays, meta):
+    with open(path, "wb") as handle:
+        np.save(handle, arrays["x"])
+
+
+def _text(path, arrays, meta):
+    path.write_text("t, pitch\n0.0, 0.5\n")
+
+
+def _directory(path, arrays, meta):
+    path.mkdir()
+
+
+def _corrupt_compressed(path, arrays, meta):
+    np.savez_compressed(path, **arrays)
+    with zipfile.ZipFile(path) as archive:
+        offset = archive.getinfo("x.npy").header_offset
+    data = bytearray(path.read_bytes())
+    name_length, extra_length = struct.unpack("<HH", data[offset + 26:offset + 30])
+    data[offset + 30 + name_length + extra_length] = 0xFF  # a deflate block of the reserved type
+    path.write_bytes(bytes(data))
+
+
+def _drop(section, key):
+    def edit(meta):
+        del (meta[section] if section else meta)[key]
+
+    return edit
+
+
+def _set(section, key, value):
+    def edit(meta):
+        (meta[section] if section else meta)[key] = value
+
+    return edit
+
+
+MALFORMED = {
+    "empty file": (_empty, "not an npz/zip archive"),
+    "npy renamed npz": (_npy, "not an npz/zip archive"),
+    "text file": (_text, "not an npz/zip archive"),
+    "directory": (_directory, "is a directory"),
+    "corrupt compressed member": (_corrupt_compressed, "invalid block type"),
+    "meta a number": (lambda p, a, m: _with(p, a, meta=np.array("5")), "meta is 5, expected an object"),
+    "meta an array": (lambda p, a, m: _with(p, a, meta=np.array("[1,2]")), "meta is [1, 2], expected an object"),
+    "meta not a string": (lambda p, a, m: _with(p, a, meta=np.array(5.0)), "'meta' has dtype float64"),
+    "solver a string": (lambda p, a, m: _with_meta(p, a, m, _set(None, "solver", "ipopt")),
+                        "meta 'solver' is \"ipopt\", expected an object"),
+    "no solver.cost": (lambda p, a, m: _with_meta(p, a, m, _drop("solver", "cost")), "meta lacks 'solver.cost'"),
+    "no optimal": (lambda p, a, m: _with_meta(p, a, m, _drop(None, "optimal")), "meta lacks 'optimal'"),
+    "optimal a string": (lambda p, a, m: _with_meta(p, a, m, _set(None, "optimal", "false")),
+                         "meta 'optimal' is \"false\", expected true or false"),
+    "horizon a word": (lambda p, a, m: _with_meta(p, a, m, _set("problem", "horizon_s", "long")),
+                       "malformed meta 'problem'"),
+    "cost a word": (lambda p, a, m: _with_meta(p, a, m, _set("solver", "cost", "low")),
+                    "meta 'solver.cost' is \"low\", expected a number or null"),
+    "x strings": (lambda p, a, m: _with(p, a, x=a["x"].astype(str)), "expected real floating point"),
+    "x complex": (lambda p, a, m: _with(p, a, x=a["x"].astype(complex)),
+                  "'x' has dtype complex128, expected real floating point"),
+}
+
+
+@pytest.mark.parametrize("case", MALFORMED)
+def test_malformed_file_is_a_one_line_trajectory_file_error(case, saved, tmp_path):
+    build, message = MALFORMED[case]
+    path = tmp_path / "bad.npz"
+    build(path, *saved)
+    with pytest.raises(TrajectoryFileError) as info:
+        load_solution(path)
+    text = str(info.value)
+    assert text.startswith(f"{path}: ") and message in text and "\n" not in text
+
+
+def test_new_file_follows_umask_and_overwritten_file_keeps_its_mode(solution, tmp_path):
+    path = tmp_path / "drop.npz"
+    previous = os.umask(0o022)
+    try:
+        save_solution(solution, path)
+        assert path.stat().st_mode & 0o777 == 0o644
+        path.chmod(0o640)
+        save_solution(solution, path)
+        assert path.stat().st_mode & 0o777 == 0o640
+    finally:
+        os.umask(previous)
+    assert [p.name for p in tmp_path.iterdir()] == ["drop.npz"]
+
+
+def test_longest_file_names_save(solution, tmp_path):
+    path = tmp_path / ("d" * 246 + ".npz")
+    assert len(path.name) == 250
+    save_solution(solution, path)
+    assert load_solution(path).cost == solution.cost
+    assert [p.name for p in tmp_path.iterdir()] == [path.name]
+
+
+def test_to_json_writes_non_finite_floats_as_null():
+    value = {"a": [1.0, float("nan"), (np.float32("inf"), {"b": -math.inf})], "c": np.float64(2.5),
+             "d": "text", "e": None, "f": 3, "g": np.float64("nan")}
+    assert _strict_json(to_json(value)) == {"a": [1.0, None, [None, {"b": None}]], "c": 2.5, "d": "text",
+                                            "e": None, "f": 3, "g": None}
+
+
+def test_non_finite_report_round_trips_as_nan(solution, tmp_path):
+    failed = dataclasses.replace(solution, cost=math.nan, resimulation_gap_deg=math.inf, converged=False)
+    path = save_solution(failed, tmp_path / "failed.npz")
+    with np.load(path) as data:
+        meta = _strict_json(str(data["meta"]))
+    assert meta["solver"]["cost"] is None and meta["solver"]["resimulation_gap_deg"] is None
+    loaded = load_solution(path)
+    assert math.isnan(loaded.cost) and math.isnan(loaded.resimulation_gap_deg) and not loaded.converged
+    assert loaded.max_constraint_violation == solution.max_constraint_violation
+
+
+def _read_only_directory(tmp_path):
+    if os.geteuid() == 0:
+        pytest.skip("root writes into read-only directories")
+    directory = tmp_path / "read_only"
+    directory.mkdir()
+    directory.chmod(0o500)
+    return directory / "drop.png"
+
+
+def _under_a_file(tmp_path):
+    (tmp_path / "file").write_text("")
+    return tmp_path / "file" / "drop.png"
+
+
+@pytest.mark.parametrize("target", [_read_only_directory, _under_a_file])
+def test_plot_to_unwritable_path_is_an_output_file_error(solution, tmp_path, target):
+    path = target(tmp_path)
+    with pytest.raises(OutputFileError) as info:
+        plot_solution(solution, path)
+    text = str(info.value)
+    assert text.startswith(f"{path}: cannot write (") and "\n" not in text
+
+
+def test_plot_writes_a_png_of_the_longest_name(solution, tmp_path):
+    path = plot_solution(solution, tmp_path / ("d" * 246 + ".png"))
+    assert path.read_bytes()[:8] == PNG_MAGIC
+    assert [p.name for p in tmp_path.iterdir()] == [path.name]
