@@ -313,6 +313,9 @@ class ShootingNLP:
 
         Returns:
             The raw result; ``converged`` is the backend's success flag.
+
+        Raises:
+            SolverFailedError: the backend raised an error (no result).
         """
         xs, us = guess if guess is not None else self.problem.with_initial_state(x0).cold_start_guess()
         N, nx, nu = self.problem.N, self.problem.nx, self.problem.nu
@@ -406,6 +409,10 @@ def solve_shooting(
 
     Returns:
         The ``Solution``; ``converged`` is False when the backend did not succeed.
+
+    Raises:
+        SolverError: a guess or duals of the wrong shape or values, or x0 in collision.
+        SolverFailedError: the backend raised an error and returned no solution.
     """
     stats: dict = {}
     iterations, solve_time = 0, 0.0
