@@ -33,6 +33,7 @@ mapped call of the compiled stage functions. Nothing runs in Python per stage.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from typing import Literal
@@ -56,6 +57,9 @@ Start = Literal["collision_free_box", "rest"]
 class InteriorPointOptions:
     """Options of the Riccati interior-point solve.
 
+    The figures of ``hessian``, ``curvature_distance`` and ``mu_box_start`` were measured
+    with the box stage of the cold start solved to ``tol`` (before ``box_start_tol``).
+
     Attributes:
         hessian: the dynamics' curvature (see the module): ``"midpoint"``, ``"exact"``
             or ``"gauss_newton"``. Measured on the +-90 deg drops (default start, both
@@ -76,6 +80,17 @@ class InteriorPointOptions:
             collision-free box's optimum (``start="collision_free_box"``). Measured on
             the +-90 deg drops: 1e-3 took 129 / 128 iterations in all, 1e-4 183 / 215
             and 1e-2 156 / 126.
+        box_start_tol: tolerance on the scaled KKT error of that first solve in the
+            collision-free box: its solution only starts the constrained problem, and its
+            optimum presses the joints against the box's bounds, which the constrained
+            solve must leave. Measured (2026-12-16): over 13 drops (-90 to 90 deg every 15
+            deg, the same optima within 0.06 in cost) 1e-3 took 1098 iterations in all
+            (+-90 deg: 122 / 96), 1e-4 1274, 0.03 / 0.1 / 0.3 789 / 840 / 846, the box
+            solved to ``tol`` 1381 (129 / 128); on the 24 drops of ``compare_solvers.py
+            --set beyond`` 1e-3 converged in 19 (the hardware model in all 18) in 105 s, the
+            box solved to ``tol`` in 18 (17) in 144 s, while 0.03 converged in 14 (12) and
+            1e-4 missed 3 of the 5 hardest: the iterations to the constrained optimum from a
+            loose start scatter.
         mu_factor: linear factor of the barrier decrease.
         mu_superlinear: superlinear power of the barrier decrease (Ipopt's is 1.5).
             Measured on 13 drops (-90 to 90 deg every 15 deg): 1.25 took 1423
@@ -97,6 +112,7 @@ class InteriorPointOptions:
     mu_init: float = 1e-1
     mu_warm: float = 1e-5
     mu_box_start: float = 1e-3
+    box_start_tol: float = 1e-3
     mu_factor: float = 0.2
     mu_superlinear: float = 1.25
     cost_scale: float = 1e-3
@@ -113,8 +129,8 @@ class InteriorPointOptions:
         if self.start not in ("collision_free_box", "rest"):
             raise SolverError(f"unknown start '{self.start}' (expected collision_free_box or rest)")
         if not (0 < self.mu_factor < 1 and self.mu_superlinear > 1
-                and min(self.mu_init, self.mu_warm, self.mu_box_start, self.tol) > 0):
-            raise SolverError("mu_factor must be in (0, 1) and mu_superlinear > 1; tol and the initial "
+                and min(self.mu_init, self.mu_warm, self.mu_box_start, self.tol, self.box_start_tol) > 0):
+            raise SolverError("mu_factor must be in (0, 1) and mu_superlinear > 1; the tolerances and the initial "
                               "barrier weights positive")
         if self.max_iter < 0 or self.threads < 1:
             raise SolverError("max_iter must be non-negative and threads positive")
@@ -733,7 +749,8 @@ def solve_interior_point(
         mu = options.mu_init
         inner = problem.in_collision_free_box() if options.start == "collision_free_box" else None
         if inner is not None:
-            first = solve_interior_point(inner, options, compiled=compiled)
+            first = solve_interior_point(inner, dataclasses.replace(options, tol=options.box_start_tol),
+                                         compiled=compiled)
             xs, us, mu = first.xs.copy(), first.us.copy(), options.mu_box_start
             iterations, solve_time = first.iterations, first.solve_time
             stats["start"] = {"box": "collision_free", "status": first.status, "iterations": first.iterations,

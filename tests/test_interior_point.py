@@ -423,14 +423,26 @@ def test_bad_duals_are_refused(easy, ip):
     ({"mu_factor": 1.5}, r"mu_factor must be in \(0, 1\)"),
     ({"mu_factor": 0.0}, r"mu_factor must be in \(0, 1\)"),
     ({"mu_superlinear": 1.0}, "mu_superlinear > 1"),
-    ({"tol": 0.0}, "tol and the initial barrier weights positive"),
-    ({"mu_init": -1.0}, "tol and the initial barrier weights positive"),
+    ({"tol": 0.0}, "the tolerances and the initial barrier weights positive"),
+    ({"mu_init": -1.0}, "the tolerances and the initial barrier weights positive"),
+    ({"box_start_tol": 0.0}, "the tolerances and the initial barrier weights positive"),
     ({"max_iter": -1}, "max_iter must be non-negative"),
     ({"threads": 0}, "threads positive"),
 ])
 def test_bad_options_are_refused(options, message):
     with pytest.raises(SolverError, match=message):
         InteriorPointOptions(**options)
+
+
+def test_the_box_stage_stops_at_its_own_tolerance(planar_model):
+    """The cold start's first stage (the collision-free box) stops at ``box_start_tol``; the
+    constrained solve still converges to ``tol``, at the same optimum on this short drop."""
+    problem = Problem(model=planar_model, horizon=0.06).with_initial_pitch(0.8)
+    loose = solve_interior_point(problem, InteriorPointOptions(box_start_tol=1e-2))
+    tight = solve_interior_point(problem, InteriorPointOptions(box_start_tol=1e-8))
+    assert loose.converged and tight.converged
+    assert loose.stats["start"]["iterations"] < tight.stats["start"]["iterations"]
+    assert loose.cost == pytest.approx(tight.cost, rel=1e-7)
 
 
 def test_colliding_initial_state_is_refused(planar_model):
