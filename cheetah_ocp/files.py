@@ -68,7 +68,7 @@ def to_json(obj: object) -> str:
 
     Python's ``json.dumps`` writes ``NaN`` and ``Infinity``, which JSON does not
     have; here they become ``null`` wherever they are nested in dicts, lists and
-    tuples, and numpy floats become JSON numbers.
+    tuples, and numpy scalars and arrays become JSON numbers, booleans and lists.
 
     Raises:
         TypeError: ``obj`` holds a value JSON cannot represent.
@@ -77,11 +77,15 @@ def to_json(obj: object) -> str:
 
 
 def _finite_or_null(obj: object) -> object:
-    """``obj`` with floats made Python floats, None where they are not finite."""
+    """``obj`` with numpy scalars and arrays made Python ones, floats None where they are not finite."""
     if isinstance(obj, dict):
         return {key: _finite_or_null(value) for key, value in obj.items()}
     if isinstance(obj, list | tuple):
         return [_finite_or_null(value) for value in obj]
+    if isinstance(obj, np.ndarray):
+        return _finite_or_null(obj.tolist())
     if isinstance(obj, float | np.floating):
         return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, np.integer | np.bool_):
+        return obj.item()
     return obj

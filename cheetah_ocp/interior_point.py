@@ -708,7 +708,9 @@ def solve_interior_point(
             drop's): the multipliers of the gaps (N, 10), of the torque bounds (N, 8) and
             of the joint bounds and margins (N, 8 + nc), all but the first positive.
             Measured from the drop 5 deg closer to level (its states shifted by the
-            change of x0): 24 / 47 iterations at +-90 deg against 34 / 51 without.
+            change of x0): 28 / 47 iterations at +-90 deg against 26 / 51 without (with the
+            box stage of the cold start solved to ``tol``, which changes the neighbours'
+            optima: 24 / 47 against 34 / 51).
         compiled: compile the stage functions and the sweeps to C (cached on disk).
 
     Returns:

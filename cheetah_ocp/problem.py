@@ -146,7 +146,8 @@ class Limits:
         if np.any(self.torque <= 0):
             raise ProblemError(f"limits.torque must be positive, got {self.torque.tolist()}")
         clearance = self.self_collision_clearance
-        if clearance is not None and not (isinstance(clearance, int | float) and 0.0 <= clearance < 0.1):
+        if clearance is not None and (isinstance(clearance, bool) or not isinstance(clearance, numbers.Real)
+                                      or not 0.0 <= clearance < 0.1):
             raise ProblemError(f"limits.self_collision_clearance must be None or in [0, 0.1) m, got {clearance!r}")
 
     @classmethod
@@ -212,8 +213,8 @@ class Problem:
                 raise ProblemError(f"{name} must be a positive finite number of seconds, got {value!r}")
             object.__setattr__(self, name, float(value))
         steps = self.horizon / self.dt
-        if steps > MAX_INTERVALS + 0.5:
-            raise ProblemError(f"horizon / dt = {steps:.3g} intervals; at most {MAX_INTERVALS} are supported")
+        if not 0.5 <= steps <= MAX_INTERVALS + 0.5:
+            raise ProblemError(f"horizon / dt = {steps:.3g} intervals; from 1 to {MAX_INTERVALS} are supported")
         if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
             raise ProblemError(f"dt = {self.dt} s does not divide the horizon {self.horizon} s")
         object.__setattr__(self, "x0", _vector("x0", self.x0, NX))
@@ -332,6 +333,21 @@ def _digest(spec: dict) -> str:
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
 
 
+def _real(spec: dict, key: str) -> float:
+    """A number field of a problem description (JSON: no strings, no true or false)."""
+    value = spec[key]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ProblemError(f"problem description: {key} must be a number, got {value!r}")
+    return float(value)
+
+
+def _numbers(values: object, key: str) -> np.ndarray:
+    """A list-of-numbers field of a problem description (no strings, no true or false)."""
+    if not isinstance(values, list) or any(isinstance(v, bool) or not isinstance(v, int | float) for v in values):
+        raise ProblemError(f"problem description: {key} must be a list of numbers")
+    return np.array(values, dtype=float)
+
+
 def problem_from_dict(spec: dict, model: PlanarModel | None = None) -> Problem:
     """Rebuild a problem from ``Problem.to_dict()`` output.
 
@@ -345,20 +361,25 @@ def problem_from_dict(spec: dict, model: PlanarModel | None = None) -> Problem:
     try:
         if model is None:
             m = spec["model"]
+            if not isinstance(m["armature"], bool):
+                raise ProblemError(f"problem description: model.armature must be true or false, got {m['armature']!r}")
             model = load_planar_model(m["variant"], m["urdf"], armature=m["armature"])
         limits = spec["limits"]
         weights = spec["weights"]
+        clearance = limits.get("self_collision_clearance_m")
         return Problem(
             model=model,
-            horizon=float(spec["horizon_s"]),
-            dt=float(spec["dt_s"]),
-            x0=np.asarray(spec["x0"], float),
-            x_des=np.asarray(spec["x_des"], float),
-            weights=Weights(Q=np.asarray(weights["Q"]), R=np.asarray(weights["R"]), Qf=np.asarray(weights["Qf"])),
-            limits=Limits(joint_lower=np.asarray(limits["joint_lower_rad"]),
-                          joint_upper=np.asarray(limits["joint_upper_rad"]),
-                          torque=np.asarray(limits["pair_torque_nm"]),
-                          self_collision_clearance=limits.get("self_collision_clearance_m")),
+            horizon=_real(spec, "horizon_s"),
+            dt=_real(spec, "dt_s"),
+            x0=_numbers(spec["x0"], "x0"),
+            x_des=_numbers(spec["x_des"], "x_des"),
+            weights=Weights(Q=_numbers(weights["Q"], "Q"), R=_numbers(weights["R"], "R"),
+                            Qf=_numbers(weights["Qf"], "Qf")),
+            limits=Limits(joint_lower=_numbers(limits["joint_lower_rad"], "joint_lower_rad"),
+                          joint_upper=_numbers(limits["joint_upper_rad"], "joint_upper_rad"),
+                          torque=_numbers(limits["pair_torque_nm"], "pair_torque_nm"),
+                          self_collision_clearance=None if clearance is None else _real(
+                              limits, "self_collision_clearance_m")),
         )
-    except (KeyError, TypeError, ValueError) as exc:  # ValueError: a number field holding another string
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:  # ValueError: a string for a number
         raise ProblemError(f"problem description lacks or garbles field {exc}") from None

@@ -339,13 +339,15 @@ class ShootingNLP:
                      "warm_start_mult_bound_push": 1e-9, "warm_start_slack_bound_push": 1e-9,
                      "mu_strategy": "monotone", **options.extra}
             solver_options = ShootingOptions(**{**options.__dict__, "extra": extra})
-        solver = self.solver(solver_options)
+        try:
+            solver = self.solver(solver_options)
+        except RuntimeError as exc:  # CasADi refuses an option of ``extra``
+            raise SolverError(f"{options.backend} refused its options: {_last_line(exc)}") from None
         start = time.perf_counter()
         try:
             out = solver(**args)
         except RuntimeError as exc:  # CasADi's wrapping of an exception inside the backend
-            last = next((line.strip() for line in reversed(str(exc).splitlines()) if line.strip()), "")
-            raise SolverFailedError(f"{options.backend} raised an error, no solution: {last}") from None
+            raise SolverFailedError(f"{options.backend} raised an error, no solution: {_last_line(exc)}") from None
         elapsed = time.perf_counter() - start
         stats = solver.stats()
         xs_opt, us_opt = self.unpack(np.asarray(out["x"]).ravel())
@@ -362,6 +364,11 @@ class ShootingNLP:
             lam_x=np.asarray(out["lam_x"]).ravel(),
             timings=_timings(stats, elapsed),
         )
+
+
+def _last_line(error: Exception) -> str:
+    """The last non-empty line of an error's message (CasADi's hold the backend's reason last)."""
+    return next((line.strip() for line in reversed(str(error).splitlines()) if line.strip()), "")
 
 
 def _timings(stats: dict, elapsed: float) -> dict[str, float]:

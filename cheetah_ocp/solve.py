@@ -2,7 +2,8 @@
 
 Angles on the command line are in degrees; the package's API uses radians.
 Exit codes: 0 converged, 1 not converged (a written file says so; also a solver that
-raised, with one line), 2 bad input (one line, nothing solved or written).
+raised, with one line), 2 bad input (one line, nothing solved or written) or an output
+file that could not be written after the solve (one line).
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ SOLVERS = ("ipopt", "fatrop", "ddp", "ip")
 MAX_PITCH_RATE_DEG_S = 3600.0
 #: Options that take a number, which may be negative ("--pitch -1e2").
 _NUMERIC = ("--pitch", "--pitch-rate", "--horizon", "--dt", "--starts", "--max-iter")
-_EXIT_CODES = "exit codes: 0 converged, 1 not converged (a file written says so), 2 bad input"
+_EXIT_CODES = ("exit codes: 0 converged, 1 not converged (a file written says so) or the solver raised, "
+               "2 bad input or an output file that cannot be written")
 
 
 class _InputError(Exception):
@@ -92,7 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--starts", type=int, default=0,
                         help="random starts besides the default one; the lowest-cost optimum is kept "
                              "(ipopt, fatrop and ip)")
-    parser.add_argument("--max-iter", type=int, default=None,
+    parser.add_argument("--max-iter", type=int, default=argparse.SUPPRESS,
                         help="iteration cap of each solver stage (default: the solver's own, 500)")
     parser.add_argument("--horizon", type=_finite, default=0.5, help="horizon [s]")
     parser.add_argument("--dt", type=_finite, default=1e-3, help="RK4 step [s]")
@@ -111,11 +113,10 @@ def _check_writable(path: Path | None, flag: str, suffix: str) -> None:
         return
     if path.suffix != suffix:
         raise _InputError(f"{flag} {path}: the file name must end in {suffix}")
-    directory = path.parent if str(path.parent) else Path(".")
     if path.is_dir():
         raise _InputError(f"{flag} {path}: is a directory")
     try:
-        with tempfile.TemporaryFile(dir=directory):
+        with tempfile.TemporaryFile(dir=path.parent):
             pass
     except OSError as exc:
         raise _InputError(f"{flag} {path}: cannot write there ({exc.strerror or exc})") from None
@@ -124,7 +125,7 @@ def _check_writable(path: Path | None, flag: str, suffix: str) -> None:
 def _options(args: argparse.Namespace) -> SolverOptions:
     """The solver options the command line asks for."""
     threads = min(2, os.cpu_count() or 1)
-    cap = {} if args.max_iter is None else {"max_iter": args.max_iter}
+    cap = {"max_iter": args.max_iter} if "max_iter" in args else {}
     if args.solver == "ddp":
         return DDPOptions(**cap)
     if args.solver == "ip":
@@ -168,7 +169,7 @@ def _collision_text(solution: Solution) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line; returns the exit code (0 converged, 1 not, 2 bad input)."""
+    """Run the command line; returns the exit code (0 converged, 1 not or the solver raised, 2 bad input or output)."""
     try:
         args = build_parser().parse_args(_attach_negative_values(sys.argv[1:] if argv is None else argv))
         if not -180.0 <= args.pitch <= 180.0:
@@ -182,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
             raise _InputError(f"unknown --model '{args.model}' (expected one of: {', '.join(VARIANTS)})")
         if args.starts < 0 or (args.starts and args.solver == "ddp"):
             raise _InputError(f"--starts {args.starts}: must be >= 0, and 0 with --solver ddp")
-        if args.max_iter is not None and args.max_iter < 0:
+        if getattr(args, "max_iter", 0) < 0:
             raise _InputError(f"--max-iter {args.max_iter}: must be >= 0")
         if args.box not in JOINT_BOXES:
             raise _InputError(f"unknown --box '{args.box}' (expected one of: {', '.join(JOINT_BOXES)})")

@@ -38,7 +38,8 @@ def solve(problem: Problem, options: SolverOptions, guess: tuple[np.ndarray, np.
         The solver's ``Solution``, its options in ``stats["options"]``.
 
     Raises:
-        SolverError: a bad guess or duals (or duals for DDP).
+        SolverError: a bad guess or duals (or duals for DDP), options the backend refuses.
+        SolverFailedError: Ipopt or FATROP raised an error and returned no solution.
     """
     if isinstance(options, InteriorPointOptions):
         solution = solve_interior_point(problem, options, guess=guess, duals=duals, compiled=compiled)

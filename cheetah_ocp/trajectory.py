@@ -210,6 +210,9 @@ def load_solution(path: str | Path) -> Solution:
     path = Path(path)
     arrays = _read_arrays(path)
     meta = _read_meta(path, arrays["meta"])
+    version = _entry(path, meta, "format_version", int)
+    if version != FORMAT_VERSION:
+        raise TrajectoryFileError(f"{path}: format version {version}, this package reads {FORMAT_VERSION}")
     spec = _entry(path, meta, "problem", dict)
     try:
         problem = problem_from_dict(spec)
@@ -286,8 +289,8 @@ def _read_meta(path: Path, meta: np.ndarray) -> dict:
                                   "expected a JSON string")
     try:
         value = json.loads(str(meta))
-    except json.JSONDecodeError as exc:
-        raise TrajectoryFileError(f"{path}: malformed meta ({exc})") from None
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError; an integer of over 4300 digits; deep nesting
+        raise TrajectoryFileError(f"{path}: malformed meta ({type(exc).__name__}: {exc})") from None
     if not isinstance(value, dict):
         raise TrajectoryFileError(f"{path}: meta is {_shown(value)}, expected an object")
     return value
@@ -320,7 +323,10 @@ def _entry(path: Path, mapping: dict, name: str, kind: type | tuple[type, ...], 
 def _number(path: Path, mapping: dict, name: str, default: object = _REQUIRED) -> float:
     """The number field ``name`` of meta (see ``_entry``), NaN where it is null."""
     value = _entry(path, mapping, name, _NUMBER, default)
-    return float("nan") if value is None else float(value)
+    try:
+        return float("nan") if value is None else float(value)
+    except OverflowError:
+        raise TrajectoryFileError(f"{path}: meta '{name}' is {_shown(value)}, too large for a float") from None
 
 
 def _shown(value: object) -> str:

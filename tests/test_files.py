@@ -110,6 +110,24 @@ MALFORMED = {
                        "malformed meta 'problem'"),
     "cost a word": (lambda p, a, m: _with_meta(p, a, m, _set("solver", "cost", "low")),
                     "meta 'solver.cost' is \"low\", expected a number or null"),
+    "cost too large": (lambda p, a, m: _with_meta(p, a, m, _set("solver", "cost", 10**400)),
+                       "meta 'solver.cost' is 1000"),
+    "horizon too large": (lambda p, a, m: _with_meta(p, a, m, _set("problem", "horizon_s", 10**400)),
+                          "malformed meta 'problem'"),
+    "horizon a numeric string": (lambda p, a, m: _with_meta(p, a, m, _set("problem", "horizon_s", "0.02")),
+                                 "horizon_s must be a number"),
+    "x0 booleans": (lambda p, a, m: _with_meta(p, a, m, _set("problem", "x0", [False] * 10)),
+                    "x0 must be a list of numbers"),
+    "armature a string": (lambda p, a, m: _with_meta(p, a, m, lambda meta: meta["problem"]["model"].update(
+        armature="false")), "model.armature must be true or false"),
+    "clearance false": (lambda p, a, m: _with_meta(p, a, m, lambda meta: meta["problem"]["limits"].update(
+        self_collision_clearance_m=False)), "self_collision_clearance_m must be a number"),
+    "another format version": (lambda p, a, m: _with_meta(p, a, m, _set(None, "format_version", 2)),
+                               "format version 2, this package reads 1"),
+    "integer of 5000 digits": (lambda p, a, m: _with(p, a, meta=np.array('{"a": ' + "9" * 5000 + "}")),
+                               "malformed meta (ValueError"),
+    "deeply nested": (lambda p, a, m: _with(p, a, meta=np.array("[" * 100_000 + "]" * 100_000)),
+                      "malformed meta (RecursionError"),
     "x strings": (lambda p, a, m: _with(p, a, x=a["x"].astype(str)), "expected real floating point"),
     "x complex": (lambda p, a, m: _with(p, a, x=a["x"].astype(complex)),
                   "'x' has dtype complex128, expected real floating point"),
@@ -154,6 +172,11 @@ def test_to_json_writes_non_finite_floats_as_null():
              "d": "text", "e": None, "f": 3, "g": np.float64("nan")}
     assert _strict_json(to_json(value)) == {"a": [1.0, None, [None, {"b": None}]], "c": 2.5, "d": "text",
                                             "e": None, "f": 3, "g": None}
+
+
+def test_to_json_writes_numpy_scalars_and_arrays():
+    value = {"i": np.int64(15), "b": np.bool_(True), "a": np.array([1.0, np.nan]), "m": np.eye(2, dtype=int)}
+    assert _strict_json(to_json(value)) == {"i": 15, "b": True, "a": [1.0, None], "m": [[1, 0], [0, 1]]}
 
 
 def test_non_finite_report_round_trips_as_nan(solution, tmp_path):

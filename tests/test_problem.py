@@ -85,8 +85,9 @@ def test_model_fingerprint_is_the_models_alone(planar_model):
     ({"x0": ["a"] * 10}, "x0 must be 10 numbers"),
     ({"x0": None}, "x0 must have 10 entries"),
     ({"horizon": True, "dt": True}, "horizon must be a positive finite number"),
-    ({"dt": 1e-300}, "at most 50000 are supported"),
-    ({"horizon": 1e300, "dt": 1.0}, "at most 50000 are supported"),
+    ({"dt": 1e-300}, "from 1 to 50000 are supported"),
+    ({"horizon": 1e300, "dt": 1.0}, "from 1 to 50000 are supported"),
+    ({"dt": 1e9}, "from 1 to 50000 are supported"),
     ({"limits": "x"}, "limits must be a Limits or None, got str"),
     ({"weights": None}, "weights must be a Weights, got NoneType"),
 ])

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from cheetah_ocp.exceptions import SolverError, TrajectoryFileError
-from cheetah_ocp.problem import Limits
+from cheetah_ocp.problem import Limits, Problem
 from cheetah_ocp.shooting import ShootingNLP, ShootingOptions, solve_shooting
 from cheetah_ocp.trajectory import load_solution, save_solution
 
@@ -160,3 +160,9 @@ def test_full_state_is_a_free_fall(solution, small_problem):
         com = pin.centerOfMass(model, data, solution.q[k], solution.v[k])
         np.testing.assert_allclose(com[[0, 2]], [0.0, -0.5 * 9.81 * t[k] ** 2], atol=1e-9)
         np.testing.assert_allclose(data.vcom[0][[0, 2]], [0.0, -9.81 * t[k]], atol=1e-9)
+
+
+def test_options_the_backend_refuses_are_a_solver_error(planar_model):
+    problem = Problem(model=planar_model, horizon=0.02, dt=0.002)
+    with pytest.raises(SolverError, match=r"ipopt refused its options: .*No such IPOPT option: bogus_option"):
+        solve_shooting(problem, ShootingOptions(extra={"bogus_option": 1}), compiled=False)

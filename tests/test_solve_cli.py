@@ -108,7 +108,7 @@ def test_help_states_units_defaults_and_exit_codes(capsys):
     (["--pitch", "-1e400"], "must be finite"),
     (["--pitch", "-180.0001"], "--pitch -180.0001 deg is outside"),
     (["--pitch", "10", "--pitch-rate", "-4000"], "--pitch-rate -4000.0 deg/s is outside [-3600, 3600]"),
-    (["--pitch", "10", "--dt", "1e-300"], "at most 50000 are supported"),
+    (["--pitch", "10", "--dt", "1e-300"], "from 1 to 50000 are supported"),
     (["--pitch", "10", "--max-iter", "-1"], "--max-iter -1: must be >= 0"),
     ([], "the following arguments are required: --pitch"),
 ])
