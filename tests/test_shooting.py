@@ -4,8 +4,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from cheetah_ocp.exceptions import SolverError, TrajectoryFileError
-from cheetah_ocp.problem import Limits, Problem
+from cheetah_ocp.exceptions import SolverError, SolverFailedError, TrajectoryFileError
+from cheetah_ocp.problem import Limits, Problem, standing_state
 from cheetah_ocp.shooting import ShootingNLP, ShootingOptions, solve_shooting
 from cheetah_ocp.trajectory import load_solution, save_solution
 
@@ -166,3 +166,12 @@ def test_options_the_backend_refuses_are_a_solver_error(planar_model):
     problem = Problem(model=planar_model, horizon=0.02, dt=0.002)
     with pytest.raises(SolverError, match=r"ipopt refused its options: .*No such IPOPT option: bogus_option"):
         solve_shooting(problem, ShootingOptions(extra={"bogus_option": 1}), compiled=False)
+
+
+def test_a_backend_that_raises_is_a_solver_failed_error(planar_model):
+    """FATROP raises inside CasADi on a state it cannot evaluate (a pitch rate of 1e300 rad/s): no
+    solution comes back, and the error says so in one line."""
+    problem = Problem(model=planar_model, horizon=0.02, dt=0.002, x0=standing_state(0.5, 1e300))
+    with pytest.raises(SolverFailedError, match="fatrop raised an error, no solution") as info:
+        solve_shooting(problem, ShootingOptions(backend="fatrop", start="rest"), compiled=False)
+    assert "\n" not in str(info.value)
