@@ -50,6 +50,14 @@ def _options(backend: str, start: str, threads: int) -> SolverOptions:
     return ShootingOptions(backend=backend, threads=threads, start=start)
 
 
+def _timings(stats: dict) -> dict[str, float]:
+    """Time per part of a solve [s], the collision-free-box stage's added where recorded (the IP's)."""
+    total = dict(stats.get("timings_s", {}))
+    for part, seconds in stats.get("start", {}).get("timings_s", {}).items():
+        total[part] = total.get(part, 0.0) + seconds
+    return total
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pitches", type=float, nargs="+", default=[90.0, -90.0], help="drops [deg]")
@@ -84,7 +92,7 @@ def main() -> None:
                 t = statistics.median(r.solve_time for r in runs)
                 rows.append((name, pitch, kind, last.converged, last.iterations, t,
                              t / max(last.iterations, 1), last.cost, np.rad2deg(last.final_pitch),
-                             1e3 * last.min_link_distance, last.stats.get("timings_s", {})))
+                             1e3 * last.min_link_distance, _timings(last.stats)))
     header = (f"{'config':<12}{'pitch':>7}{'start':>11}{'conv':>6}{'iter':>6}{'time s':>9}"
               f"{'ms/iter':>9}{'cost':>11}{'final deg':>10}{'min dist mm':>12}")
     print(header)
@@ -92,7 +100,7 @@ def main() -> None:
     for name, pitch, kind, conv, iters, t, per, cost, final, dist, _ in rows:
         print(f"{name:<12}{pitch:>7.0f}{kind:>11}{conv!s:>6}{iters:>6}{t:>9.2f}{per * 1e3:>9.1f}"
               f"{cost:>11.3f}{final:>10.2f}{dist:>12.1f}")
-    print("\nwhere the time goes (last run of each row) [s]:")
+    print("\nwhere the time goes (last run of each row, both stages of a cold start) [s]:")
     for config, pitch, kind, *_, timings in rows:
         parts = ", ".join(f"{name} {value:.2f}" for name, value in sorted(timings.items(), key=lambda kv: -kv[1]))
         print(f"  {config} {pitch:+.0f} {kind}: {parts}")
