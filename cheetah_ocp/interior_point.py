@@ -101,8 +101,9 @@ class InteriorPointOptions:
         verbose: print one line per iteration.
         start: how a solve without a guess starts when the problem has the
             self-collision constraint: ``"collision_free_box"`` first solves
-            ``Problem.in_collision_free_box`` (from rest) and starts from its optimum,
-            as ``shooting`` does; ``"rest"`` from ``Problem.cold_start_guess``.
+            ``Problem.in_collision_free_box`` (from rest, to ``box_start_tol``) and
+            starts from its solution, as ``shooting`` does from its optimum; ``"rest"``
+            from ``Problem.cold_start_guess``.
     """
 
     hessian: Hessian = "midpoint"
