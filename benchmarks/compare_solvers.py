@@ -19,7 +19,7 @@ import itertools
 
 import numpy as np
 
-from cheetah_ocp.exceptions import SolverError
+from cheetah_ocp.exceptions import SolverError, SolverFailedError
 from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.model import load_planar_model
 from cheetah_ocp.problem import Limits, Problem
@@ -69,7 +69,7 @@ def main() -> None:
                 built.add((name, base.fingerprint()))
             try:
                 s = solve(problem, SOLVERS[name])
-            except SolverError as error:
+            except (SolverError, SolverFailedError) as error:
                 row += f"{'error':>16}  {error}"
                 continue
             totals[name][0] += s.converged

@@ -726,8 +726,7 @@ def solve_interior_point(
             violates the self-collision constraint.
     """
     N, nx, nu = problem.N, problem.nx, problem.nu
-    solver = _solver(problem, options, compiled)
-    functions = solver.functions
+    functions = ocp_functions(problem, compiled)
     if guess is not None:
         xs, us = (np.array(a, dtype=float) for a in guess)
         if xs.shape != (N + 1, nx) or us.shape != (N, nu):
@@ -751,21 +750,36 @@ def solve_interior_point(
         xs, us = (np.array(a, dtype=float) for a in problem.cold_start_guess())
         mu = options.mu_init
         inner = problem.in_collision_free_box() if options.start == "collision_free_box" else None
-        if inner is not None:
-            first = solve_interior_point(inner, dataclasses.replace(options, tol=options.box_start_tol),
-                                         compiled=compiled)
-            xs, us, mu = first.xs.copy(), first.us.copy(), options.mu_box_start
-            iterations, solve_time = first.iterations, first.solve_time
-            stats["start"] = {"box": "collision_free", "status": first.status, "iterations": first.iterations,
-                              "solve_time_s": first.solve_time, "cost": first.cost,
-                              "timings_s": first.stats["timings_s"]}
+        if inner is not None:  # its solution is only a start: iterated, not evaluated as a Solution
+            box, outcome, details = _run(inner, dataclasses.replace(options, tol=options.box_start_tol), compiled,
+                                         xs, us, mu)
+            xs, us, mu = box.xs, box.us, options.mu_box_start
+            iterations, solve_time = outcome["iterations"], outcome["solve_time_s"]
+            stats["start"] = {"box": "collision_free", **outcome, "timings_s": details["timings_s"]}
+    p, outcome, details = _run(problem, options, compiled, xs, us, mu, duals)
+    stats.update(details)
+    return evaluate(problem, p.xs, p.us, functions.step, cost=outcome["cost"], status=outcome["status"],
+                    converged=outcome["converged"], iterations=iterations + outcome["iterations"],
+                    solve_time=solve_time + outcome["solve_time_s"], solver="ip", stats=stats,
+                    duals=(p.nu_dyn, p.lam_u, p.lam_q))
+
+
+def _run(problem: Problem, options: InteriorPointOptions, compiled: bool, xs: np.ndarray, us: np.ndarray,
+         mu: float, duals: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> tuple[_Point, dict, dict]:
+    """Iterate on a problem from states xs [rad, rad/s] and torques us [N m] (x_0 set to x0) at barrier weight mu.
+
+    Returns:
+        The last iterate; its outcome (``status``, ``converged``, ``iterations``,
+        ``solve_time_s`` [s], ``cost``); the details for ``stats`` (final KKT errors and
+        barrier weight, ``timings_s``, counters).
+    """
+    solver = _solver(problem, options, compiled)
+    xs = xs.copy()
     xs[0] = problem.x0
     start = time.perf_counter()
     p, status, converged, count, errors = solver.run(xs, us, mu, duals)
-    stats.update(errors)
-    stats["timings_s"] = {name: float(value) for name, value in solver.timers.items()}
-    stats.update({name: int(value) for name, value in solver.counts.items()})
-    return evaluate(problem, p.xs, p.us, functions.step, cost=functions.cost(p.xs, p.us), status=status,
-                    converged=converged, iterations=iterations + count,
-                    solve_time=solve_time + time.perf_counter() - start, solver="ip", stats=stats,
-                    duals=(p.nu_dyn, p.lam_u, p.lam_q))
+    outcome = {"status": status, "converged": converged, "iterations": count,
+               "solve_time_s": time.perf_counter() - start, "cost": solver.functions.cost(p.xs, p.us)}
+    details = {**errors, "timings_s": {name: float(value) for name, value in solver.timers.items()},
+               **{name: int(value) for name, value in solver.counts.items()}}
+    return p, outcome, details

@@ -182,19 +182,13 @@ def _shared(key: tuple, build: Callable[[], T]) -> T:
     return _PARTS[key]
 
 
-_CACHE: dict[tuple[str, bool], OcpFunctions] = {}
-
-
 def ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions:
     """``build_ocp_functions``, once per process and problem structure (``Problem.fingerprint``).
 
     Building costs about a second even when the compiled libraries are cached on disk
     (the C code is generated and hashed); problems that differ only in x0 share one.
     """
-    key = (problem.fingerprint(), compiled)
-    if key not in _CACHE:
-        _CACHE[key] = build_ocp_functions(problem, compiled=compiled)
-    return _CACHE[key]
+    return _shared(("ocp", problem.fingerprint(), compiled), lambda: build_ocp_functions(problem, compiled=compiled))
 
 
 def _collision_functions(problem: Problem, compiled: bool) -> dict:

@@ -333,17 +333,21 @@ def _digest(spec: dict) -> str:
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
 
 
+def _is_number(value: object) -> bool:
+    """Whether a JSON value is a number (true and false are not)."""
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
 def _real(spec: dict, key: str) -> float:
-    """A number field of a problem description (JSON: no strings, no true or false)."""
-    value = spec[key]
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ProblemError(f"problem description: {key} must be a number, got {value!r}")
-    return float(value)
+    """A number field of a problem description."""
+    if not _is_number(spec[key]):
+        raise ProblemError(f"problem description: {key} must be a number, got {spec[key]!r}")
+    return float(spec[key])
 
 
 def _numbers(values: object, key: str) -> np.ndarray:
-    """A list-of-numbers field of a problem description (no strings, no true or false)."""
-    if not isinstance(values, list) or any(isinstance(v, bool) or not isinstance(v, int | float) for v in values):
+    """A list-of-numbers field of a problem description."""
+    if not isinstance(values, list) or not all(_is_number(v) for v in values):
         raise ProblemError(f"problem description: {key} must be a list of numbers")
     return np.array(values, dtype=float)
 
@@ -381,5 +385,5 @@ def problem_from_dict(spec: dict, model: PlanarModel | None = None) -> Problem:
                           self_collision_clearance=None if clearance is None else _real(
                               limits, "self_collision_clearance_m")),
         )
-    except (KeyError, TypeError, ValueError, OverflowError) as exc:  # ValueError: a string for a number
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:  # OverflowError: an integer beyond float
         raise ProblemError(f"problem description lacks or garbles field {exc}") from None
