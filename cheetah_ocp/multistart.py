@@ -1,13 +1,16 @@
 """Several starts for one drop, and the best optimum they reach.
 
 The falling-cat problem with the self-collision constraint has many local optima
-(the legs can pass each other in several orders); Ipopt reaches one per start.
-``solve_multistart`` solves from the default start and from random collision-free
-starts, with Ipopt or the Riccati interior point, and returns the converged solution
-of lowest cost, with every start's result in its ``stats``. Measured on the +-90 deg drops (docs/solver.md): with seed
-0, of four random starts one found an optimum 12 % below the default start's at +90
-deg (landing +3.61 deg against +4.39); with seed 1 none of eight did. At -90 deg the
-default start had reached the best optimum found.
+(the legs can pass each other in several orders, each knee can fold either way); a
+local solver reaches one per start. ``solve_multistart`` solves from the default start,
+from starts whose knees fold the other way (``symmetric_starts``: the robot reflected
+front to back) and from random collision-free starts, with Ipopt or the Riccati
+interior point, and returns the converged solution of lowest cost, with every start's
+result in its ``stats``. Measured on the +90 deg drop (docs/solver.md): with seed 0, of
+four random starts one found an optimum 12 % below the default start's (landing +3.61
+deg against +4.39); with seed 1 none of eight did; of the symmetric starts, with Ipopt,
+the default optimum's front pair with the reflected hind pair did (+3.56 deg). At -90
+deg the default start had reached the best optimum found.
 """
 
 from __future__ import annotations
@@ -20,15 +23,99 @@ from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.ocp_functions import ocp_functions
-from cheetah_ocp.problem import JOINT_ANGLES, Problem
+from cheetah_ocp.problem import JOINT_ANGLES, STATE_NAMES, Problem
 from cheetah_ocp.shooting import ShootingOptions
 from cheetah_ocp.solvers import solve
 from cheetah_ocp.trajectory import Solution
 
+Guess = tuple[np.ndarray, np.ndarray]
+
+
+def _swapped(name: str) -> str:
+    return name.replace("front", "#").replace("hind", "front").replace("#", "hind")
+
+
+#: The front-to-back reflection (x -> -x in the sagittal plane) of the state: the front and
+#: hind pairs swap, and every angle (about y) and rate changes sign.
+_REFLECTED_STATE = [STATE_NAMES.index(_swapped(name)) for name in STATE_NAMES]
+#: The same of the pair torques (front hip, front knee, hind hip, hind knee).
+_REFLECTED_INPUT = [2, 3, 0, 1]
+#: The front pair's states and torques.
+_FRONT_STATE = [k for k, name in enumerate(STATE_NAMES) if name.startswith("front")]
+_FRONT_INPUT = [0, 1]
+
+
+def reflected(xs: np.ndarray, us: np.ndarray) -> Guess:
+    """A trajectory reflected front to back: states (N+1, 10) and pair torques (N, 4).
+
+    The mirror image in the sagittal plane (x -> -x): the front and hind pairs swap, and
+    the pitch, every joint angle [rad], rate [rad/s] and torque [N m] change sign, so a
+    knee that folds backwards folds forwards. Its own inverse. The robot is symmetric
+    front to back only roughly (its links' centres of mass are not), so a reflected
+    optimum is a start, not a solution.
+    """
+    return -xs[:, _REFLECTED_STATE], -us[:, _REFLECTED_INPUT]
+
+
+def opposite_drop(problem: Problem) -> Problem:
+    """The drop turned the other way: pitch and pitch rate negated, the joints as they are.
+
+    Its optimum reflected by ``reflected`` starts at the problem's pitch and pitch rate,
+    with the legs in the reflected pose (each knee folding the other way).
+    """
+    x0 = problem.x0.copy()
+    x0[:2] = -x0[:2]
+    return problem.with_initial_state(x0)
+
+
+def symmetric_starts(problem: Problem, default: Solution, opposite: Solution,
+                     compiled: bool = True) -> list[tuple[str, Guess]]:
+    """Starts whose knees fold the other way, from the default optimum and the opposite drop's.
+
+    Where a start's joint angles leave the problem's box or bring links closer than the
+    self-collision constraint allows (its margins, ``ocp_functions``), its state is the
+    default optimum's: measured on the +-90 deg drops, the Riccati interior point (which
+    has no restoration phase) fails from the combined starts as they are, whose lower
+    legs overlap at 55 of 501 nodes, and reaches the lowest optima found from the
+    repaired ones (1360.95, +3.61 deg; 1301.38, -3.19 deg).
+
+    Args:
+        problem: the drop.
+        default: an optimum of the drop (its default start's).
+        opposite: an optimum of ``opposite_drop(problem)``.
+        compiled: of the problem's stage functions (shared with the solves).
+
+    Returns:
+        Named guesses (states (N+1, 10), pair torques (N, 4)): ``reflected``, the
+        opposite optimum reflected; ``front + reflected hind`` and ``reflected front +
+        hind``, one leg pair from the default optimum and the other from the reflected
+        one (the pitch from the default optimum). They are starts, not solutions.
+    """
+    xs_r, us_r = reflected(opposite.xs, opposite.us)
+    combined = [("reflected", (xs_r, us_r))]
+    for name, (front, hind) in {"front + reflected hind": ((default.xs, default.us), (xs_r, us_r)),
+                                "reflected front + hind": ((xs_r, us_r), (default.xs, default.us))}.items():
+        xs, us = hind[0].copy(), hind[1].copy()
+        xs[:, _FRONT_STATE], us[:, _FRONT_INPUT] = front[0][:, _FRONT_STATE], front[1][:, _FRONT_INPUT]
+        xs[:, :2] = default.xs[:, :2]
+        combined.append((name, (xs, us)))
+    collision = ocp_functions(problem, compiled).collision
+    lim = problem.limits
+    starts = []
+    for name, (xs, us) in combined:
+        joints = xs[:, JOINT_ANGLES]
+        infeasible = np.any((joints < lim.joint_lower) | (joints > lim.joint_upper), axis=1)
+        if collision is not None:
+            infeasible |= np.asarray(collision.map(len(xs))(joints.T)).min(axis=0) < 0
+        xs = xs.copy()
+        xs[infeasible] = default.xs[infeasible]
+        starts.append((name, (xs, us)))
+    return starts
+
 
 def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float = 0.006,
                   torque_fraction: float = 0.1, max_draws: int = 2000,
-                  compiled: bool = True) -> list[tuple[np.ndarray, np.ndarray]]:
+                  compiled: bool = True) -> list[Guess]:
     """Random dynamically feasible, collision-free guesses for a drop.
 
     Each is the rollout (the problem's RK4 step) of smooth random torques, three
@@ -63,7 +150,7 @@ def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float 
     checker = collision_checker(problem.model.urdf)
     t = problem.times[:-1, None]
     lim = problem.limits
-    starts: list[tuple[np.ndarray, np.ndarray]] = []
+    starts: list[Guess] = []
     for _ in range(max_draws):
         if len(starts) == count:
             return starts
@@ -85,8 +172,8 @@ def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float 
 
 def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
                      options: ShootingOptions | InteriorPointOptions | None = None,
-                     compiled: bool = True) -> Solution:
-    """Solve a drop from the default start and ``starts`` random ones; keep the best optimum.
+                     compiled: bool = True, symmetric: bool = False) -> Solution:
+    """Solve a drop from the default start and others; keep the best optimum.
 
     Args:
         problem: the drop.
@@ -95,27 +182,36 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
         options: of every solve: ``ShootingOptions`` (Ipopt or FATROP, the default) or
             ``InteriorPointOptions`` (the Riccati interior point).
         compiled: compile the stage functions (cached on disk).
+        symmetric: also solve ``opposite_drop`` (from its default start) and start from
+            the three ``symmetric_starts``: four more solves, seed-free.
 
     Returns:
         The converged solution of lowest cost (the lowest-cost one, not converged, when
-        none converged); ``solve_time`` and ``iterations`` add up all solves, and
-        ``stats["starts"]`` lists each start's cost, final pitch [deg] and status.
+        none converged); ``solve_time`` and ``iterations`` add up all solves (the
+        opposite drop's too), and ``stats["starts"]`` lists each start's cost, final
+        pitch [deg] and status (the opposite drop's is not a start of this drop).
     """
     options = options if options is not None else ShootingOptions()
-    # The interior point starts a guess at mu_warm, meant for a neighbour's optimum; a random
-    # rollout is none: it starts at mu_init (measured on the +90 deg drop, seed 0: at a small
+    # The interior point starts a guess at mu_warm, meant for a neighbour's optimum; these
+    # starts are none: they start at mu_init (measured on the +90 deg drop, seed 0: at a small
     # weight, 1e-3, two of four random starts ended in line-search failures; at mu_init none did).
-    random_options = (dataclasses.replace(options, mu_warm=options.mu_init)
-                      if isinstance(options, InteriorPointOptions) else options)
-    solutions = [solve(problem, options, compiled=compiled)]
-    solutions += [solve(problem, random_options, guess=guess, compiled=compiled)
-                  for guess in random_starts(problem, starts, seed, compiled=compiled)]
+    start_options = (dataclasses.replace(options, mu_warm=options.mu_init)
+                     if isinstance(options, InteriorPointOptions) else options)
+    default = solve(problem, options, compiled=compiled)
+    runs, extra = [("default", default)], []
+    if symmetric:
+        extra.append(solve(opposite_drop(problem), options, compiled=compiled))
+        runs += [(name, solve(problem, start_options, guess=guess, compiled=compiled))
+                 for name, guess in symmetric_starts(problem, default, extra[0], compiled)]
+    runs += [(f"random {i}", solve(problem, start_options, guess=guess, compiled=compiled))
+             for i, guess in enumerate(random_starts(problem, starts, seed, compiled=compiled), start=1)]
+    solutions = [s for _, s in runs]
     converged = [s for s in solutions if s.converged]
     best = min(converged or solutions, key=lambda s: s.cost)
-    summary = [{"start": "default" if i == 0 else f"random {i}", "cost": s.cost, "converged": s.converged,
-                "status": s.status, "final_pitch_deg": float(np.rad2deg(s.final_pitch)),
-                "iterations": s.iterations, "solve_time_s": s.solve_time}
-               for i, s in enumerate(solutions)]
-    return dataclasses.replace(best, solve_time=sum(s.solve_time for s in solutions),
-                               iterations=sum(s.iterations for s in solutions),
+    summary = [{"start": name, "cost": s.cost, "converged": s.converged, "status": s.status,
+                "final_pitch_deg": float(np.rad2deg(s.final_pitch)), "iterations": s.iterations,
+                "solve_time_s": s.solve_time} for name, s in runs]
+    every = solutions + extra
+    return dataclasses.replace(best, solve_time=sum(s.solve_time for s in every),
+                               iterations=sum(s.iterations for s in every),
                                stats={**best.stats, "starts": summary})

@@ -94,6 +94,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--starts", type=int, default=0,
                         help="random starts besides the default one; the lowest-cost optimum is kept "
                              "(ipopt, fatrop and ip)")
+    parser.add_argument("--symmetric", action="store_true",
+                        help="also start with the knees folding the other way: the drop at the opposite pitch "
+                             "is solved and its optimum reflected front to back, whole and with one leg pair of "
+                             "the default optimum (four more solves, no seed; ipopt, fatrop and ip)")
     parser.add_argument("--max-iter", type=int, default=argparse.SUPPRESS,
                         help="iteration cap of each solver stage (default: the solver's own, 500)")
     parser.add_argument("--horizon", type=_finite, default=0.5, help="horizon [s]")
@@ -133,9 +137,9 @@ def _options(args: argparse.Namespace) -> SolverOptions:
     return ShootingOptions(backend=args.solver, threads=threads, **cap)
 
 
-def _solve(problem: Problem, options: SolverOptions, compiled: bool, starts: int) -> Solution:
-    if starts:
-        return solve_multistart(problem, starts, options=options, compiled=compiled)
+def _solve(problem: Problem, options: SolverOptions, compiled: bool, starts: int, symmetric: bool) -> Solution:
+    if starts or symmetric:
+        return solve_multistart(problem, starts, options=options, compiled=compiled, symmetric=symmetric)
     return solve(problem, options, compiled=compiled)
 
 
@@ -183,6 +187,8 @@ def main(argv: list[str] | None = None) -> int:
             raise _InputError(f"unknown --model '{args.model}' (expected one of: {', '.join(VARIANTS)})")
         if args.starts < 0 or (args.starts and args.solver == "ddp"):
             raise _InputError(f"--starts {args.starts}: must be >= 0, and 0 with --solver ddp")
+        if args.symmetric and args.solver == "ddp":
+            raise _InputError("--symmetric: not with --solver ddp (it takes no multi-start)")
         if getattr(args, "max_iter", 0) < 0:
             raise _InputError(f"--max-iter {args.max_iter}: must be >= 0")
         if args.box not in JOINT_BOXES:
@@ -203,7 +209,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     try:
-        solution = _solve(problem, options, compiled=not args.no_compile, starts=args.starts)
+        solution = _solve(problem, options, compiled=not args.no_compile, starts=args.starts,
+                          symmetric=args.symmetric)
     except SolverFailedError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

@@ -1,10 +1,13 @@
-"""Local optima of the +-90 deg drops: the default start and random collision-free starts.
+"""Local optima of the +-90 deg drops: the default start, symmetric and random collision-free starts.
 
 Solves each drop (default problem: mechanical box, self-collision constraint,
-T = 0.5 s, dt = 1 ms, Ipopt or ``--solver ip``) from the default start and ``--starts`` random
-starts (``multistart.random_starts``) and prints each optimum's cost, final pitch
-and smallest link distance (coal), then the one ``solve_multistart`` keeps.
-Run: ``python experiments/multistart_study.py [--pitches 90 -90] [--starts 4] [--seed 0] [--solver ipopt|ip]``.
+T = 0.5 s, dt = 1 ms, Ipopt or ``--solver ip``) from the default start, with
+``--symmetric`` from the three ``multistart.symmetric_starts`` (knees folding the other
+way), and from ``--starts`` random starts (``multistart.random_starts``), and prints each
+optimum's cost, final pitch and smallest link distance (coal), then the one
+``solve_multistart`` keeps.
+Run: ``python experiments/multistart_study.py [--pitches 90 -90] [--starts 4] [--seed 0] [--symmetric]
+[--solver ipopt|ip]``.
 """
 
 from __future__ import annotations
@@ -24,17 +27,19 @@ def main() -> None:
     parser.add_argument("--pitches", type=float, nargs="+", default=[90.0, -90.0], help="drops [deg]")
     parser.add_argument("--starts", type=int, default=4)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--symmetric", action="store_true", help="also the symmetric starts")
     parser.add_argument("--solver", choices=["ipopt", "ip"], default="ipopt")
     args = parser.parse_args()
     options = InteriorPointOptions(threads=2) if args.solver == "ip" else ShootingOptions(threads=2)
     base = Problem()
-    print(f"{'pitch':>6}  {'start':<10}{'conv':>6}{'cost':>11}{'final deg':>10}")
+    print(f"{'pitch':>6}  {'start':<24}{'conv':>6}{'cost':>11}{'final deg':>10}")
     for pitch in args.pitches:
-        best = solve_multistart(base.with_initial_pitch(np.deg2rad(pitch)), args.starts, args.seed, options)
+        best = solve_multistart(base.with_initial_pitch(np.deg2rad(pitch)), args.starts, args.seed, options,
+                                symmetric=args.symmetric)
         for run in best.stats["starts"]:
-            print(f"{pitch:>6.0f}  {run['start']:<10}{run['converged']!s:>6}{run['cost']:>11.2f}"
+            print(f"{pitch:>6.0f}  {run['start']:<24}{run['converged']!s:>6}{run['cost']:>11.2f}"
                   f"{run['final_pitch_deg']:>10.2f}")
-        print(f"{pitch:>6.0f}  {'kept':<10}{best.converged!s:>6}{best.cost:>11.2f}"
+        print(f"{pitch:>6.0f}  {'kept':<24}{best.converged!s:>6}{best.cost:>11.2f}"
               f"{np.rad2deg(best.final_pitch):>10.2f}   min dist {1e3 * best.min_link_distance:.1f} mm, "
               f"{best.iterations} iterations, {best.solve_time:.1f} s in all", flush=True)
 

@@ -41,6 +41,11 @@ def test_multistart_reports_every_start(tmp_path, capsys):
     assert len(load_solution(out).stats["starts"]) == 3
 
 
+def test_symmetric_starts_are_listed(capsys):
+    assert main(["--pitch", "40", *FAST, "--symmetric", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["converged"]
+
+
 def test_fatrop_on_the_collision_free_box(capsys):
     assert main(["--pitch", "20", "--solver", "fatrop", "--box", "collision_free", *FAST, "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
@@ -99,6 +104,7 @@ def test_help_states_units_defaults_and_exit_codes(capsys):
     (["--pitch", "10", "--box", "huge"], "unknown --box 'huge'"),
     (["--pitch", "10", "--starts", "-1"], "--starts -1: must be >= 0"),
     (["--pitch", "10", "--starts", "2", "--solver", "ddp"], "0 with --solver ddp"),
+    (["--pitch", "10", "--symmetric", "--solver", "ddp"], "--symmetric: not with --solver ddp"),
     (["--pitch", "10", "--out", "/nonexistent/dir/x.npz"], "cannot write there"),
     (["--pitch", "10", "--plot", "/proc/x.png"], "cannot write there"),
     (["--pitch", "10", "--out", "/tmp"], "must end in .npz"),
