@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from cheetah_ocp.collision import CLEARANCE
-from cheetah_ocp.interior_point import solve_interior_point
+from cheetah_ocp.interior_point import InteriorPointOptions, solve_interior_point
 from cheetah_ocp.multistart import solve_multistart
 from cheetah_ocp.problem import Limits, Problem
 from cheetah_ocp.shooting import ShootingOptions, solve_shooting
@@ -66,3 +66,17 @@ def test_multistart_lands_within_4_deg(pitch_deg, planar_model):
     s = solve_multistart(problem, starts=4, options=ShootingOptions(threads=2))
     assert s.converged and s.min_link_distance >= CLEARANCE - 1e-6
     assert abs(np.rad2deg(s.final_pitch)) <= 4.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("solver", ["ipopt", "ip"])
+@pytest.mark.parametrize("pitch_deg", [-90, 90])
+def test_symmetric_starts_land_within_4_deg(pitch_deg, solver, planar_model):
+    """The seed-free multi-start: the default start and the three symmetric ones (knees folding the other way)."""
+    problem = Problem(model=planar_model).with_initial_pitch(np.deg2rad(pitch_deg))
+    options = InteriorPointOptions() if solver == "ip" else ShootingOptions(threads=2)
+    s = solve_multistart(problem, starts=0, options=options, symmetric=True)
+    assert s.converged and s.min_link_distance >= CLEARANCE - 1e-6
+    assert abs(np.rad2deg(s.final_pitch)) <= 4.0
+    default = next(run for run in s.stats["starts"] if run["start"] == "default")
+    assert s.cost <= default["cost"] + 1e-9
