@@ -6,11 +6,12 @@ local solver reaches one per start. ``solve_multistart`` solves from the default
 from starts whose knees fold the other way (``symmetric_starts``: the robot reflected
 front to back) and from random collision-free starts, with Ipopt or the Riccati
 interior point, and returns the converged solution of lowest cost, with every start's
-result in its ``stats``. Measured on the +90 deg drop (docs/solver.md): with seed 0, of
-four random starts one found an optimum 12 % below the default start's (landing +3.61
-deg against +4.39); with seed 1 none of eight did; of the symmetric starts, with Ipopt,
-the default optimum's front pair with the reflected hind pair did (+3.56 deg). At -90
-deg the default start had reached the best optimum found.
+result in its ``stats``. Measured on the +-90 deg drops (docs/solver.md): at +90 deg,
+with seed 0, one of four random starts found an optimum 12 % below the default start's
+(landing +3.61 deg against +4.39), with seed 1 none of eight did; of the symmetric
+starts, the default optimum's front pair with the reflected hind pair reached that
+optimum (1360.95, +3.61 deg) with Ipopt and the interior point, and at -90 deg one
+below the default start's (1301.38, -3.19 deg, against 1301.84, -3.61).
 """
 
 from __future__ import annotations
@@ -38,8 +39,9 @@ def _swapped(name: str) -> str:
 #: The front-to-back reflection (x -> -x in the sagittal plane) of the state: the front and
 #: hind pairs swap, and every angle (about y) and rate changes sign.
 _REFLECTED_STATE = [STATE_NAMES.index(_swapped(name)) for name in STATE_NAMES]
-#: The same of the pair torques (front hip, front knee, hind hip, hind knee).
-_REFLECTED_INPUT = [2, 3, 0, 1]
+#: The same of the pair torques and of the joint angles (front hip, front knee, hind hip,
+#: hind knee).
+_REFLECTED_PAIRS = [2, 3, 0, 1]
 #: The front pair's states and torques.
 _FRONT_STATE = [k for k, name in enumerate(STATE_NAMES) if name.startswith("front")]
 _FRONT_INPUT = [0, 1]
@@ -54,7 +56,7 @@ def reflected(xs: np.ndarray, us: np.ndarray) -> Guess:
     front to back only roughly (its links' centres of mass are not), so a reflected
     optimum is a start, not a solution.
     """
-    return -xs[:, _REFLECTED_STATE], -us[:, _REFLECTED_INPUT]
+    return -xs[:, _REFLECTED_STATE], -us[:, _REFLECTED_PAIRS]
 
 
 def opposite_drop(problem: Problem) -> Problem:
@@ -68,29 +70,46 @@ def opposite_drop(problem: Problem) -> Problem:
     return problem.with_initial_state(x0)
 
 
+def check_symmetric_box(problem: Problem) -> None:
+    """Refuse a joint box that ``reflected`` does not map onto itself (a SolverError naming it).
+
+    The symmetric starts fold the knees the other way; in a box that allows one way only
+    (``paper``: knees <= -0.4 rad; ``collision_free``) every node of them would be
+    repaired back to the default optimum, four solves for nothing.
+    """
+    lim = problem.limits
+    if not np.allclose(lim.joint_lower, -lim.joint_upper[_REFLECTED_PAIRS]):
+        raise SolverError("symmetric starts need a joint box that the front-to-back reflection maps onto "
+                          f"itself (the mechanical box); this one is {np.round(lim.joint_lower, 3).tolist()} to "
+                          f"{np.round(lim.joint_upper, 3).tolist()} rad")
+
+
 def symmetric_starts(problem: Problem, default: Solution, opposite: Solution,
-                     compiled: bool = True) -> list[tuple[str, Guess]]:
+                     compiled: bool = True) -> list[tuple[str, Guess, int]]:
     """Starts whose knees fold the other way, from the default optimum and the opposite drop's.
 
     Where a start's joint angles leave the problem's box or bring links closer than the
     self-collision constraint allows (its margins, ``ocp_functions``), its state is the
-    default optimum's: measured on the +-90 deg drops, the Riccati interior point (which
-    has no restoration phase) fails from the combined starts as they are, whose lower
-    legs overlap at 55 of 501 nodes, and reaches the lowest optima found from the
-    repaired ones (1360.95, +3.61 deg; 1301.38, -3.19 deg).
+    default optimum's, and its first state is x0. Measured on the +-90 deg drops: the
+    lower legs of ``front + reflected hind`` overlap at 55 of 501 nodes (the reflected
+    start's at 3 at +90 deg, the other's at none); the Riccati interior point, which has
+    no restoration phase, fails from it as it is, and reaches the lowest optima found
+    from it repaired (1360.95, +3.61 deg; 1301.38, -3.19 deg).
 
     Args:
-        problem: the drop.
+        problem: the drop (its joint box symmetric, ``check_symmetric_box``).
         default: an optimum of the drop (its default start's).
         opposite: an optimum of ``opposite_drop(problem)``.
         compiled: of the problem's stage functions (shared with the solves).
 
     Returns:
-        Named guesses (states (N+1, 10), pair torques (N, 4)): ``reflected``, the
-        opposite optimum reflected; ``front + reflected hind`` and ``reflected front +
-        hind``, one leg pair from the default optimum and the other from the reflected
-        one (the pitch from the default optimum). They are starts, not solutions.
+        Triples (name, (states (N+1, 10) [rad, rad/s], pair torques (N, 4) [N m]),
+        number of repaired nodes): ``reflected``, the opposite optimum reflected;
+        ``front + reflected hind`` and ``reflected front + hind``, one leg pair from the
+        default optimum and the other from the reflected one (the pitch from the default
+        optimum). They are starts, not solutions.
     """
+    check_symmetric_box(problem)
     xs_r, us_r = reflected(opposite.xs, opposite.us)
     combined = [("reflected", (xs_r, us_r))]
     for name, (front, hind) in {"front + reflected hind": ((default.xs, default.us), (xs_r, us_r)),
@@ -103,13 +122,14 @@ def symmetric_starts(problem: Problem, default: Solution, opposite: Solution,
     lim = problem.limits
     starts = []
     for name, (xs, us) in combined:
+        xs = xs.copy()
+        xs[0] = problem.x0
         joints = xs[:, JOINT_ANGLES]
         infeasible = np.any((joints < lim.joint_lower) | (joints > lim.joint_upper), axis=1)
         if collision is not None:
             infeasible |= np.asarray(collision.map(len(xs))(joints.T)).min(axis=0) < 0
-        xs = xs.copy()
         xs[infeasible] = default.xs[infeasible]
-        starts.append((name, (xs, us)))
+        starts.append((name, (xs, us), int(infeasible.sum())))
     return starts
 
 
@@ -170,6 +190,12 @@ def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float 
     return starts
 
 
+def _run_summary(name: str, solution: Solution) -> dict:
+    return {"start": name, "cost": solution.cost, "converged": solution.converged, "status": solution.status,
+            "final_pitch_deg": float(np.rad2deg(solution.final_pitch)), "iterations": solution.iterations,
+            "solve_time_s": solution.solve_time}
+
+
 def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
                      options: ShootingOptions | InteriorPointOptions | None = None,
                      compiled: bool = True, symmetric: bool = False) -> Solution:
@@ -180,38 +206,53 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
         starts: number of random starts besides the default one (``random_starts``).
         seed: of the random starts.
         options: of every solve: ``ShootingOptions`` (Ipopt or FATROP, the default) or
-            ``InteriorPointOptions`` (the Riccati interior point).
+            ``InteriorPointOptions`` (the Riccati interior point; the starts from a guess,
+            symmetric and random, begin at its ``mu_init`` instead of ``mu_warm``).
         compiled: compile the stage functions (cached on disk).
-        symmetric: also solve ``opposite_drop`` (from its default start) and start from
-            the three ``symmetric_starts``: four more solves, seed-free.
+        symmetric: also solve ``opposite_drop`` (from its default start; the drop's own
+            solution when the drop is its own opposite) and start from the three
+            ``symmetric_starts``: four more solves, seed-free. They are left out when
+            the default or the opposite solve did not converge.
 
     Returns:
         The converged solution of lowest cost (the lowest-cost one, not converged, when
         none converged); ``solve_time`` and ``iterations`` add up all solves (the
-        opposite drop's too), and ``stats["starts"]`` lists each start's cost, final
-        pitch [deg] and status (the opposite drop's is not a start of this drop).
+        opposite drop's too). ``stats["starts"]`` lists each start's cost, final pitch
+        [deg], status, iterations and time (a symmetric start's also its repaired
+        nodes); ``stats["opposite_drop"]`` the same of the opposite drop's solve, with
+        ``used``, whether the symmetric starts were solved.
+
+    Raises:
+        SolverError: ``symmetric`` with a joint box the reflection does not map onto
+            itself (``check_symmetric_box``), or as ``random_starts`` and ``solve`` raise.
     """
     options = options if options is not None else ShootingOptions()
+    if symmetric:
+        check_symmetric_box(problem)
     # The interior point starts a guess at mu_warm, meant for a neighbour's optimum; these
     # starts are none: they start at mu_init (measured on the +90 deg drop, seed 0: at a small
     # weight, 1e-3, two of four random starts ended in line-search failures; at mu_init none did).
     start_options = (dataclasses.replace(options, mu_warm=options.mu_init)
                      if isinstance(options, InteriorPointOptions) else options)
     default = solve(problem, options, compiled=compiled)
-    runs, extra = [("default", default)], []
+    solutions, summary, stats, extra = [default], [_run_summary("default", default)], {}, []
     if symmetric:
-        extra.append(solve(opposite_drop(problem), options, compiled=compiled))
-        runs += [(name, solve(problem, start_options, guess=guess, compiled=compiled))
-                 for name, guess in symmetric_starts(problem, default, extra[0], compiled)]
-    runs += [(f"random {i}", solve(problem, start_options, guess=guess, compiled=compiled))
-             for i, guess in enumerate(random_starts(problem, starts, seed, compiled=compiled), start=1)]
-    solutions = [s for _, s in runs]
+        mirror_problem = opposite_drop(problem)
+        opposite = default  # a drop that is its own opposite (level, at rest)
+        if not np.array_equal(mirror_problem.x0, problem.x0):
+            opposite = solve(mirror_problem, options, compiled=compiled)
+            extra.append(opposite)
+        used = default.converged and opposite.converged
+        stats["opposite_drop"] = {**_run_summary("opposite drop", opposite), "used": used}
+        for name, guess, repaired in symmetric_starts(problem, default, opposite, compiled) if used else []:
+            solutions.append(solve(problem, start_options, guess=guess, compiled=compiled))
+            summary.append({**_run_summary(name, solutions[-1]), "repaired_nodes": repaired})
+    for i, guess in enumerate(random_starts(problem, starts, seed, compiled=compiled), start=1):
+        solutions.append(solve(problem, start_options, guess=guess, compiled=compiled))
+        summary.append(_run_summary(f"random {i}", solutions[-1]))
     converged = [s for s in solutions if s.converged]
     best = min(converged or solutions, key=lambda s: s.cost)
-    summary = [{"start": name, "cost": s.cost, "converged": s.converged, "status": s.status,
-                "final_pitch_deg": float(np.rad2deg(s.final_pitch)), "iterations": s.iterations,
-                "solve_time_s": s.solve_time} for name, s in runs]
     every = solutions + extra
     return dataclasses.replace(best, solve_time=sum(s.solve_time for s in every),
                                iterations=sum(s.iterations for s in every),
-                               stats={**best.stats, "starts": summary})
+                               stats={**best.stats, "starts": summary, **stats})

@@ -22,7 +22,7 @@ from cheetah_ocp.exceptions import CheetahOcpError, SolverFailedError
 from cheetah_ocp.files import to_json
 from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.model import VARIANTS, load_planar_model
-from cheetah_ocp.multistart import solve_multistart
+from cheetah_ocp.multistart import check_symmetric_box, solve_multistart
 from cheetah_ocp.problem import DEFAULT_BOX, JOINT_BOXES, SELF_COLLISION_FREE_BOXES, Limits, Problem, standing_state
 from cheetah_ocp.shooting import ShootingOptions
 from cheetah_ocp.solvers import SolverOptions, solve
@@ -97,7 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--symmetric", action="store_true",
                         help="also start with the knees folding the other way: the drop at the opposite pitch "
                              "is solved and its optimum reflected front to back, whole and with one leg pair of "
-                             "the default optimum (four more solves, no seed; ipopt, fatrop and ip)")
+                             "the default optimum (four more solves, no seed; ipopt, fatrop and ip; "
+                             "the mechanical box only)")
     parser.add_argument("--max-iter", type=int, default=argparse.SUPPRESS,
                         help="iteration cap of each solver stage (default: the solver's own, 500)")
     parser.add_argument("--horizon", type=_finite, default=0.5, help="horizon [s]")
@@ -203,6 +204,8 @@ def main(argv: list[str] | None = None) -> int:
             dt=args.dt,
             x0=standing_state(np.deg2rad(args.pitch), np.deg2rad(args.pitch_rate)),
         )
+        if args.symmetric:
+            check_symmetric_box(problem)
         options = _options(args)
     except (_InputError, CheetahOcpError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -52,7 +52,8 @@ def test_default_problem_lands_within_5_deg(pitch_deg, solver, planar_model):
     -90,
     pytest.param(90, marks=pytest.mark.xfail(reason=(
         "known gap: the default start reaches the +4.39 deg optimum (cost 1555.9); the best of five "
-        "starts lands +3.61 (cost 1361.0, the next test; docs/solver.md)"))),
+        "random starts (seed 0) and the symmetric starts land +3.61 (cost 1361.0, the next tests; "
+        "docs/solver.md)"))),
 ])
 def test_default_problem_lands_within_4_deg(pitch_deg, planar_model):
     _, s = _solve(planar_model, pitch_deg, "mechanical")
@@ -78,5 +79,4 @@ def test_symmetric_starts_land_within_4_deg(pitch_deg, solver, planar_model):
     s = solve_multistart(problem, starts=0, options=options, symmetric=True)
     assert s.converged and s.min_link_distance >= CLEARANCE - 1e-6
     assert abs(np.rad2deg(s.final_pitch)) <= 4.0
-    default = next(run for run in s.stats["starts"] if run["start"] == "default")
-    assert s.cost <= default["cost"] + 1e-9
+    assert s.stats["opposite_drop"]["used"]

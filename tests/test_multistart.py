@@ -12,7 +12,7 @@ from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.model import load_planar_model
 from cheetah_ocp.multistart import opposite_drop, random_starts, reflected, solve_multistart, symmetric_starts
 from cheetah_ocp.ocp_functions import build_ocp_functions
-from cheetah_ocp.problem import STANDING_JOINTS, Problem
+from cheetah_ocp.problem import STANDING_JOINTS, Limits, Problem
 
 
 @pytest.fixture(scope="module")
@@ -60,14 +60,19 @@ def test_impossible_starts_are_refused(drop):
 
 def test_reflection_is_the_mirror_image_of_the_kinematics():
     """Reflected joint angles put each foot at the mirror image (x -> -x, trunk frame, Pinocchio) of the other
-    pair's foot; reflecting twice is the identity."""
+    pair's foot, and reflected rates move it at the mirror image of that foot's velocity; reflecting twice is
+    the identity."""
     model = load_planar_model().model
     data = model.createData()
     frames = [model.getFrameId(name) for name in ("front_foot", "hind_foot")]
 
-    def feet_xz(joints):
-        pin.framesForwardKinematics(model, data, np.r_[0.0, 0.0, 0.0, joints])  # trunk frame = world
-        return [data.oMf[f].translation[[0, 2]].copy() for f in frames]
+    def feet_xz(joints, rates):
+        """Positions and velocities (x, z) of the two feet in the trunk frame."""
+        pin.forwardKinematics(model, data, np.r_[0.0, 0.0, 0.0, joints], np.r_[0.0, 0.0, 0.0, rates])
+        pin.updateFramePlacements(model, data)
+        return [(data.oMf[f].translation[[0, 2]].copy(),
+                 pin.getFrameVelocity(model, data, f, pin.LOCAL_WORLD_ALIGNED).linear[[0, 2]].copy())
+                for f in frames]
 
     rng = np.random.default_rng(3)
     xs, us = rng.uniform(-2, 2, (5, 10)), rng.uniform(-1, 1, (4, 4))
@@ -77,51 +82,74 @@ def test_reflection_is_the_mirror_image_of_the_kinematics():
     xs_r, us_r = reflected(xs, us)
     np.testing.assert_array_equal(xs_r[:, :2], -xs[:, :2])  # pitch and its rate
     np.testing.assert_array_equal(us_r, -us[:, [2, 3, 0, 1]])  # the pairs swap
+    mirror = np.array([-1.0, 1.0])
     for x, x_r in zip(xs, xs_r, strict=True):
-        front, hind = feet_xz(x[2:6])
-        front_r, hind_r = feet_xz(x_r[2:6])
-        np.testing.assert_allclose(front_r * [-1, 1], hind, atol=1e-9)
-        np.testing.assert_allclose(hind_r * [-1, 1], front, atol=1e-9)
+        front, hind = feet_xz(x[2:6], x[6:])
+        front_r, hind_r = feet_xz(x_r[2:6], x_r[6:])
+        for reflected_foot, foot in ((front_r, hind), (hind_r, front)):
+            np.testing.assert_allclose(reflected_foot[0] * mirror, foot[0], atol=1e-9)  # position
+            np.testing.assert_allclose(reflected_foot[1] * mirror, foot[1], atol=1e-9)  # velocity
+
+
+def test_the_opposite_drop_turns_the_other_way():
+    x0 = np.array([0.7, 2.0, 0.6, -1.4, 0.9, -1.7, 0.3, -0.2, 0.5, 0.1])
+    problem = Problem(horizon=0.05).with_initial_state(x0)
+    np.testing.assert_array_equal(opposite_drop(problem).x0, np.r_[-0.7, -2.0, x0[2:]])
+
+
+def _unrepaired(default, opposite):
+    """The three symmetric starts as built before any repair (expected values, written out)."""
+    xs_r, us_r = -opposite.xs[:, [0, 1, 4, 5, 2, 3, 8, 9, 6, 7]], -opposite.us[:, [2, 3, 0, 1]]
+    front, hind = [2, 3, 6, 7], [4, 5, 8, 9]
+    a = np.hstack([default.xs[:, :2], default.xs[:, 2:4], xs_r[:, 4:6], default.xs[:, 6:8], xs_r[:, 8:]])
+    b = np.hstack([default.xs[:, :2], xs_r[:, 2:4], default.xs[:, 4:6], xs_r[:, 6:8], default.xs[:, 8:]])
+    np.testing.assert_array_equal(a[:, front], default.xs[:, front])
+    np.testing.assert_array_equal(b[:, hind], default.xs[:, hind])
+    return {"reflected": (xs_r, us_r),
+            "front + reflected hind": (a, np.hstack([default.us[:, :2], us_r[:, 2:]])),
+            "reflected front + hind": (b, np.hstack([us_r[:, :2], default.us[:, 2:]]))}
 
 
 def test_symmetric_starts_fold_the_knees_the_other_way(drop):
     default = solve_multistart(drop, starts=0, compiled=False)
-    opposite_problem = opposite_drop(drop)
-    np.testing.assert_array_equal(opposite_problem.x0[:2], -drop.x0[:2])
-    np.testing.assert_array_equal(opposite_problem.x0[2:], drop.x0[2:])
-    opposite = solve_multistart(opposite_problem, starts=0, compiled=False)
-    starts = dict(symmetric_starts(drop, default, opposite, compiled=False))
-    assert list(starts) == ["reflected", "front + reflected hind", "reflected front + hind"]
-    xs_r, us_r = starts["reflected"]
-    # starts at the drop's pitch and rate, with the standing pose reflected: knees folding forwards
+    opposite = solve_multistart(opposite_drop(drop), starts=0, compiled=False)
+    starts = symmetric_starts(drop, default, opposite, compiled=False)
+    expected = _unrepaired(default, opposite)
+    assert [name for name, _, _ in starts] == list(expected)
+    for name, (xs, us), repaired in starts:
+        assert repaired == 0, name  # the reflected standing pose is collision-free
+        np.testing.assert_array_equal(xs[0], drop.x0)
+        np.testing.assert_array_equal(xs[1:], expected[name][0][1:])
+        np.testing.assert_array_equal(us, expected[name][1])
+    # the reflected start: at the drop's pitch and rate, the standing pose reflected (knees forwards)
+    xs_r = expected["reflected"][0]
     np.testing.assert_allclose(xs_r[0, :2], drop.x0[:2], atol=1e-12)
     np.testing.assert_allclose(xs_r[0, 2:6], -np.array(STANDING_JOINTS)[[2, 3, 0, 1]])
-    xs, us = starts["front + reflected hind"]
-    np.testing.assert_array_equal(xs[:, [2, 3, 6, 7]], default.xs[:, [2, 3, 6, 7]])
-    np.testing.assert_array_equal(xs[:, [4, 5, 8, 9]], xs_r[:, [4, 5, 8, 9]])
-    np.testing.assert_array_equal(us, np.hstack([default.us[:, :2], us_r[:, 2:]]))
-    np.testing.assert_array_equal(xs[:, :2], default.xs[:, :2])
-    xs, us = starts["reflected front + hind"]
-    np.testing.assert_array_equal(us, np.hstack([us_r[:, :2], default.us[:, 2:]]))
 
 
 def test_infeasible_nodes_of_the_symmetric_starts_are_the_default_optimum(drop):
     """Nodes where a start leaves the joint box or violates the self-collision margins take the default
-    optimum's state; every node of every start is then within the box and the margins."""
+    optimum's state, the others and the torques are kept; every node is then within the box and the margins."""
     default = solve_multistart(drop, starts=0, compiled=False)
     opposite = solve_multistart(opposite_drop(drop), starts=0, compiled=False)
     xs = opposite.xs.copy()
-    xs[10:20, 3] = 2.59  # the reflected front knee would be at -2.59 rad, folded into the thigh
+    xs[10:20, 3] = 2.59  # the reflected hind knee at -2.59 rad, folded into its thigh
     xs[30:35, 2] = 3.0  # the reflected hind hip at -3 rad, outside the box
+    xs[40:45, 4] = 3.0  # the reflected front hip at -3 rad
     opposite = dataclasses.replace(opposite, xs=xs)
+    expected = _unrepaired(default, opposite)
     functions = build_ocp_functions(drop, compiled=False)
     lim = drop.limits
-    for name, (xs, _) in symmetric_starts(drop, default, opposite, compiled=False):
+    for name, (xs, us), repaired in symmetric_starts(drop, default, opposite, compiled=False):
         joints = xs[:, 2:6]
         assert np.all(joints >= lim.joint_lower) and np.all(joints <= lim.joint_upper), name
         assert np.asarray(functions.collision.map(len(xs))(joints.T)).min() >= 0, name
-        if name != "reflected front + hind":  # it takes the hind pair from the default optimum
-            np.testing.assert_array_equal(xs[30:35], default.xs[30:35])
+        changed = np.flatnonzero(np.any(xs[1:] != expected[name][0][1:], axis=1)) + 1
+        assert len(changed) == repaired > 0, name
+        np.testing.assert_array_equal(xs[changed], default.xs[changed])
+        np.testing.assert_array_equal(us, expected[name][1])
+        faulty = [30, 40] if name == "reflected" else [30] if name == "front + reflected hind" else [40]
+        assert set(faulty) <= set(changed), name
 
 
 def test_symmetric_multistart_keeps_the_best(drop):
@@ -131,5 +159,23 @@ def test_symmetric_multistart_keeps_the_best(drop):
                                           "reflected front + hind", "random 1"]
     assert best.converged
     assert best.cost == pytest.approx(min(r["cost"] for r in runs if r["converged"]))
+    opposite = best.stats["opposite_drop"]
+    assert opposite["used"] and opposite["converged"]
     # the opposite drop's solve is counted too
-    assert best.iterations > sum(r["iterations"] for r in runs)
+    assert best.iterations == sum(r["iterations"] for r in runs) + opposite["iterations"]
+    assert best.solve_time == pytest.approx(sum(r["solve_time_s"] for r in runs) + opposite["solve_time_s"])
+
+
+@pytest.mark.parametrize("box", ["paper", "collision_free"])
+def test_symmetric_starts_refuse_a_one_sided_box(drop, box):
+    problem = Problem(horizon=0.05, limits=Limits.for_model(drop.model, box)).with_initial_pitch(1.0)
+    with pytest.raises(SolverError, match="symmetric starts need a joint box"):
+        solve_multistart(problem, starts=0, compiled=False, symmetric=True)
+
+
+def test_a_level_drop_at_rest_is_its_own_opposite():
+    drop = Problem(horizon=0.02)
+    best = solve_multistart(drop, starts=0, compiled=False, symmetric=True)
+    assert best.stats["opposite_drop"]["used"]
+    # solved once: the default start's solve is the opposite drop's
+    assert best.iterations == sum(r["iterations"] for r in best.stats["starts"])

@@ -41,9 +41,14 @@ def test_multistart_reports_every_start(tmp_path, capsys):
     assert len(load_solution(out).stats["starts"]) == 3
 
 
-def test_symmetric_starts_are_listed(capsys):
-    assert main(["--pitch", "40", *FAST, "--symmetric", "--json"]) == 0
+def test_symmetric_starts_are_listed(tmp_path, capsys):
+    out = tmp_path / "best.npz"
+    assert main(["--pitch", "40", *FAST, "--symmetric", "--json", "--out", str(out)]) == 0
     assert json.loads(capsys.readouterr().out)["converged"]
+    stats = load_solution(out).stats
+    assert [r["start"] for r in stats["starts"]] == ["default", "reflected", "front + reflected hind",
+                                                     "reflected front + hind"]
+    assert stats["opposite_drop"]["used"]
 
 
 def test_fatrop_on_the_collision_free_box(capsys):
@@ -105,6 +110,7 @@ def test_help_states_units_defaults_and_exit_codes(capsys):
     (["--pitch", "10", "--starts", "-1"], "--starts -1: must be >= 0"),
     (["--pitch", "10", "--starts", "2", "--solver", "ddp"], "0 with --solver ddp"),
     (["--pitch", "10", "--symmetric", "--solver", "ddp"], "--symmetric: not with --solver ddp"),
+    (["--pitch", "10", "--symmetric", "--box", "paper"], "symmetric starts need a joint box"),
     (["--pitch", "10", "--out", "/nonexistent/dir/x.npz"], "cannot write there"),
     (["--pitch", "10", "--plot", "/proc/x.png"], "cannot write there"),
     (["--pitch", "10", "--out", "/tmp"], "must end in .npz"),
