@@ -10,8 +10,9 @@ result in its ``stats``. Measured on the +-90 deg drops (docs/solver.md): at +90
 with seed 0, one of four random starts found an optimum 12 % below the default start's
 (landing +3.61 deg against +4.39), with seed 1 none of eight did; of the symmetric
 starts, the default optimum's front pair with the reflected hind pair reached that
-optimum (1360.95, +3.61 deg) with Ipopt and the interior point, and at -90 deg one
-below the default start's (1301.38, -3.19 deg, against 1301.84, -3.61).
+optimum (+3.61 deg with the interior point, +3.55 with Ipopt), and at -90 deg optima
+below the default start's (1301.84, -3.61 deg) were found: 1301.38 (-3.19 deg, the
+interior point) and 1241.58 (-2.91 deg, Ipopt, from the reflected start).
 """
 
 from __future__ import annotations
