@@ -220,8 +220,9 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
         none converged); ``solve_time`` and ``iterations`` add up all solves (the
         opposite drop's too). ``stats["starts"]`` lists each start's cost, final pitch
         [deg], status, iterations and time (a symmetric start's also its repaired
-        nodes); ``stats["opposite_drop"]`` the same of the opposite drop's solve, with
-        ``used``, whether the symmetric starts were solved.
+        nodes), ``stats["kept_start"]`` the name of the kept one; ``stats["opposite_drop"]``
+        the same of the opposite drop's solve, with ``used``, whether the symmetric starts
+        were solved.
 
     Raises:
         SolverError: ``symmetric`` with a joint box the reflection does not map onto
@@ -251,9 +252,9 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
     for i, guess in enumerate(random_starts(problem, starts, seed, compiled=compiled), start=1):
         solutions.append(solve(problem, start_options, guess=guess, compiled=compiled))
         summary.append(_run_summary(f"random {i}", solutions[-1]))
-    converged = [s for s in solutions if s.converged]
-    best = min(converged or solutions, key=lambda s: s.cost)
-    every = solutions + extra
+    converged = [k for k, s in enumerate(solutions) if s.converged]
+    kept = min(converged or range(len(solutions)), key=lambda k: solutions[k].cost)
+    best, every = solutions[kept], solutions + extra
     return dataclasses.replace(best, solve_time=sum(s.solve_time for s in every),
                                iterations=sum(s.iterations for s in every),
-                               stats={**best.stats, "starts": summary, **stats})
+                               stats={**best.stats, "starts": summary, "kept_start": summary[kept]["start"], **stats})

@@ -161,6 +161,11 @@ def human_report(solution: Solution) -> str:
         f"checks: constraint violation {r['max_constraint_violation']:.1e}, re-simulation gap "
         f"{r['resimulation_gap_deg']:.1e} deg, angular momentum drift {r['angular_momentum_drift']:.1e} kg m^2/s",
     ]
+    if "starts" in solution.stats:  # a multi-start: every start's optimum, the kept one marked
+        lines.append("starts (cost, final pitch; * kept, ! not converged):")
+        lines += [f"  {'*' if run['start'] == solution.stats.get('kept_start') else ' '}"
+                  f"{'!' if not run['converged'] else ' '} {run['start']:<24}{run['cost']:>12.2f}"
+                  f"{run['final_pitch_deg']:>+9.2f} deg" for run in solution.stats["starts"]]
     return "\n".join(lines)
 
 

@@ -159,6 +159,8 @@ def test_symmetric_multistart_keeps_the_best(drop):
                                           "reflected front + hind", "random 1"]
     assert best.converged
     assert best.cost == pytest.approx(min(r["cost"] for r in runs if r["converged"]))
+    kept = next(r for r in runs if r["start"] == best.stats["kept_start"])
+    assert kept["cost"] == best.cost and kept["converged"]
     opposite = best.stats["opposite_drop"]
     assert opposite["used"] and opposite["converged"]
     # the opposite drop's solve is counted too

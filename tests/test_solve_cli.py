@@ -41,6 +41,14 @@ def test_multistart_reports_every_start(tmp_path, capsys):
     assert len(load_solution(out).stats["starts"]) == 3
 
 
+def test_human_output_lists_the_starts_and_marks_the_kept_one(capsys):
+    assert main(["--pitch", "40", *FAST, "--starts", "1"]) == 0
+    text = capsys.readouterr().out
+    listed = text.split("starts (cost, final pitch; * kept, ! not converged):\n")[1].splitlines()
+    assert [line[5:29].strip() for line in listed] == ["default", "random 1"]
+    assert [line[2] for line in listed].count("*") == 1
+
+
 def test_symmetric_starts_are_listed(tmp_path, capsys):
     out = tmp_path / "best.npz"
     assert main(["--pitch", "40", *FAST, "--symmetric", "--json", "--out", str(out)]) == 0
