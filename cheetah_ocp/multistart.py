@@ -53,9 +53,10 @@ def reflected(xs: np.ndarray, us: np.ndarray) -> Guess:
 
     The mirror image in the sagittal plane (x -> -x): the front and hind pairs swap, and
     the pitch, every joint angle [rad], rate [rad/s] and torque [N m] change sign, so a
-    knee that folds backwards folds forwards. Its own inverse. The robot is symmetric
-    front to back only roughly (its links' centres of mass are not), so a reflected
-    optimum is a start, not a solution.
+    knee that folds backwards folds forwards. Its own inverse. The model's dynamics are
+    symmetric under it (the reflected state and torques give the reflected derivative,
+    tested), its self-collision bounds nearly (within 12 mm); the cost's desired pose
+    and the drop's initial pose are not, so a reflected optimum is a start, not a solution.
     """
     return -xs[:, _REFLECTED_STATE], -us[:, _REFLECTED_PAIRS]
 

@@ -91,6 +91,18 @@ def test_reflection_is_the_mirror_image_of_the_kinematics():
             np.testing.assert_allclose(reflected_foot[1] * mirror, foot[1], atol=1e-9)  # velocity
 
 
+def test_the_dynamics_are_symmetric_under_the_reflection():
+    """The reflected state and torques give the reflected state derivative (CasADi ABA from Pinocchio)."""
+    f = build_ocp_functions(Problem(horizon=0.05), compiled=False).dynamics.f
+    rng = np.random.default_rng(5)
+    xs, us = rng.uniform(-2, 2, (6, 10)), rng.uniform(-20, 20, (6, 4))
+    xs_r, us_r = reflected(xs, us)
+    for x, u, x_r, u_r in zip(xs, us, xs_r, us_r, strict=True):
+        xdot = np.asarray(f(x, u)).ravel()
+        expected, _ = reflected(xdot[None], u[None])
+        np.testing.assert_allclose(np.asarray(f(x_r, u_r)).ravel(), expected[0], rtol=1e-12, atol=1e-9)
+
+
 def test_the_opposite_drop_turns_the_other_way():
     x0 = np.array([0.7, 2.0, 0.6, -1.4, 0.9, -1.7, 0.3, -0.2, 0.5, 0.1])
     problem = Problem(horizon=0.05).with_initial_state(x0)
