@@ -95,8 +95,8 @@ def symmetric_starts(problem: Problem, default: Solution, opposite: Solution,
     default optimum's, and its first state is x0. Measured on the +-90 deg drops: the
     lower legs of ``front + reflected hind`` overlap at 55 of 501 nodes (the reflected
     start's at 3 at +90 deg, the other's at none); the Riccati interior point, which has
-    no restoration phase, fails from it as it is, and reaches the lowest optima found
-    from it repaired (1360.95, +3.61 deg; 1301.38, -3.19 deg).
+    no restoration phase, fails from it as it is, and reaches from it repaired its
+    lowest optima found (1360.95, +3.61 deg; 1301.38, -3.19 deg).
 
     Args:
         problem: the drop (its joint box symmetric, ``check_symmetric_box``).
