@@ -55,8 +55,9 @@ def reflected(xs: np.ndarray, us: np.ndarray) -> Guess:
     the pitch, every joint angle [rad], rate [rad/s] and torque [N m] change sign, so a
     knee that folds backwards folds forwards. Its own inverse. The model's dynamics are
     symmetric under it (the reflected state and torques give the reflected derivative,
-    tested), its self-collision bounds nearly (within 12 mm); the cost's desired pose
-    and the drop's initial pose are not, so a reflected optimum is a start, not a solution.
+    tested), and so is its collision geometry; the constraint's smooth self-collision
+    bounds nearly (within 12 mm); the cost's desired pose and the drop's initial pose are
+    not, so a reflected optimum is a start, not a solution.
     """
     return -xs[:, _REFLECTED_STATE], -us[:, _REFLECTED_PAIRS]
 

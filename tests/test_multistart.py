@@ -103,6 +103,14 @@ def test_the_dynamics_are_symmetric_under_the_reflection():
         np.testing.assert_allclose(np.asarray(f(x_r, u_r)).ravel(), expected[0], rtol=1e-12, atol=1e-9)
 
 
+def test_the_collision_geometry_is_symmetric_under_the_reflection():
+    """coal's smallest distance between links is the same for joint angles and their reflection."""
+    checker = SelfCollisionChecker()
+    rng = np.random.default_rng(7)
+    for q in rng.uniform(-2.6, 2.6, (40, 4)):
+        assert checker.min_distance(-q[[2, 3, 0, 1]]) == pytest.approx(checker.min_distance(q), abs=1e-5)
+
+
 def test_the_opposite_drop_turns_the_other_way():
     x0 = np.array([0.7, 2.0, 0.6, -1.4, 0.9, -1.7, 0.3, -0.2, 0.5, 0.1])
     problem = Problem(horizon=0.05).with_initial_state(x0)
