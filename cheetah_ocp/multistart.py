@@ -74,7 +74,7 @@ def opposite_drop(problem: Problem) -> Problem:
 
 
 def check_symmetric_box(problem: Problem) -> None:
-    """Refuse a joint box that ``reflected`` does not map onto itself (a SolverError naming it).
+    """Refuse joint or torque bounds that ``reflected`` does not map onto themselves (a SolverError naming them).
 
     The symmetric starts fold the knees the other way; in a box that allows one way only
     (``paper``: knees <= -0.4 rad; ``collision_free``) every node of them would be
@@ -85,6 +85,9 @@ def check_symmetric_box(problem: Problem) -> None:
         raise SolverError("symmetric starts need a joint box that the front-to-back reflection maps onto "
                           f"itself (the mechanical box); this one is {np.round(lim.joint_lower, 3).tolist()} to "
                           f"{np.round(lim.joint_upper, 3).tolist()} rad")
+    if not np.allclose(lim.torque, lim.torque[_REFLECTED_PAIRS]):
+        raise SolverError("symmetric starts need the same torque bounds on the front and hind pairs, got "
+                          f"{np.round(lim.torque, 3).tolist()} N m")
 
 
 def symmetric_starts(problem: Problem, default: Solution, opposite: Solution,

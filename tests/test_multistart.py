@@ -195,6 +195,12 @@ def test_symmetric_starts_refuse_a_one_sided_box(drop, box):
         solve_multistart(problem, starts=0, compiled=False, symmetric=True)
 
 
+def test_symmetric_starts_refuse_unequal_torque_bounds(drop):
+    limits = dataclasses.replace(drop.limits, torque=np.array([36.0, 52.0, 30.0, 52.0]))
+    with pytest.raises(SolverError, match="same torque bounds on the front and hind pairs"):
+        solve_multistart(dataclasses.replace(drop, limits=limits), starts=0, compiled=False, symmetric=True)
+
+
 def test_a_level_drop_at_rest_is_its_own_opposite():
     drop = Problem(horizon=0.02)
     best = solve_multistart(drop, starts=0, compiled=False, symmetric=True)
