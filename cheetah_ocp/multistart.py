@@ -37,15 +37,16 @@ def _swapped(name: str) -> str:
     return name.replace("front", "#").replace("hind", "front").replace("#", "hind")
 
 
+#: The joints, in the order of the joint angles and of the pair torques.
+_JOINTS = STATE_NAMES[JOINT_ANGLES]
 #: The front-to-back reflection (x -> -x in the sagittal plane) of the state: the front and
 #: hind pairs swap, and every angle (about y) and rate changes sign.
 _REFLECTED_STATE = [STATE_NAMES.index(_swapped(name)) for name in STATE_NAMES]
-#: The same of the pair torques and of the joint angles (front hip, front knee, hind hip,
-#: hind knee).
-_REFLECTED_PAIRS = [2, 3, 0, 1]
+#: The same of the pair torques and of the joint angles.
+_REFLECTED_PAIRS = [_JOINTS.index(_swapped(name)) for name in _JOINTS]
 #: The front pair's states and torques.
 _FRONT_STATE = [k for k, name in enumerate(STATE_NAMES) if name.startswith("front")]
-_FRONT_INPUT = [0, 1]
+_FRONT_INPUT = [k for k, name in enumerate(_JOINTS) if name.startswith("front")]
 
 
 def reflected(xs: np.ndarray, us: np.ndarray) -> Guess:
