@@ -48,6 +48,7 @@ import numpy as np
 
 from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.exceptions import SolverError
+from cheetah_ocp.guesses import checked_guess
 from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
@@ -454,19 +455,16 @@ def solve_ddp(
         the final barrier weight. ``stats`` holds the time breakdown [s] and counters.
 
     Raises:
-        SolverError: the guess has the wrong shape.
+        SolverError: the guess has the wrong shape or non-finite values.
     """
     if functions is None:
         functions = ocp_functions(problem, compiled)
-    N, nx, nu = problem.N, problem.nx, problem.nu
+    nu = problem.nu
     if guess is None:
         xs, us = problem.cold_start_guess()
         mu = options.mu_init
     else:
-        xs, us = (np.array(a, dtype=float) for a in guess)
-        if xs.shape != (N + 1, nx) or us.shape != (N, nu):
-            raise SolverError(f"warm start must be xs ({N + 1}, {nx}) and us ({N}, {nu}), "
-                              f"got {xs.shape} and {us.shape}")
+        xs, us = checked_guess(problem, guess)
         mu = options.mu_warm
         lim, push = problem.limits, options.bound_push
         xs[:, JOINT_ANGLES] = np.clip(xs[:, JOINT_ANGLES], lim.joint_lower + push, lim.joint_upper - push)

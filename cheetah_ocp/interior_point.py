@@ -44,6 +44,7 @@ import numpy as np
 from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.dynamics import rk4
 from cheetah_ocp.exceptions import SolverError
+from cheetah_ocp.guesses import checked_guess, repaired
 from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_entries, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
@@ -104,6 +105,15 @@ class InteriorPointOptions:
             ``Problem.in_collision_free_box`` (from rest, to ``box_start_tol``) and
             starts from its solution, as ``shooting`` does from its optimum; ``"rest"``
             from ``Problem.cold_start_guess``.
+        repair_depth: a guess's nodes whose self-collision margins are below
+            ``-repair_depth`` [m] start from x0's state instead (``guesses.repaired``);
+            None keeps every node. Measured on 27 guesses made of the +-90 and 30 deg
+            optima with smooth joint errors of 0.05-0.5 rad and torque errors of 5-50 %
+            (``experiments/guess_study.py``): as they were, 5 ended in line-search
+            failures (links overlapping by up to 79 mm at 97-190 nodes); repaired at
+            0.02 m, all 27 converged, the others as before (no node repaired); at
+            0.005 m also all 27, but 15 guesses had nodes repaired that the method
+            crossed unrepaired, in up to 5 times more iterations.
     """
 
     hessian: Hessian = "midpoint"
@@ -121,6 +131,7 @@ class InteriorPointOptions:
     threads: int = 2
     verbose: bool = False
     start: Start = "collision_free_box"
+    repair_depth: float | None = 0.02
 
     def __post_init__(self) -> None:
         if self.hessian not in ("midpoint", "exact", "gauss_newton"):
@@ -137,6 +148,8 @@ class InteriorPointOptions:
             raise SolverError("max_iter must be non-negative and threads positive")
         if not (self.bound_push > 0 and self.cost_scale > 0):
             raise SolverError("bound_push and cost_scale must be positive")
+        if self.repair_depth is not None and not self.repair_depth >= 0:
+            raise SolverError(f"repair_depth must be >= 0 [m] or None, got {self.repair_depth}")
 
 
 @dataclass
@@ -704,7 +717,8 @@ def solve_interior_point(
             from (a previous solution, a network's prediction), at barrier weight
             ``mu_warm``; from scratch when None, as ``options.start`` says (the
             iterations and time of a first solve in the collision-free box are counted
-            in the result's). The guess's first state is replaced by x0.
+            in the result's). The guess's first state is replaced by x0, and its nodes in
+            deep self-collision by x0 (``options.repair_depth``).
         duals: ``Solution.duals`` of an earlier interior-point solve (a neighbouring
             drop's): the multipliers of the gaps (N, 10), of the torque bounds (N, 8) and
             of the joint bounds and margins (N, 8 + nc), all but the first positive.
@@ -719,7 +733,8 @@ def solve_interior_point(
         is True only when the KKT error met ``tol``. ``stats`` holds the final KKT errors, the barrier
         weight, the time per part [s] (``timings_s``: ``dynamics``, ``margins``, ``riccati``,
         ``line_search``) and counters of the last stage, and
-        ``start``, the first stage's, when the cold start solved the collision-free box first.
+        ``start``, the first stage's, when the cold start solved the collision-free box first;
+        ``repaired_nodes``, how many of a guess's nodes were repaired.
 
     Raises:
         SolverError: the guess or the duals have the wrong shape or values, or x0
@@ -727,13 +742,11 @@ def solve_interior_point(
     """
     N, nx, nu = problem.N, problem.nx, problem.nu
     functions = ocp_functions(problem, compiled)
+    stats: dict = {"hessian": options.hessian}
     if guess is not None:
-        xs, us = (np.array(a, dtype=float) for a in guess)
-        if xs.shape != (N + 1, nx) or us.shape != (N, nu):
-            raise SolverError(f"warm start must be xs ({N + 1}, {nx}) and us ({N}, {nu}), "
-                              f"got {xs.shape} and {us.shape}")
-        if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
-            raise SolverError("warm start holds non-finite values")
+        xs, us = checked_guess(problem, guess)
+        if options.repair_depth is not None:
+            xs, stats["repaired_nodes"] = repaired(problem, xs, problem.x0, options.repair_depth, compiled=compiled)
     if duals is not None:
         shapes = [(N, nx), (N, 2 * nu), (N, 2 * nu + functions.nc)]
         if len(duals) != 3 or [np.shape(d) for d in duals] != shapes:
@@ -744,7 +757,6 @@ def solve_interior_point(
     if functions.nc and np.asarray(functions.collision(problem.x0[JOINT_ANGLES])).min() < 0:
         raise SolverError("the initial joint angles violate the self-collision constraint "
                           f"(links closer than {problem.limits.self_collision_clearance} m)")
-    stats: dict = {"hessian": options.hessian}
     iterations, solve_time, mu = 0, 0.0, options.mu_warm
     if guess is None:
         xs, us = (np.array(a, dtype=float) for a in problem.cold_start_guess())

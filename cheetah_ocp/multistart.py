@@ -23,14 +23,13 @@ import numpy as np
 
 from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import SolverError
+from cheetah_ocp.guesses import Guess, repaired
 from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.ocp_functions import ocp_functions
 from cheetah_ocp.problem import JOINT_ANGLES, STATE_NAMES, Problem
 from cheetah_ocp.shooting import ShootingOptions
 from cheetah_ocp.solvers import solve
 from cheetah_ocp.trajectory import Solution
-
-Guess = tuple[np.ndarray, np.ndarray]
 
 
 def _swapped(name: str) -> str:
@@ -125,18 +124,12 @@ def symmetric_starts(problem: Problem, default: Solution, opposite: Solution,
         xs[:, _FRONT_STATE], us[:, _FRONT_INPUT] = front[0][:, _FRONT_STATE], front[1][:, _FRONT_INPUT]
         xs[:, :2] = default.xs[:, :2]
         combined.append((name, (xs, us)))
-    collision = ocp_functions(problem, compiled).collision
-    lim = problem.limits
     starts = []
     for name, (xs, us) in combined:
         xs = xs.copy()
         xs[0] = problem.x0
-        joints = xs[:, JOINT_ANGLES]
-        infeasible = np.any((joints < lim.joint_lower) | (joints > lim.joint_upper), axis=1)
-        if collision is not None:
-            infeasible |= np.asarray(collision.map(len(xs))(joints.T)).min(axis=0) < 0
-        xs[infeasible] = default.xs[infeasible]
-        starts.append((name, (xs, us), int(infeasible.sum())))
+        xs, count = repaired(problem, xs, default.xs, box=True, compiled=compiled)
+        starts.append((name, (xs, us), count))
     return starts
 
 
@@ -252,9 +245,9 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
             extra.append(opposite)
         used = default.converged and opposite.converged
         stats["opposite_drop"] = {**_run_summary("opposite drop", opposite), "used": used}
-        for name, guess, repaired in symmetric_starts(problem, default, opposite, compiled) if used else []:
+        for name, guess, count in symmetric_starts(problem, default, opposite, compiled) if used else []:
             solutions.append(solve(problem, start_options, guess=guess, compiled=compiled))
-            summary.append({**_run_summary(name, solutions[-1]), "repaired_nodes": repaired})
+            summary.append({**_run_summary(name, solutions[-1]), "repaired_nodes": count})
     for i, guess in enumerate(random_starts(problem, starts, seed, compiled=compiled), start=1):
         solutions.append(solve(problem, start_options, guess=guess, compiled=compiled))
         summary.append(_run_summary(f"random {i}", solutions[-1]))

@@ -28,6 +28,8 @@ from cheetah_ocp.model import PlanarModel, load_planar_model
 NX, NU = 10, 4
 #: Where the four joint angles sit in the state.
 JOINT_ANGLES = slice(2, 6)
+#: Where their rates sit.
+JOINT_RATES = slice(6, 10)
 STATE_NAMES: tuple[str, ...] = (
     "pitch", "pitch_rate",
     "front_hip", "front_knee", "hind_hip", "hind_knee",

@@ -24,6 +24,7 @@ import numpy as np
 
 from cheetah_ocp.codegen import compiled_library, compiler
 from cheetah_ocp.exceptions import SolverError, SolverFailedError
+from cheetah_ocp.guesses import checked_guess, repaired
 from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.trajectory import Solution, evaluate
@@ -50,6 +51,13 @@ class ShootingOptions:
             ``Problem.cold_start_guess``. Measured on the +-90 deg drops, the first
             reached lower optima (cost 1555.9 and 1301.8 against 1564.2 and 1377.6
             from rest) in about as many iterations.
+        repair_depth: a guess's nodes whose self-collision margins are below
+            ``-repair_depth`` [m] start from x0's state instead (``guesses.repaired``);
+            None keeps every node. Measured on 5 guesses made of the +-90 and 30 deg
+            optima with smooth joint errors of 0.2-0.5 rad (links overlapping by up to
+            79 mm at 97-190 nodes): repaired at 0.02 m, Ipopt converged in all 5 in
+            38-71 iterations (4-9 s); as they were, in 3, in 92-289 iterations (10-34 s),
+            two at higher costs.
     """
 
     backend: Backend = "ipopt"
@@ -59,6 +67,11 @@ class ShootingOptions:
     verbose: bool = False
     extra: dict = field(default_factory=dict)
     start: Start = "collision_free_box"
+    repair_depth: float | None = 0.02
+
+    def __post_init__(self) -> None:
+        if self.repair_depth is not None and not self.repair_depth >= 0:
+            raise SolverError(f"repair_depth must be >= 0 [m] or None, got {self.repair_depth}")
 
 
 @dataclass(frozen=True)
@@ -317,13 +330,8 @@ class ShootingNLP:
         Raises:
             SolverFailedError: the backend raised an error (no result).
         """
-        xs, us = guess if guess is not None else self.problem.with_initial_state(x0).cold_start_guess()
-        N, nx, nu = self.problem.N, self.problem.nx, self.problem.nu
-        if np.shape(xs) != (N + 1, nx) or np.shape(us) != (N, nu):
-            raise SolverError(f"warm start must be xs ({N + 1}, {nx}) and us ({N}, {nu}), "
-                              f"got {np.shape(xs)} and {np.shape(us)}")
-        if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
-            raise SolverError("warm start holds non-finite values")
+        xs, us = checked_guess(self.problem, guess if guess is not None
+                               else self.problem.with_initial_state(x0).cold_start_guess())
         if duals is not None and (np.shape(duals[0]) != (self._ng,) or np.shape(duals[1]) != (self._nw,)):
             raise SolverError(f"duals must be lam_g ({self._ng},) and lam_x ({self._nw},), "
                               f"got {np.shape(duals[0])} and {np.shape(duals[1])}")
@@ -411,11 +419,13 @@ def solve_shooting(
         guess: states (N+1, 10) and torques (N, 4) to start from (a previous
             solution, a network's prediction); from scratch when None, as
             ``options.start`` says (its iterations and time are counted in the result's).
+            Its nodes in deep self-collision start from x0 (``options.repair_depth``).
         duals: ``(lam_g, lam_x)``, ``Solution.duals`` of a neighbouring solve.
         compiled: compile the stage functions to C (cached on disk).
 
     Returns:
         The ``Solution``; ``converged`` is False when the backend did not succeed.
+        ``stats["repaired_nodes"]``: how many of the guess's nodes were repaired.
 
     Raises:
         SolverError: a guess or duals of the wrong shape or values, or x0 in collision.
@@ -423,6 +433,10 @@ def solve_shooting(
     """
     stats: dict = {}
     iterations, solve_time = 0, 0.0
+    if guess is not None and options.repair_depth is not None:
+        xs, us = checked_guess(problem, guess)
+        xs, stats["repaired_nodes"] = repaired(problem, xs, problem.x0, options.repair_depth, compiled=compiled)
+        guess = xs, us
     inner = problem.in_collision_free_box() if guess is None and options.start == "collision_free_box" else None
     if inner is not None:
         first = shooting_nlp(inner, compiled=compiled, threads=options.threads).solve(inner.x0, options)

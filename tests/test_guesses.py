@@ -1,0 +1,130 @@
+"""A guess's checks and the repair of its nodes in deep self-collision (``cheetah_ocp.guesses``)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from cheetah_ocp.collision import CLEARANCE, collision_checker
+from cheetah_ocp.exceptions import SolverError
+from cheetah_ocp.guesses import checked_guess, repaired
+from cheetah_ocp.interior_point import InteriorPointOptions
+from cheetah_ocp.ocp_functions import ocp_functions
+from cheetah_ocp.problem import JOINT_ANGLES, Limits, Problem, standing_state
+from cheetah_ocp.shooting import ShootingOptions
+from cheetah_ocp.solvers import solve
+
+#: Joint angles (front hip, front knee, hind hip, hind knee) [rad] where the boots overlap:
+#: the smooth margin (bound less the clearance) and coal's distance, both measured.
+DEEP = (1.283, -0.823, 0.583, -1.523)  # margin -21.3 mm, coal -15.9 mm
+SHALLOW = (1.499, -0.499, 0.499, -1.499)  # margin -13.4 mm, coal -8.0 mm
+CLEAR = (1.391, -0.661, 0.541, -1.511)  # margin +2.7 mm, coal +5.0 mm
+
+
+@pytest.fixture(scope="module")
+def problem(planar_model) -> Problem:
+    return Problem(model=planar_model, horizon=0.1)
+
+
+def _guess(problem: Problem) -> np.ndarray:
+    xs = np.tile(problem.x0, (problem.N + 1, 1))
+    xs[:, 1] = 0.3  # a pitch rate, kept where the joints are not repaired
+    xs[10:20, JOINT_ANGLES] = DEEP
+    xs[30:35, JOINT_ANGLES] = SHALLOW
+    xs[50:55, JOINT_ANGLES] = CLEAR
+    xs[60, JOINT_ANGLES] = (2.7, -1.578, 0.778, -1.578)  # front hip beyond its bound (2.6 rad)
+    return xs
+
+
+def test_the_configurations_overlap_as_measured(problem):
+    margin = ocp_functions(problem).collision
+    checker = collision_checker(problem.model.urdf)
+    for q, bound, distance in [(DEEP, -0.0213, -0.0159), (SHALLOW, -0.0134, -0.0080), (CLEAR, 0.0027, 0.0050)]:
+        assert float(np.asarray(margin(np.array(q))).min()) == pytest.approx(bound, abs=1e-4)
+        assert checker.min_distance(np.array(q)) == pytest.approx(distance, abs=1e-4)  # coal: the real geometry
+
+
+def test_repair_replaces_exactly_the_nodes_below_the_depth(problem):
+    xs = _guess(problem)
+    fixed, count = repaired(problem, xs, problem.x0, depth=0.015)
+    assert count == 10
+    np.testing.assert_array_equal(fixed[10:20], np.tile(problem.x0, (10, 1)))
+    keep = np.ones(len(xs), dtype=bool)
+    keep[10:20] = False
+    np.testing.assert_array_equal(fixed[keep], xs[keep])
+    assert xs[10, 2] == DEEP[0]  # the input is not modified
+    # Every node below zero, at depth 0; the one outside the box only with ``box``.
+    assert repaired(problem, xs, problem.x0)[1] == 15
+    fixed, count = repaired(problem, xs, problem.x0, box=True)
+    assert count == 16 and np.array_equal(fixed[60], problem.x0)
+    # The repaired states' margins are all above -depth: x0 is collision-free.
+    margins = np.asarray(ocp_functions(problem).collision.map(len(fixed))(fixed[:, JOINT_ANGLES].T))
+    assert margins[:, 10:35].min() >= 0
+
+
+def test_repair_takes_a_whole_trajectory_as_fallback(problem):
+    xs = _guess(problem)
+    fallback = xs.copy()
+    fallback[:, JOINT_ANGLES] = CLEAR
+    fixed, count = repaired(problem, xs, fallback, depth=0.0)
+    assert count == 15
+    np.testing.assert_array_equal(fixed[30:35], fallback[30:35])
+
+
+def test_without_the_constraint_only_the_box_is_checked(planar_model):
+    problem = Problem(model=planar_model, horizon=0.1, limits=Limits.for_model(planar_model, "collision_free"))
+    xs = _guess(problem)
+    assert problem.limits.self_collision_clearance is None
+    assert repaired(problem, xs, problem.x0)[1] == 0
+    fixed, count = repaired(problem, xs, problem.x0, box=True)
+    assert count >= 1 and np.array_equal(fixed[60], problem.x0)  # the front hip at 2.7 rad
+
+
+def test_bad_guesses_are_refused(problem):
+    xs, us = problem.cold_start_guess()
+    with pytest.raises(SolverError, match=r"warm start must be xs \(101, 10\) and us \(100, 4\), got \(3, 10\)"):
+        checked_guess(problem, (np.zeros((3, 10)), us))
+    bad = us.copy()
+    bad[7, 2] = np.nan
+    with pytest.raises(SolverError, match="warm start holds non-finite values"):
+        checked_guess(problem, (xs, bad))
+    copied, _ = checked_guess(problem, (xs.astype(np.float32), us))
+    assert copied.dtype == float and copied is not xs
+
+
+@pytest.mark.parametrize("depth", [-0.01, float("nan")])
+def test_bad_repair_depths_are_refused(depth):
+    with pytest.raises(SolverError, match="repair_depth must be >= 0"):
+        ShootingOptions(repair_depth=depth)
+    with pytest.raises(SolverError, match="repair_depth must be >= 0"):
+        InteriorPointOptions(repair_depth=depth)
+
+
+@pytest.fixture(scope="module")
+def boots(planar_model) -> Problem:
+    """60 ms asked to push the front boot 16 mm into the hind one: the constraint is active at the optimum."""
+    start, target = standing_state(), standing_state()
+    start[JOINT_ANGLES] = (1.067, -1.147, 0.667, -1.547)  # 54 mm apart
+    target[JOINT_ANGLES] = DEEP
+    return Problem(model=planar_model, horizon=0.06, dt=1e-3, x0=start, x_des=target)
+
+
+@pytest.mark.parametrize("options", [InteriorPointOptions(), ShootingOptions()], ids=["ip", "ipopt"])
+def test_solvers_start_overlapping_nodes_from_x0(boots, options):
+    """A guess whose boots overlap by 24 mm (coal) at 25 of 61 nodes, as a network's prediction might: the
+    solvers repair those nodes and reach the cold start's optimum (measured: 7 iterations for both).
+    Without the repair the interior point took 44 iterations to another optimum (89.38), Ipopt 35."""
+    cold = solve(boots, options)
+    xs = cold.xs.copy()
+    xs[20:45, JOINT_ANGLES] = (1.6, -0.5, 0.4, -1.4)
+    assert collision_checker(boots.model.urdf).min_distance(xs[30, JOINT_ANGLES]) < -0.02
+    warm = solve(boots, options, guess=(xs, cold.us))
+    assert cold.converged and warm.converged
+    assert warm.stats["repaired_nodes"] == 25
+    assert warm.cost == pytest.approx(cold.cost, rel=1e-6)
+    assert warm.min_link_distance >= CLEARANCE - 1e-5  # coal, on the solution
+    assert warm.iterations < cold.iterations
+    kept = solve(boots, dataclasses.replace(options, repair_depth=None), guess=(xs, cold.us))
+    assert "repaired_nodes" not in kept.stats
