@@ -4,9 +4,9 @@ A guess can be a neighbouring drop's optimum, a network's prediction, a rollout 
 combination of trajectories. Its nodes where links overlap deeply are a trap for a
 Newton method: inside overlapping shapes the self-collision bounds' gradients do not
 lead out (``collision_constraints``), and a method without a restoration phase (the
-Riccati interior point) fails there in its line search. ``repaired`` gives such nodes
-another state, one known to be collision-free: x0's (the drop's pose, which the
-problems refuse in collision) or a solution's.
+Riccati interior point) fails there in its line search. ``repaired`` moves such nodes
+toward a state known to be collision-free: x0 (the drop's pose, which the solvers
+refuse in collision) or a solution's.
 """
 
 from __future__ import annotations
@@ -18,6 +18,16 @@ from cheetah_ocp.ocp_functions import ocp_functions
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 
 Guess = tuple[np.ndarray, np.ndarray]
+
+#: How far the solvers move a guess's node in deep self-collision toward x0: until its
+#: margins are at least this [m] (``repaired``'s ``to_margin``). Measured with the interior
+#: point on the 20 guesses of ``experiments/guess_study.py`` that have nodes below -2 cm
+#: (``--repairs none 0.02:0.01 0.02:0.005 0.02:0 0.02:x0``, both families): 0.01 and 0.005
+#: converged from all 20, within 1.7 of the optimum's cost; 0 from 19; all the way to x0
+#: from 19, four of them at optima 4-9 % above (1363.64 against 1301.84 at -90 deg;
+#: 1609.95, 1615.15 and 1693.28 against 1555.64 at +90); as they were, from 13. The
+#: check costs about 4 ms (501 nodes), a repair of 200 nodes about 40 ms.
+REPAIR_MARGIN = 0.01
 
 
 def checked_guess(problem: Problem, guess: Guess) -> Guess:
@@ -36,34 +46,54 @@ def checked_guess(problem: Problem, guess: Guess) -> Guess:
     return xs, us
 
 
-def repaired(problem: Problem, xs: np.ndarray, fallback: np.ndarray, depth: float = 0.0,
-             box: bool = False, compiled: bool = True) -> tuple[np.ndarray, int]:
-    """States whose nodes in deep self-collision take the fallback's state.
+def repaired(problem: Problem, xs: np.ndarray, toward: np.ndarray, depth: float = 0.0,
+             to_margin: float | None = None, box: bool = False, compiled: bool = True) -> tuple[np.ndarray, int]:
+    """States whose nodes in deep self-collision are moved toward collision-free ones.
 
     A node is repaired when one of its self-collision margins (``ocp_functions``: the
     bound on the links' distance less the clearance) is below ``-depth`` [m], or, with
     ``box``, when its joint angles leave the problem's box. Problems without the
-    self-collision constraint check only the box.
+    self-collision constraint check only the box. A repaired node takes the state
+    ``toward`` gives it, or, with ``to_margin``, moves on the straight line to that state
+    (every state component) only as far as needed: to the nearest of 2^-20 steps found by
+    bisection where its margins are all at least ``to_margin`` [m] (and, with ``box``, it
+    is inside the box); all the way when no such point is found.
 
     Args:
         problem: the drop.
         xs: states (N+1, 10) [rad, rad/s].
-        fallback: the states that replace them: (N+1, 10), or one state (10,) for all.
+        toward: states known to be feasible: (N+1, 10), or one state (10,) for all.
         depth: how far below zero a margin may be [m] (>= 0).
+        to_margin: how far a repaired node is moved (None: all the way).
         box: repair the nodes outside the joint box too.
         compiled: of the problem's stage functions (shared with the solves).
 
     Returns:
         The repaired copy of xs, and how many nodes were repaired.
     """
-    joints = xs[:, JOINT_ANGLES]
-    bad = np.zeros(len(xs), dtype=bool)
-    if box:
-        lim = problem.limits
-        bad |= np.any((joints < lim.joint_lower) | (joints > lim.joint_upper), axis=1)
     collision = ocp_functions(problem, compiled).collision
-    if collision is not None:
-        bad |= np.asarray(collision.map(len(xs))(joints.T)).min(axis=0) < -depth
+    lim = problem.limits
+
+    def feasible(states: np.ndarray, margin: float) -> np.ndarray:
+        joints = states[:, JOINT_ANGLES]
+        ok = np.ones(len(states), dtype=bool)
+        if box:
+            ok &= np.all((joints >= lim.joint_lower) & (joints <= lim.joint_upper), axis=1)
+        if collision is not None:
+            ok &= np.asarray(collision.map(len(states))(joints.T)).min(axis=0) >= margin
+        return ok
+
+    bad = ~feasible(xs, -depth)
     out = xs.copy()
-    out[bad] = np.broadcast_to(fallback, xs.shape)[bad]
+    target = np.broadcast_to(toward, xs.shape)[bad]
+    if to_margin is None or not bad.any():
+        out[bad] = target
+        return out, int(bad.sum())
+    start = xs[bad]
+    low, high = np.zeros(len(start)), np.ones(len(start))  # high: a fraction known to do (or 1)
+    for _ in range(20):
+        middle = (low + high) / 2
+        ok = feasible(start + middle[:, None] * (target - start), to_margin)
+        high, low = np.where(ok, middle, high), np.where(ok, low, middle)
+    out[bad] = start + high[:, None] * (target - start)
     return out, int(bad.sum())

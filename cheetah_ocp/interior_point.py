@@ -44,7 +44,7 @@ import numpy as np
 from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.dynamics import rk4
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.guesses import checked_guess, repaired
+from cheetah_ocp.guesses import REPAIR_MARGIN, checked_guess, repaired
 from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_entries, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
@@ -106,14 +106,12 @@ class InteriorPointOptions:
             starts from its solution, as ``shooting`` does from its optimum; ``"rest"``
             from ``Problem.cold_start_guess``.
         repair_depth: a guess's nodes whose self-collision margins are below
-            ``-repair_depth`` [m] start from x0's state instead (``guesses.repaired``);
-            None keeps every node. Measured on 27 guesses made of the +-90 and 30 deg
-            optima with smooth joint errors of 0.05-0.5 rad and torque errors of 5-50 %
-            (``experiments/guess_study.py``): as they were, 5 ended in line-search
-            failures (links overlapping by up to 79 mm at 97-190 nodes); repaired at
-            0.02 m, all 27 converged, the others as before (no node repaired); at
-            0.005 m also all 27, but 15 guesses had nodes repaired that the method
-            crossed unrepaired, in up to 5 times more iterations.
+            ``-repair_depth`` [m] are moved toward x0 until their margins are at least
+            ``guesses.REPAIR_MARGIN`` (``guesses.repaired``); None keeps every node.
+            Measured on the 41 guesses of ``experiments/guess_study.py`` (optima with
+            joint errors of 0.05-0.5 rad; 20 with nodes to repair, margins down to -79 mm):
+            as they were, 7 ended in line-search failures; repaired, all 41 converged,
+            within 1.7 of the optimum's cost (the unrepaired ones as before).
     """
 
     hessian: Hessian = "midpoint"
@@ -718,7 +716,7 @@ def solve_interior_point(
             ``mu_warm``; from scratch when None, as ``options.start`` says (the
             iterations and time of a first solve in the collision-free box are counted
             in the result's). The guess's first state is replaced by x0, and its nodes in
-            deep self-collision by x0 (``options.repair_depth``).
+            deep self-collision are moved toward x0 (``options.repair_depth``).
         duals: ``Solution.duals`` of an earlier interior-point solve (a neighbouring
             drop's): the multipliers of the gaps (N, 10), of the torque bounds (N, 8) and
             of the joint bounds and margins (N, 8 + nc), all but the first positive.
@@ -745,8 +743,6 @@ def solve_interior_point(
     stats: dict = {"hessian": options.hessian}
     if guess is not None:
         xs, us = checked_guess(problem, guess)
-        if options.repair_depth is not None:
-            xs, stats["repaired_nodes"] = repaired(problem, xs, problem.x0, options.repair_depth, compiled=compiled)
     if duals is not None:
         shapes = [(N, nx), (N, 2 * nu), (N, 2 * nu + functions.nc)]
         if len(duals) != 3 or [np.shape(d) for d in duals] != shapes:
@@ -758,6 +754,11 @@ def solve_interior_point(
         raise SolverError("the initial joint angles violate the self-collision constraint "
                           f"(links closer than {problem.limits.self_collision_clearance} m)")
     iterations, solve_time, mu = 0, 0.0, options.mu_warm
+    if guess is not None and options.repair_depth is not None:  # timed as part of the solve
+        start = time.perf_counter()
+        xs, stats["repaired_nodes"] = repaired(problem, xs, problem.x0, options.repair_depth, REPAIR_MARGIN,
+                                                compiled=compiled)
+        solve_time = time.perf_counter() - start
     if guess is None:
         xs, us = (np.array(a, dtype=float) for a in problem.cold_start_guess())
         mu = options.mu_init

@@ -24,7 +24,7 @@ import numpy as np
 
 from cheetah_ocp.codegen import compiled_library, compiler
 from cheetah_ocp.exceptions import SolverError, SolverFailedError
-from cheetah_ocp.guesses import checked_guess, repaired
+from cheetah_ocp.guesses import REPAIR_MARGIN, checked_guess, repaired
 from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.trajectory import Solution, evaluate
@@ -52,12 +52,9 @@ class ShootingOptions:
             reached lower optima (cost 1555.9 and 1301.8 against 1564.2 and 1377.6
             from rest) in about as many iterations.
         repair_depth: a guess's nodes whose self-collision margins are below
-            ``-repair_depth`` [m] start from x0's state instead (``guesses.repaired``);
-            None keeps every node. Measured on 5 guesses made of the +-90 and 30 deg
-            optima with smooth joint errors of 0.2-0.5 rad (links overlapping by up to
-            79 mm at 97-190 nodes): repaired at 0.02 m, Ipopt converged in all 5 in
-            38-71 iterations (4-9 s); as they were, in 3, in 92-289 iterations (10-34 s),
-            two at higher costs.
+            ``-repair_depth`` [m] are moved toward x0 until their margins are at least
+            ``guesses.REPAIR_MARGIN`` (``guesses.repaired``); None keeps every node
+            (figures: ``InteriorPointOptions.repair_depth``, ``docs/solver.md``).
     """
 
     backend: Backend = "ipopt"
@@ -419,7 +416,7 @@ def solve_shooting(
         guess: states (N+1, 10) and torques (N, 4) to start from (a previous
             solution, a network's prediction); from scratch when None, as
             ``options.start`` says (its iterations and time are counted in the result's).
-            Its nodes in deep self-collision start from x0 (``options.repair_depth``).
+            Its nodes in deep self-collision are moved toward x0 (``options.repair_depth``).
         duals: ``(lam_g, lam_x)``, ``Solution.duals`` of a neighbouring solve.
         compiled: compile the stage functions to C (cached on disk).
 
@@ -433,10 +430,12 @@ def solve_shooting(
     """
     stats: dict = {}
     iterations, solve_time = 0, 0.0
-    if guess is not None and options.repair_depth is not None:
+    if guess is not None and options.repair_depth is not None:  # timed as part of the solve
+        start = time.perf_counter()
         xs, us = checked_guess(problem, guess)
-        xs, stats["repaired_nodes"] = repaired(problem, xs, problem.x0, options.repair_depth, compiled=compiled)
-        guess = xs, us
+        xs, stats["repaired_nodes"] = repaired(problem, xs, problem.x0, options.repair_depth,
+                                               REPAIR_MARGIN, compiled=compiled)
+        guess, solve_time = (xs, us), time.perf_counter() - start
     inner = problem.in_collision_free_box() if guess is None and options.start == "collision_free_box" else None
     if inner is not None:
         first = shooting_nlp(inner, compiled=compiled, threads=options.threads).solve(inner.x0, options)

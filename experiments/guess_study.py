@@ -7,12 +7,15 @@ errors of that relative size; ``--family patterns``, 14 guesses at +90 and 30 de
 a half-sine joint error of 0.3 rad in seven sign patterns. The joint rates change with
 the angles. Large errors bring links into each other: the guess's smallest
 self-collision margin (``margin mm``, the bound on the distance less the clearance) is
-down to -79 mm. For each guess and each ``repair_depth`` (``guesses.repaired``: nodes
-whose margins are below -depth start from x0; ``none`` keeps every node) this prints the
-solver's status, iterations, time and cost, next to the optimum's cost.
+down to -79 mm. For each guess and each repair (``guesses.repaired``: the nodes whose
+margins are below -DEPTH move toward x0 until they are at least MARGIN; ``none`` keeps
+every node) this prints the nodes repaired and the solver's status, iterations, time
+and cost, next to the optimum's cost. A repair that changes no node shares the solve
+from the guess as it is.
 
 Run: ``python experiments/guess_study.py [--solver ip|ipopt] [--family random|patterns]
-[--depths none 0.02 0.005]`` (the interior point: 2-4 min; Ipopt about 5 times longer).
+[--repairs none 0.02:0.01 0.02:0 0.02:x0]`` (the interior point: 1-3 min; Ipopt about 5
+times longer).
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from cheetah_ocp.guesses import Guess
+from cheetah_ocp.guesses import REPAIR_MARGIN, Guess, repaired
 from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.ocp_functions import ocp_functions
 from cheetah_ocp.problem import JOINT_ANGLES, JOINT_RATES, Problem
@@ -67,18 +70,29 @@ def guesses(family: str, optimum: Solution, rng: np.random.Generator) -> Iterato
             yield f"{amplitude:.2f} #{k}", perturbed(optimum, dq, error)
 
 
+def _repair(text: str) -> tuple[float, float | None] | None:
+    """``none``, or ``DEPTH:MARGIN`` [m] (``MARGIN`` ``x0``: all the way to x0)."""
+    if text == "none":
+        return None
+    depth, margin = text.split(":")
+    return float(depth), None if margin == "x0" else float(margin)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--solver", choices=["ip", "ipopt"], default="ip")
     parser.add_argument("--family", choices=["random", "patterns"], default="random")
-    parser.add_argument("--depths", nargs="+", default=["none", "0.02"],
-                        help="repair depths [m] to compare ('none': no repair)")
+    parser.add_argument("--repairs", nargs="+", default=["none", f"0.02:{REPAIR_MARGIN}"],
+                        help="repairs to compare: none, or DEPTH:MARGIN [m] (guesses.repaired's depth and "
+                             f"to_margin; MARGIN x0: all the way to x0); the solvers' default is 0.02:{REPAIR_MARGIN}")
     args = parser.parse_args()
-    depths = [None if d == "none" else float(d) for d in args.depths]
-    base = InteriorPointOptions(threads=2) if args.solver == "ip" else ShootingOptions()
+    repairs = [(text, _repair(text)) for text in args.repairs]
+    # The study repairs the guesses itself, and solves them as they are then.
+    options = (InteriorPointOptions(threads=2) if args.solver == "ip" else ShootingOptions())
+    options = dataclasses.replace(options, repair_depth=None)
     rng = np.random.default_rng(0)
     header = f"{'drop':>5}{'guess':>16}{'margin mm':>10}{'optimum':>9}"
-    print(header + "".join(f" | depth {d!s:<6}{'status':>11}{'iter':>6}{'s':>7}{'cost':>10}" for d in depths))
+    print(header + "".join(f" | {text:<10}{'status':>11}{'iter':>6}{'s':>7}{'cost':>10}" for text, _ in repairs))
     for pitch in PITCHES[args.family]:
         problem = Problem().with_initial_pitch(np.deg2rad(pitch))
         collision = ocp_functions(problem).collision
@@ -86,10 +100,14 @@ def main() -> None:
         for label, (xs, us) in guesses(args.family, optimum, rng):
             margins = np.asarray(collision.map(len(xs))(xs[:, JOINT_ANGLES].T))
             row = f"{pitch:>5.0f}{label:>16}{1e3 * margins.min():>10.1f}{optimum.cost:>9.2f}"
-            for depth in depths:
-                solution = solve(problem, dataclasses.replace(base, repair_depth=depth), guess=(xs, us))
+            solved: dict[bytes, Solution] = {}  # by start: repairs that change no node share a solve
+            for _, repair in repairs:
+                start, count = (xs, 0) if repair is None else repaired(problem, xs, problem.x0, *repair)
+                if start.tobytes() not in solved:
+                    solved[start.tobytes()] = solve(problem, options, guess=(start, us))
+                solution = solved[start.tobytes()]
                 status = "converged" if solution.converged else solution.status[:11]
-                row += (f" | {solution.stats.get('repaired_nodes', '-')!s:>5} nodes{status:>11}"
+                row += (f" | {count if repair else '-':>5} nodes{status:>11}"
                         f"{solution.iterations:>6}{solution.solve_time:>7.2f}{solution.cost:>10.2f}")
             print(row, flush=True)
 

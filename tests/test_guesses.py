@@ -59,18 +59,35 @@ def test_repair_replaces_exactly_the_nodes_below_the_depth(problem):
     assert repaired(problem, xs, problem.x0)[1] == 15
     fixed, count = repaired(problem, xs, problem.x0, box=True)
     assert count == 16 and np.array_equal(fixed[60], problem.x0)
-    # The repaired states' margins are all above -depth: x0 is collision-free.
+    # The repaired states (x0) are collision-free.
     margins = np.asarray(ocp_functions(problem).collision.map(len(fixed))(fixed[:, JOINT_ANGLES].T))
     assert margins[:, 10:35].min() >= 0
 
 
-def test_repair_takes_a_whole_trajectory_as_fallback(problem):
+def test_repair_takes_a_whole_trajectory_to_move_toward(problem):
     xs = _guess(problem)
-    fallback = xs.copy()
-    fallback[:, JOINT_ANGLES] = CLEAR
-    fixed, count = repaired(problem, xs, fallback, depth=0.0)
+    toward = xs.copy()
+    toward[:, JOINT_ANGLES] = CLEAR
+    fixed, count = repaired(problem, xs, toward, depth=0.0)
     assert count == 15
-    np.testing.assert_array_equal(fixed[30:35], fallback[30:35])
+    np.testing.assert_array_equal(fixed[30:35], toward[30:35])
+
+
+def test_repair_moves_a_node_only_as_far_as_the_margin_asks(problem):
+    """With ``to_margin``, a repaired node moves on the straight line to x0 (every state component) to a
+    point whose margins are at least ``to_margin``: partway, as x0's margins are larger."""
+    xs = _guess(problem)
+    margin = ocp_functions(problem).collision
+    assert float(np.asarray(margin(problem.x0[JOINT_ANGLES])).min()) > 0.05  # x0 is well clear
+    fixed, count = repaired(problem, xs, problem.x0, depth=0.0, to_margin=0.01)
+    assert count == 15
+    for k in (*range(10, 20), *range(30, 35)):
+        step = (fixed[k] - xs[k]) / (problem.x0 - xs[k] + 1e-300)
+        moved = np.flatnonzero(problem.x0 != xs[k])
+        fraction = step[moved]
+        assert np.allclose(fraction, fraction[0], atol=1e-9) and 0 < fraction[0] < 1  # on the segment, partway
+        assert float(np.asarray(margin(fixed[k, JOINT_ANGLES])).min()) >= 0.01
+    np.testing.assert_array_equal(fixed[50:55], xs[50:55])  # clear nodes are left alone
 
 
 def test_without_the_constraint_only_the_box_is_checked(planar_model):
