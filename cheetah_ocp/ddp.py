@@ -48,7 +48,7 @@ import numpy as np
 
 from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.guesses import checked_guess
+from cheetah_ocp.guesses import REPAIR_MARGIN, checked_guess, repaired
 from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
@@ -100,6 +100,12 @@ class DDPOptions:
             number: the backward pass is one compiled sweep).
         threads: threads over which the stage Jacobians are evaluated.
         verbose: print one line per iteration.
+        repair_depth: a guess's nodes whose self-collision margins are below
+            ``-repair_depth`` [m] are moved toward x0 until their margins are at least
+            ``guesses.REPAIR_MARGIN``, as the other solvers do (``guesses.repaired``).
+            DDP keeps every iterate collision-free (its margins are a log barrier), so
+            a guess that still collides (shallower than a positive depth), or any
+            colliding guess with None, is refused.
     """
 
     max_iter: int = 500
@@ -123,8 +129,11 @@ class DDPOptions:
     box_qp_iter: int = 6
     threads: int = 1
     verbose: bool = False
+    repair_depth: float | None = 0.0
 
     def __post_init__(self) -> None:
+        if self.repair_depth is not None and not self.repair_depth >= 0:
+            raise SolverError(f"repair_depth must be >= 0 [m] or None, got {self.repair_depth}")
         if self.hessian not in ("gauss_newton", "exact"):
             raise SolverError(f"unknown hessian '{self.hessian}' (expected gauss_newton or exact)")
         if not 0 < self.mu_final <= min(self.mu_init, self.mu_warm):
@@ -443,7 +452,8 @@ def solve_ddp(
         guess: states (N+1, 10) [rad, rad/s] and pair torques (N, 4) [N m] to start
             from (a previous solution, a neighbour's); ``Problem.cold_start_guess`` when None. The
             first state is replaced by x0, joint angles are pushed inside their
-            bounds by ``options.bound_push`` and torques are clipped to their box.
+            bounds by ``options.bound_push``, torques are clipped to their box and nodes
+            in self-collision moved toward x0 (``options.repair_depth``).
         functions: the stage functions; ``ocp_functions(problem)`` (built and compiled once
             per process) when None.
         compiled: compile to C (cached on disk) the DDP's own sweeps and, when they
@@ -473,13 +483,18 @@ def solve_ddp(
 
     solver = _DDPSolver(problem, functions, options, compiled)
     start = time.perf_counter()
-    it = solver.linearise(xs, us)
     if functions.nc and np.asarray(functions.collision(problem.x0[JOINT_ANGLES])).min() <= 0:
         raise SolverError("the initial joint angles violate the self-collision constraint "
                           f"(links closer than {problem.limits.self_collision_clearance} m)")
+    repaired_nodes = None
+    if guess is not None and options.repair_depth is not None:
+        xs, repaired_nodes = repaired(problem, xs, problem.x0, options.repair_depth, REPAIR_MARGIN,
+                                      compiled=compiled)
     if solver.collides(xs):
         raise SolverError("the guess violates the self-collision constraint: DDP keeps its iterates "
-                          "collision-free and needs a collision-free start (the cold start is)")
+                          "collision-free and needs a collision-free start (the cold start is; "
+                          "repair_depth 0 repairs every colliding node)")
+    it = solver.linearise(xs, us)
     merit = solver.merit(it.xs, it.task, mu)
     reg = options.reg_init
     curvature = options.hessian == "exact"  # this iteration uses the dynamics' curvature
@@ -566,6 +581,7 @@ def solve_ddp(
         "box_qp_residual": float(box_residual),
         **{f"time_{name}_s": float(value) for name, value in solver.timers.items()},
         **{name: int(value) for name, value in solver.counts.items()},
+        **({} if repaired_nodes is None else {"repaired_nodes": repaired_nodes}),
     }
     return evaluate(
         problem, it.xs, it.us, functions.step,

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from cheetah_ocp.collision import CLEARANCE, collision_checker
+from cheetah_ocp.ddp import DDPOptions
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.guesses import checked_guess, repaired
 from cheetah_ocp.interior_point import InteriorPointOptions
@@ -117,6 +118,8 @@ def test_bad_repair_depths_are_refused(depth):
         ShootingOptions(repair_depth=depth)
     with pytest.raises(SolverError, match="repair_depth must be >= 0"):
         InteriorPointOptions(repair_depth=depth)
+    with pytest.raises(SolverError, match="repair_depth must be >= 0"):
+        DDPOptions(repair_depth=depth)
 
 
 @pytest.fixture(scope="module")
@@ -128,11 +131,13 @@ def boots(planar_model) -> Problem:
     return Problem(model=planar_model, horizon=0.06, dt=1e-3, x0=start, x_des=target)
 
 
-@pytest.mark.parametrize("options", [InteriorPointOptions(), ShootingOptions()], ids=["ip", "ipopt"])
-def test_solvers_start_overlapping_nodes_from_x0(boots, options):
+@pytest.mark.parametrize("options", [InteriorPointOptions(), ShootingOptions(), DDPOptions()],
+                         ids=["ip", "ipopt", "ddp"])
+def test_solvers_repair_overlapping_nodes(boots, options):
     """A guess whose boots overlap by 24 mm (coal) at 25 of 61 nodes, as a network's prediction might: the
-    solvers repair those nodes and reach the cold start's optimum (measured: 7 iterations for both).
-    Without the repair the interior point took 44 iterations to another optimum (89.38), Ipopt 35."""
+    solvers repair those nodes and reach the cold start's optimum (measured: 7, 7 and 9 iterations).
+    Without the repair the interior point took 44 iterations to another optimum (89.38), Ipopt 35;
+    DDP, which keeps its iterates collision-free, refuses such a guess."""
     cold = solve(boots, options)
     xs = cold.xs.copy()
     xs[20:45, JOINT_ANGLES] = (1.6, -0.5, 0.4, -1.4)
@@ -143,5 +148,9 @@ def test_solvers_start_overlapping_nodes_from_x0(boots, options):
     assert warm.cost == pytest.approx(cold.cost, rel=1e-6)
     assert warm.min_link_distance >= CLEARANCE - 1e-5  # coal, on the solution
     assert warm.iterations < cold.iterations
-    kept = solve(boots, dataclasses.replace(options, repair_depth=None), guess=(xs, cold.us))
-    assert "repaired_nodes" not in kept.stats
+    unrepaired = dataclasses.replace(options, repair_depth=None)
+    if isinstance(options, DDPOptions):
+        with pytest.raises(SolverError, match="the guess violates the self-collision constraint"):
+            solve(boots, unrepaired, guess=(xs, cold.us))
+    else:
+        assert "repaired_nodes" not in solve(boots, unrepaired, guess=(xs, cold.us)).stats
