@@ -3,8 +3,9 @@
 A guess can be a neighbouring drop's optimum, a network's prediction, a rollout or a
 combination of trajectories. Its nodes where links overlap deeply are a trap for a
 Newton method: inside overlapping shapes the self-collision bounds' gradients do not
-lead out (``collision_constraints``), and a method without a restoration phase (the
-Riccati interior point) fails there in its line search. ``repaired`` moves such nodes
+lead out (``collision_constraints``): a method without a restoration phase (the
+Riccati interior point) fails there in its line search, and Ipopt, measured, takes
+several times more iterations or stops at its cap. ``repaired`` moves such nodes
 toward a state known to be collision-free: x0 (the drop's pose, which the solvers
 refuse in collision) or a solution's.
 """

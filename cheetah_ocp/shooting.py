@@ -53,8 +53,11 @@ class ShootingOptions:
             from rest) in about as many iterations.
         repair_depth: a guess's nodes whose self-collision margins are below
             ``-repair_depth`` [m] are moved toward x0 until their margins are at least
-            ``guesses.REPAIR_MARGIN`` (``guesses.repaired``); None keeps every node
-            (figures: ``InteriorPointOptions.repair_depth``, ``docs/solver.md``).
+            ``guesses.REPAIR_MARGIN`` (``guesses.repaired``); None keeps every node.
+            Measured with Ipopt on the 41 guesses of ``experiments/guess_study.py`` (20
+            with nodes to repair): as they were, 39 converged, in 2666 iterations for those
+            20, three at higher optima; repaired, all 41, in 1059 iterations for the 20,
+            one at a higher optimum (``docs/solver.md``).
     """
 
     backend: Backend = "ipopt"
