@@ -48,7 +48,7 @@ import numpy as np
 
 from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.guesses import REPAIR_MARGIN, checked_guess, repaired
+from cheetah_ocp.guesses import check_repair_depth, checked_guess, repaired, repaired_guess
 from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
@@ -102,10 +102,11 @@ class DDPOptions:
         verbose: print one line per iteration.
         repair_depth: a guess's nodes whose self-collision margins are below
             ``-repair_depth`` [m] are moved toward x0 until their margins are at least
-            ``guesses.REPAIR_MARGIN``, as the other solvers do (``guesses.repaired``).
-            DDP keeps every iterate collision-free (its margins are a log barrier), so
-            a guess that still collides (shallower than a positive depth), or any
-            colliding guess with None, is refused.
+            ``guesses.REPAIR_MARGIN``, as the other solvers do (``guesses.repaired``);
+            the others whose margins are below zero (the optimum of another solver may
+            have active margins a little below zero) only until they are ``bound_push``
+            [m]: DDP keeps every iterate collision-free (its margins are a log barrier).
+            With None, a colliding guess is refused.
     """
 
     max_iter: int = 500
@@ -129,11 +130,10 @@ class DDPOptions:
     box_qp_iter: int = 6
     threads: int = 1
     verbose: bool = False
-    repair_depth: float | None = 0.0
+    repair_depth: float | None = 0.02
 
     def __post_init__(self) -> None:
-        if self.repair_depth is not None and not self.repair_depth >= 0:
-            raise SolverError(f"repair_depth must be >= 0 [m] or None, got {self.repair_depth}")
+        check_repair_depth(self.repair_depth)
         if self.hessian not in ("gauss_newton", "exact"):
             raise SolverError(f"unknown hessian '{self.hessian}' (expected gauss_newton or exact)")
         if not 0 < self.mu_final <= min(self.mu_init, self.mu_warm):
@@ -453,7 +453,7 @@ def solve_ddp(
             from (a previous solution, a neighbour's); ``Problem.cold_start_guess`` when None. The
             first state is replaced by x0, joint angles are pushed inside their
             bounds by ``options.bound_push``, torques are clipped to their box and nodes
-            in self-collision moved toward x0 (``options.repair_depth``).
+            in self-collision are moved toward x0 (``options.repair_depth``).
         functions: the stage functions; ``ocp_functions(problem)`` (built and compiled once
             per process) when None.
         compiled: compile to C (cached on disk) the DDP's own sweeps and, when they
@@ -488,12 +488,13 @@ def solve_ddp(
                           f"(links closer than {problem.limits.self_collision_clearance} m)")
     repaired_nodes = None
     if guess is not None and options.repair_depth is not None:
-        xs, repaired_nodes = repaired(problem, xs, problem.x0, options.repair_depth, REPAIR_MARGIN,
-                                      compiled=compiled)
+        (xs, _), deep, _ = repaired_guess(problem, (xs, us), options.repair_depth, compiled)
+        xs, shallow = repaired(problem, xs, problem.x0, 0.0, options.bound_push, compiled=compiled)
+        repaired_nodes = deep + shallow
     if solver.collides(xs):
         raise SolverError("the guess violates the self-collision constraint: DDP keeps its iterates "
                           "collision-free and needs a collision-free start (the cold start is; "
-                          "repair_depth 0 repairs every colliding node)")
+                          "repair_depth repairs a guess)")
     it = solver.linearise(xs, us)
     merit = solver.merit(it.xs, it.task, mu)
     reg = options.reg_init

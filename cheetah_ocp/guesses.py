@@ -12,6 +12,8 @@ refuse in collision) or a solution's.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from cheetah_ocp.exceptions import SolverError
@@ -25,7 +27,7 @@ Guess = tuple[np.ndarray, np.ndarray]
 #: point on the 20 guesses of ``experiments/guess_study.py`` that have nodes below -2 cm
 #: (``--repairs none 0.02:0.01 0.02:0.005 0.02:0 0.02:x0``, both families): 0.01 and 0.005
 #: converged from all 20, within 1.7 of the optimum's cost; 0 from 19; all the way to x0
-#: from 19, four of them at optima 4-9 % above (1363.64 against 1301.84 at -90 deg;
+#: from 19, four of them at optima 3.5-9 % above (1363.64 against 1301.84 at -90 deg;
 #: 1609.95, 1615.15 and 1693.28 against 1555.64 at +90); as they were, from 13. The
 #: check costs about 4 ms (501 nodes), a repair of 200 nodes about 40 ms.
 REPAIR_MARGIN = 0.01
@@ -47,6 +49,35 @@ def checked_guess(problem: Problem, guess: Guess) -> Guess:
     return xs, us
 
 
+def check_repair_depth(depth: float | None) -> None:
+    """Refuse a solver option ``repair_depth`` [m] that is neither None nor >= 0 (a SolverError)."""
+    if depth is not None and not depth >= 0:
+        raise SolverError(f"repair_depth must be >= 0 [m] or None, got {depth}")
+
+
+def repaired_guess(problem: Problem, guess: Guess, depth: float | None,
+                   compiled: bool = True) -> tuple[Guess, int, float]:
+    """A solver's start from a guess: checked, x0 as its first state, its deep collisions repaired.
+
+    The nodes whose margins are below ``-depth`` [m] move toward x0 until they are
+    ``REPAIR_MARGIN`` clear (``repaired``); None leaves them as they are.
+
+    Returns:
+        The states (N+1, 10) [rad, rad/s] and pair torques (N, 4) [N m], the number of
+        repaired nodes, and the time taken [s] (part of the solve's).
+
+    Raises:
+        SolverError: as ``checked_guess``.
+    """
+    start = time.perf_counter()
+    xs, us = checked_guess(problem, guess)
+    xs[0] = problem.x0
+    count = 0
+    if depth is not None:
+        xs, count = repaired(problem, xs, problem.x0, depth, REPAIR_MARGIN, compiled=compiled)
+    return (xs, us), count, time.perf_counter() - start
+
+
 def repaired(problem: Problem, xs: np.ndarray, toward: np.ndarray, depth: float = 0.0,
              to_margin: float | None = None, box: bool = False, compiled: bool = True) -> tuple[np.ndarray, int]:
     """States whose nodes in deep self-collision are moved toward collision-free ones.
@@ -55,16 +86,19 @@ def repaired(problem: Problem, xs: np.ndarray, toward: np.ndarray, depth: float 
     bound on the links' distance less the clearance) is below ``-depth`` [m], or, with
     ``box``, when its joint angles leave the problem's box. Problems without the
     self-collision constraint check only the box. A repaired node takes the state
-    ``toward`` gives it, or, with ``to_margin``, moves on the straight line to that state
-    (every state component) only as far as needed: to the nearest of 2^-20 steps found by
-    bisection where its margins are all at least ``to_margin`` [m] (and, with ``box``, it
-    is inside the box); all the way when no such point is found.
+    ``toward`` gives it, or, with ``to_margin``, moves on the straight line to that
+    state only as far as bisection (20 halvings) finds needed: to a point where its
+    margins are all at least ``to_margin`` [m] (and, with ``box``, it is inside the box)
+    while 2^-20 of the way less is not, or all the way when none is found (the margins
+    need not grow monotonically along the line). Every state component moves: moving
+    the joint angles alone was measured worse once (two line-search failures of the
+    interior point in the 12 ``patterns`` guesses of ``experiments/guess_study.py``).
 
     Args:
         problem: the drop.
         xs: states (N+1, 10) [rad, rad/s].
         toward: states known to be feasible: (N+1, 10), or one state (10,) for all.
-        depth: how far below zero a margin may be [m] (>= 0).
+        depth: how far below zero a margin may be [m] (negative: how far above it must be).
         to_margin: how far a repaired node is moved (None: all the way).
         box: repair the nodes outside the joint box too.
         compiled: of the problem's stage functions (shared with the solves).

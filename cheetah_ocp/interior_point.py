@@ -44,7 +44,7 @@ import numpy as np
 from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.dynamics import rk4
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.guesses import REPAIR_MARGIN, checked_guess, repaired
+from cheetah_ocp.guesses import check_repair_depth, checked_guess, repaired_guess
 from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_entries, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
@@ -146,8 +146,7 @@ class InteriorPointOptions:
             raise SolverError("max_iter must be non-negative and threads positive")
         if not (self.bound_push > 0 and self.cost_scale > 0):
             raise SolverError("bound_push and cost_scale must be positive")
-        if self.repair_depth is not None and not self.repair_depth >= 0:
-            raise SolverError(f"repair_depth must be >= 0 [m] or None, got {self.repair_depth}")
+        check_repair_depth(self.repair_depth)
 
 
 @dataclass
@@ -719,7 +718,8 @@ def solve_interior_point(
             deep self-collision are moved toward x0 (``options.repair_depth``).
         duals: ``Solution.duals`` of an earlier interior-point solve (a neighbouring
             drop's): the multipliers of the gaps (N, 10), of the torque bounds (N, 8) and
-            of the joint bounds and margins (N, 8 + nc), all but the first positive.
+            of the joint bounds and margins (N, 8 + nc), all but the first positive; used
+            as they are, also when nodes of the guess are repaired.
             Measured from the drop 5 deg closer to level (its states shifted by the
             change of x0): 28 / 47 iterations at +-90 deg against 26 / 51 without (with the
             box stage of the cold start solved to ``tol``, which changes the neighbours'
@@ -742,7 +742,7 @@ def solve_interior_point(
     functions = ocp_functions(problem, compiled)
     stats: dict = {"hessian": options.hessian}
     if guess is not None:
-        xs, us = checked_guess(problem, guess)
+        checked_guess(problem, guess)
     if duals is not None:
         shapes = [(N, nx), (N, 2 * nu), (N, 2 * nu + functions.nc)]
         if len(duals) != 3 or [np.shape(d) for d in duals] != shapes:
@@ -754,12 +754,11 @@ def solve_interior_point(
         raise SolverError("the initial joint angles violate the self-collision constraint "
                           f"(links closer than {problem.limits.self_collision_clearance} m)")
     iterations, solve_time, mu = 0, 0.0, options.mu_warm
-    if guess is not None and options.repair_depth is not None:  # timed as part of the solve
-        start = time.perf_counter()
-        xs, stats["repaired_nodes"] = repaired(problem, xs, problem.x0, options.repair_depth, REPAIR_MARGIN,
-                                                compiled=compiled)
-        solve_time = time.perf_counter() - start
-    if guess is None:
+    if guess is not None:
+        (xs, us), count, solve_time = repaired_guess(problem, guess, options.repair_depth, compiled)
+        if options.repair_depth is not None:
+            stats["repaired_nodes"] = count
+    else:
         xs, us = (np.array(a, dtype=float) for a in problem.cold_start_guess())
         mu = options.mu_init
         inner = problem.in_collision_free_box() if options.start == "collision_free_box" else None

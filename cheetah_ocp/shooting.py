@@ -24,7 +24,7 @@ import numpy as np
 
 from cheetah_ocp.codegen import compiled_library, compiler
 from cheetah_ocp.exceptions import SolverError, SolverFailedError
-from cheetah_ocp.guesses import REPAIR_MARGIN, checked_guess, repaired
+from cheetah_ocp.guesses import check_repair_depth, checked_guess, repaired_guess
 from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.trajectory import Solution, evaluate
@@ -54,10 +54,10 @@ class ShootingOptions:
         repair_depth: a guess's nodes whose self-collision margins are below
             ``-repair_depth`` [m] are moved toward x0 until their margins are at least
             ``guesses.REPAIR_MARGIN`` (``guesses.repaired``); None keeps every node.
-            Measured with Ipopt on the 41 guesses of ``experiments/guess_study.py`` (20
-            with nodes to repair): as they were, 39 converged, in 2666 iterations for those
-            20, three at higher optima; repaired, all 41, in 1059 iterations for the 20,
-            one at a higher optimum (``docs/solver.md``).
+            Measured with Ipopt on the 20 of the 41 guesses of
+            ``experiments/guess_study.py`` that have nodes to repair: as they were, 18
+            converged, three of them at higher optima, in 2666 iterations in all;
+            repaired, all 20, one at a higher optimum, in 1059 (``docs/solver.md``).
     """
 
     backend: Backend = "ipopt"
@@ -70,8 +70,7 @@ class ShootingOptions:
     repair_depth: float | None = 0.02
 
     def __post_init__(self) -> None:
-        if self.repair_depth is not None and not self.repair_depth >= 0:
-            raise SolverError(f"repair_depth must be >= 0 [m] or None, got {self.repair_depth}")
+        check_repair_depth(self.repair_depth)
 
 
 @dataclass(frozen=True)
@@ -419,7 +418,8 @@ def solve_shooting(
         guess: states (N+1, 10) and torques (N, 4) to start from (a previous
             solution, a network's prediction); from scratch when None, as
             ``options.start`` says (its iterations and time are counted in the result's).
-            Its nodes in deep self-collision are moved toward x0 (``options.repair_depth``).
+            Its first state is set to x0 and its nodes in deep self-collision are moved
+            toward x0 (``options.repair_depth``; with None the guess is used as it is).
         duals: ``(lam_g, lam_x)``, ``Solution.duals`` of a neighbouring solve.
         compiled: compile the stage functions to C (cached on disk).
 
@@ -433,12 +433,8 @@ def solve_shooting(
     """
     stats: dict = {}
     iterations, solve_time = 0, 0.0
-    if guess is not None and options.repair_depth is not None:  # timed as part of the solve
-        start = time.perf_counter()
-        xs, us = checked_guess(problem, guess)
-        xs, stats["repaired_nodes"] = repaired(problem, xs, problem.x0, options.repair_depth,
-                                               REPAIR_MARGIN, compiled=compiled)
-        guess, solve_time = (xs, us), time.perf_counter() - start
+    if guess is not None and options.repair_depth is not None:
+        guess, stats["repaired_nodes"], solve_time = repaired_guess(problem, guess, options.repair_depth, compiled)
     inner = problem.in_collision_free_box() if guess is None and options.start == "collision_free_box" else None
     if inner is not None:
         first = shooting_nlp(inner, compiled=compiled, threads=options.threads).solve(inner.x0, options)

@@ -232,11 +232,14 @@ def test_ddp_barrier_agrees_with_ipopt(checker):
     np.testing.assert_allclose(ddp.xs[:, 2:6], ipopt.xs[:, 2:6], atol=1e-3)
 
 
-def test_ddp_refuses_a_colliding_guess():
-    from cheetah_ocp.ddp import solve_ddp
+def test_ddp_refuses_a_colliding_guess_unless_it_repairs_it():
+    from cheetah_ocp.ddp import DDPOptions, solve_ddp
 
     problem = Problem(horizon=0.004)
     xs, us = problem.cold_start_guess()
     xs[:, 2:6] = (0.78, -1.58, -1.0, -0.3)  # front thigh through the hind shank
     with pytest.raises(SolverError, match="self-collision"):
-        solve_ddp(problem, guess=(xs, us), compiled=False)
+        solve_ddp(problem, DDPOptions(repair_depth=None), guess=(xs, us), compiled=False)
+    solution = solve_ddp(problem, guess=(xs, us), compiled=False)  # the colliding nodes moved toward x0
+    assert solution.converged and solution.stats["repaired_nodes"] == 4
+    assert solution.min_link_distance >= CLEARANCE - 1e-5

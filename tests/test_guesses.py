@@ -83,12 +83,31 @@ def test_repair_moves_a_node_only_as_far_as_the_margin_asks(problem):
     fixed, count = repaired(problem, xs, problem.x0, depth=0.0, to_margin=0.01)
     assert count == 15
     for k in (*range(10, 20), *range(30, 35)):
-        step = (fixed[k] - xs[k]) / (problem.x0 - xs[k] + 1e-300)
         moved = np.flatnonzero(problem.x0 != xs[k])
-        fraction = step[moved]
+        fraction = (fixed[k, moved] - xs[k, moved]) / (problem.x0[moved] - xs[k, moved])
         assert np.allclose(fraction, fraction[0], atol=1e-9) and 0 < fraction[0] < 1  # on the segment, partway
         assert float(np.asarray(margin(fixed[k, JOINT_ANGLES])).min()) >= 0.01
+        # Bisection's last halving: 2^-20 of the way less does not reach the margin.
+        less = xs[k] + (fraction[0] - 2.0**-20) * (problem.x0 - xs[k])
+        assert float(np.asarray(margin(less[JOINT_ANGLES])).min()) < 0.01
     np.testing.assert_array_equal(fixed[50:55], xs[50:55])  # clear nodes are left alone
+
+
+def test_repair_toward_a_trajectory_keeps_the_box(problem):
+    """``to_margin`` with a whole trajectory to move toward, and the box checked: the node outside the
+    box (front hip 2.7 rad) comes back inside it, the colliding ones clear by the margin."""
+    xs = _guess(problem)
+    toward = np.tile(problem.x0, (len(xs), 1))
+    toward[:, 2] = 1.0  # another collision-free pose, inside the box
+    margin = ocp_functions(problem).collision
+    assert float(np.asarray(margin(toward[0, JOINT_ANGLES])).min()) > 0.01
+    fixed, count = repaired(problem, xs, toward, to_margin=0.01, box=True)
+    assert count == 16
+    lim = problem.limits
+    assert np.all(fixed[:, JOINT_ANGLES] >= lim.joint_lower) and np.all(fixed[:, JOINT_ANGLES] <= lim.joint_upper)
+    assert 1.0 < fixed[60, 2] <= lim.joint_upper[0]  # moved toward the trajectory, only partway
+    margins = np.asarray(margin.map(len(fixed))(fixed[:, JOINT_ANGLES].T)).min(axis=0)
+    assert margins[10:20].min() >= 0.01 and margins[30:35].min() >= 0.01
 
 
 def test_without_the_constraint_only_the_box_is_checked(planar_model):
@@ -109,7 +128,9 @@ def test_bad_guesses_are_refused(problem):
     with pytest.raises(SolverError, match="warm start holds non-finite values"):
         checked_guess(problem, (xs, bad))
     copied, _ = checked_guess(problem, (xs.astype(np.float32), us))
-    assert copied.dtype == float and copied is not xs
+    assert copied.dtype == float
+    copied, _ = checked_guess(problem, (xs, us))
+    assert not np.shares_memory(copied, xs)  # the caller's arrays are never changed
 
 
 @pytest.mark.parametrize("depth", [-0.01, float("nan")])
@@ -148,9 +169,25 @@ def test_solvers_repair_overlapping_nodes(boots, options):
     assert warm.cost == pytest.approx(cold.cost, rel=1e-6)
     assert warm.min_link_distance >= CLEARANCE - 1e-5  # coal, on the solution
     assert warm.iterations < cold.iterations
+    assert warm.solve_time > 0
     unrepaired = dataclasses.replace(options, repair_depth=None)
     if isinstance(options, DDPOptions):
         with pytest.raises(SolverError, match="the guess violates the self-collision constraint"):
             solve(boots, unrepaired, guess=(xs, cold.us))
     else:
         assert "repaired_nodes" not in solve(boots, unrepaired, guess=(xs, cold.us)).stats
+
+
+def test_ddp_starts_from_another_solvers_optimum(boots):
+    """Ipopt's optimum has an active margin a little below zero (measured -1e-8), which DDP's log
+    barrier cannot take: DDP moves that node just inside (``bound_push``) and converges at once
+    (measured 9 iterations; refused before, and with ``repair_depth=None``). From the IP's optimum
+    (margins positive) nothing is repaired (measured 2 iterations)."""
+    ipopt, ip = solve(boots, ShootingOptions()), solve(boots, InteriorPointOptions())
+    margin = ocp_functions(boots).collision
+    assert np.asarray(margin.map(len(ipopt.xs))(ipopt.xs[:, JOINT_ANGLES].T)).min() < 0
+    from_ipopt = solve(boots, DDPOptions(), guess=(ipopt.xs, ipopt.us))
+    assert from_ipopt.converged and from_ipopt.stats["repaired_nodes"] >= 1
+    assert from_ipopt.cost == pytest.approx(ipopt.cost, rel=1e-6)
+    from_ip = solve(boots, DDPOptions(), guess=(ip.xs, ip.us))
+    assert from_ip.converged and from_ip.stats["repaired_nodes"] == 0 and from_ip.iterations <= 3

@@ -368,6 +368,7 @@ def test_warm_start_from_a_neighbouring_drop_on_the_constraint(boots, ip):
     assert warm.cost == pytest.approx(cold.cost, rel=5e-9)  # measured rel 4.7e-10
     assert warm.min_link_distance >= CLEARANCE - 1e-5
     assert "start" not in warm.stats  # a guess skips the collision-free start
+    assert warm.stats["repaired_nodes"] == 0  # a neighbour's optimum has no node in deep collision
 
 
 # --- 5. honest non-convergence -------------------------------------------------------------------
