@@ -26,7 +26,7 @@ from cheetah_ocp.multistart import check_symmetric_box, solve_multistart
 from cheetah_ocp.problem import DEFAULT_BOX, JOINT_BOXES, SELF_COLLISION_FREE_BOXES, Limits, Problem, standing_state
 from cheetah_ocp.shooting import ShootingOptions
 from cheetah_ocp.solvers import SolverOptions, solve
-from cheetah_ocp.trajectory import Solution, save_solution
+from cheetah_ocp.trajectory import Solution, load_solution, save_solution
 
 SOLVERS = ("ipopt", "fatrop", "ddp", "ip")
 #: Largest initial pitch rate the command line takes [deg/s]: ten turns a second.
@@ -99,6 +99,11 @@ def build_parser() -> argparse.ArgumentParser:
                              "is solved and its optimum reflected front to back, whole and with one leg pair of "
                              "the default optimum (four more solves, no seed; ipopt, fatrop and ip; "
                              "the mechanical box only)")
+    parser.add_argument("--guess", type=Path,
+                        help="start from the states and torques of a trajectory file (FILE.npz, as --out writes, "
+                             "of the same horizon and dt: a neighbouring drop's solution, a network's prediction); "
+                             "its states are shifted by the change of the initial state, and its nodes in deep "
+                             "self-collision move toward the drop's pose (not with --starts or --symmetric)")
     parser.add_argument("--max-iter", type=int, default=argparse.SUPPRESS,
                         help="iteration cap of each solver stage (default: the solver's own, 500)")
     parser.add_argument("--horizon", type=_finite, default=0.5, help="horizon [s]")
@@ -138,10 +143,23 @@ def _options(args: argparse.Namespace) -> SolverOptions:
     return ShootingOptions(backend=args.solver, threads=threads, **cap)
 
 
-def _solve(problem: Problem, options: SolverOptions, compiled: bool, starts: int, symmetric: bool) -> Solution:
+def _guess(path: Path, problem: Problem) -> tuple[np.ndarray, np.ndarray]:
+    """A trajectory file's states, shifted to start at the problem's x0, and its torques.
+
+    The shift is that of ``bench_solve.py``'s warm starts; a file of another horizon or dt is refused.
+    """
+    loaded = load_solution(path)
+    if not (math.isclose(loaded.problem.dt, problem.dt) and loaded.problem.N == problem.N):
+        raise _InputError(f"--guess {path}: its horizon and dt are {loaded.problem.horizon:g} s and "
+                          f"{loaded.problem.dt:g} s, the problem's {problem.horizon:g} s and {problem.dt:g} s")
+    return loaded.xs + (problem.x0 - loaded.xs[0]), loaded.us
+
+
+def _solve(problem: Problem, options: SolverOptions, compiled: bool, starts: int, symmetric: bool,
+           guess: tuple[np.ndarray, np.ndarray] | None) -> Solution:
     if starts or symmetric:
         return solve_multistart(problem, starts, options=options, compiled=compiled, symmetric=symmetric)
-    return solve(problem, options, compiled=compiled)
+    return solve(problem, options, guess=guess, compiled=compiled)
 
 
 def human_report(solution: Solution) -> str:
@@ -211,6 +229,9 @@ def main(argv: list[str] | None = None) -> int:
         )
         if args.symmetric:
             check_symmetric_box(problem)
+        if args.guess is not None and (args.starts or args.symmetric):
+            raise _InputError("--guess: not with --starts or --symmetric (they choose their own starts)")
+        guess = None if args.guess is None else _guess(args.guess, problem)
         options = _options(args)
     except (_InputError, CheetahOcpError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -218,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         solution = _solve(problem, options, compiled=not args.no_compile, starts=args.starts,
-                          symmetric=args.symmetric)
+                          symmetric=args.symmetric, guess=guess)
     except SolverFailedError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

@@ -130,6 +130,8 @@ def test_help_states_units_defaults_and_exit_codes(capsys):
     (["--pitch", "10", "--pitch-rate", "-4000"], "--pitch-rate -4000.0 deg/s is outside [-3600, 3600]"),
     (["--pitch", "10", "--dt", "1e-300"], "from 1 to 50000 are supported"),
     (["--pitch", "10", "--max-iter", "-1"], "--max-iter -1: must be >= 0"),
+    (["--pitch", "10", "--guess", "/nonexistent/drop.npz"], "/nonexistent/drop.npz"),
+    (["--pitch", "10", "--guess", "/tmp"], "/tmp"),
     ([], "the following arguments are required: --pitch"),
 ])
 def test_bad_input_exits_2_with_one_line(argv, message, capsys):
@@ -137,3 +139,21 @@ def test_bad_input_exits_2_with_one_line(argv, message, capsys):
     err = capsys.readouterr().err
     assert err.startswith("error: ") and message in err
     assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_guess_from_a_trajectory_file(tmp_path, capsys):
+    """``--guess``: the solution of the drop 5 deg closer to level starts this one, in fewer iterations
+    than from scratch; a file of another horizon, or with a multi-start, is refused."""
+    neighbour = tmp_path / "25.npz"
+    assert main(["--pitch", "25", *FAST, "--out", str(neighbour), "--quiet"]) == 0
+    assert main(["--pitch", "30", *FAST, "--json"]) == 0
+    cold = json.loads(capsys.readouterr().out)
+    assert main(["--pitch", "30", *FAST, "--json", "--guess", str(neighbour)]) == 0
+    warm = json.loads(capsys.readouterr().out)
+    assert warm["converged"] and warm["iterations"] < cold["iterations"]
+    assert warm["cost"] == pytest.approx(cold["cost"], rel=1e-6)
+    assert main(["--pitch", "30", "--horizon", "0.05", "--no-compile", "--guess", str(neighbour)]) == 2
+    err = capsys.readouterr().err
+    assert "its horizon and dt are 0.04 s and 0.001 s, the problem's 0.05 s" in err and err.count("\n") == 1
+    assert main(["--pitch", "30", *FAST, "--starts", "1", "--guess", str(neighbour)]) == 2
+    assert "--guess: not with --starts or --symmetric" in capsys.readouterr().err
