@@ -28,6 +28,7 @@ import time
 import numpy as np
 
 from cheetah_ocp.ddp import DDPOptions, solve_ddp, task_cost
+from cheetah_ocp.guesses import shifted
 from cheetah_ocp.ocp_functions import build_ocp_functions
 from cheetah_ocp.problem import JOINT_BOXES, Limits, Problem
 from cheetah_ocp.shooting import ShootingOptions, shooting_nlp, solve_shooting
@@ -110,15 +111,14 @@ def main() -> None:
     for pitch in args.pitches:
         problem = base.with_initial_pitch(np.deg2rad(pitch))
         neighbour = base.with_initial_pitch(np.deg2rad(pitch - np.sign(pitch or 1.0) * args.offset))
-        shift = problem.x0 - neighbour.x0
         ipopt = solve_shooting(problem)
         source = solve_shooting(neighbour)
-        ipopt_warm = solve_shooting(problem, guess=(source.xs + shift, source.us), duals=source.duals)
+        ipopt_warm = solve_shooting(problem, guess=(shifted(problem, source), source.us), duals=source.duals)
         rows.append(("ipopt", pitch, ipopt, ipopt_warm, ipopt.cost))
         for name, options in DDP_VARIANTS.items():
             cold = solve_ddp(problem, options, functions=functions)
             source = solve_ddp(neighbour, options, functions=functions)
-            warm = solve_ddp(problem, options, guess=(source.xs + shift, source.us), functions=functions)
+            warm = solve_ddp(problem, options, guess=(shifted(problem, source), source.us), functions=functions)
             rows.append((name, pitch, cold, warm, ipopt.cost))
             for kind, solution in (("cold", cold), ("warm", warm)):
                 breakdown.append((name, pitch, kind, solution))

@@ -25,6 +25,7 @@ import time
 
 import numpy as np
 
+from cheetah_ocp.guesses import shifted
 from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.problem import Limits, Problem
 from cheetah_ocp.shooting import ShootingOptions, shooting_nlp
@@ -81,8 +82,7 @@ def main() -> None:
             neighbour = base.with_initial_pitch(np.deg2rad(pitch - np.sign(pitch or 1) * 5.0))
             reference = solve(neighbour, options)  # first: a process's first solve also builds the solver
             colds = [solve(problem, options) for _ in range(args.repeats)]
-            shifted = reference.xs + (problem.x0 - neighbour.x0)
-            guess = (shifted, reference.us)
+            guess = (shifted(problem, reference), reference.us)
             kinds = [("cold", colds), ("warm", [solve(problem, options, guess=guess) for _ in range(args.repeats)])]
             if backend in ("ipopt", "ip"):  # these also take the neighbour's multipliers
                 kinds.append(("warm+duals", [solve(problem, options, guess=guess, duals=reference.duals)

@@ -48,7 +48,7 @@ import numpy as np
 
 from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.guesses import check_repair_depth, checked_guess, repaired, repaired_guess
+from cheetah_ocp.guesses import REPAIR_MARGIN, check_repair_depth, checked_guess, repaired
 from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
@@ -488,7 +488,7 @@ def solve_ddp(
                           f"(links closer than {problem.limits.self_collision_clearance} m)")
     repaired_nodes = None
     if guess is not None and options.repair_depth is not None:
-        (xs, _), deep, _ = repaired_guess(problem, (xs, us), options.repair_depth, compiled)
+        xs, deep = repaired(problem, xs, problem.x0, options.repair_depth, REPAIR_MARGIN, compiled=compiled)
         xs, shallow = repaired(problem, xs, problem.x0, 0.0, options.bound_push, compiled=compiled)
         repaired_nodes = deep + shallow
     if solver.collides(xs):

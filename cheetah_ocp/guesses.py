@@ -19,6 +19,7 @@ import numpy as np
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.ocp_functions import ocp_functions
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
+from cheetah_ocp.trajectory import Solution
 
 Guess = tuple[np.ndarray, np.ndarray]
 
@@ -47,6 +48,16 @@ def checked_guess(problem: Problem, guess: Guess) -> Guess:
     if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
         raise SolverError("warm start holds non-finite values")
     return xs, us
+
+
+def shifted(problem: Problem, other: Solution) -> np.ndarray:
+    """Another drop's solution states (N+1, 10) moved by the change of x0 [rad, rad/s].
+
+    The guess the benchmarks, the experiments and the CLI's ``--guess`` take from a
+    neighbouring drop's solution (measured better than its states as they are, whose
+    first interval then carries the whole change of x0).
+    """
+    return other.xs + (problem.x0 - other.problem.x0)
 
 
 def check_repair_depth(depth: float | None) -> None:

@@ -44,7 +44,7 @@ import numpy as np
 from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.dynamics import rk4
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.guesses import check_repair_depth, checked_guess, repaired_guess
+from cheetah_ocp.guesses import check_repair_depth, repaired_guess
 from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_entries, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
@@ -741,8 +741,11 @@ def solve_interior_point(
     N, nx, nu = problem.N, problem.nx, problem.nu
     functions = ocp_functions(problem, compiled)
     stats: dict = {"hessian": options.hessian}
+    iterations, solve_time, mu = 0, 0.0, options.mu_warm
     if guess is not None:
-        checked_guess(problem, guess)
+        (xs, us), count, solve_time = repaired_guess(problem, guess, options.repair_depth, compiled)
+        if options.repair_depth is not None:
+            stats["repaired_nodes"] = count
     if duals is not None:
         shapes = [(N, nx), (N, 2 * nu), (N, 2 * nu + functions.nc)]
         if len(duals) != 3 or [np.shape(d) for d in duals] != shapes:
@@ -753,12 +756,7 @@ def solve_interior_point(
     if functions.nc and np.asarray(functions.collision(problem.x0[JOINT_ANGLES])).min() < 0:
         raise SolverError("the initial joint angles violate the self-collision constraint "
                           f"(links closer than {problem.limits.self_collision_clearance} m)")
-    iterations, solve_time, mu = 0, 0.0, options.mu_warm
-    if guess is not None:
-        (xs, us), count, solve_time = repaired_guess(problem, guess, options.repair_depth, compiled)
-        if options.repair_depth is not None:
-            stats["repaired_nodes"] = count
-    else:
+    if guess is None:
         xs, us = (np.array(a, dtype=float) for a in problem.cold_start_guess())
         mu = options.mu_init
         inner = problem.in_collision_free_box() if options.start == "collision_free_box" else None

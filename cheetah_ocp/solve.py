@@ -20,6 +20,7 @@ import numpy as np
 from cheetah_ocp.ddp import DDPOptions
 from cheetah_ocp.exceptions import CheetahOcpError, SolverFailedError
 from cheetah_ocp.files import to_json
+from cheetah_ocp.guesses import shifted
 from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.model import VARIANTS, load_planar_model
 from cheetah_ocp.multistart import check_symmetric_box, solve_multistart
@@ -144,15 +145,15 @@ def _options(args: argparse.Namespace) -> SolverOptions:
 
 
 def _guess(path: Path, problem: Problem) -> tuple[np.ndarray, np.ndarray]:
-    """A trajectory file's states, shifted to start at the problem's x0, and its torques.
+    """A trajectory file's states, shifted to start at the problem's x0 (``guesses.shifted``), and its torques.
 
-    The shift is that of ``bench_solve.py``'s warm starts; a file of another horizon or dt is refused.
+    A file of another horizon or dt is refused.
     """
     loaded = load_solution(path)
     if not (math.isclose(loaded.problem.dt, problem.dt) and loaded.problem.N == problem.N):
         raise _InputError(f"--guess {path}: its horizon and dt are {loaded.problem.horizon:g} s and "
                           f"{loaded.problem.dt:g} s, the problem's {problem.horizon:g} s and {problem.dt:g} s")
-    return loaded.xs + (problem.x0 - loaded.xs[0]), loaded.us
+    return shifted(problem, loaded), loaded.us
 
 
 def _solve(problem: Problem, options: SolverOptions, compiled: bool, starts: int, symmetric: bool,

@@ -21,6 +21,7 @@ import dataclasses
 
 import numpy as np
 
+from cheetah_ocp.guesses import shifted
 from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.multistart import random_starts
 from cheetah_ocp.problem import Problem
@@ -42,8 +43,7 @@ def _drop(pitch_deg: float) -> Problem:
 
 def _warm(problem: Problem, previous: Solution) -> Solution:
     """Solve from the optimum of another drop: states shifted by the change of x0, its multipliers."""
-    shifted = previous.xs + (problem.x0 - previous.problem.x0)
-    return solve(problem, OPTIONS, guess=(shifted, previous.us), duals=previous.duals)
+    return solve(problem, OPTIONS, guess=(shifted(problem, previous), previous.us), duals=previous.duals)
 
 
 def _row(label: str, pitch: float, solution: Solution) -> str:

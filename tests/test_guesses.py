@@ -10,7 +10,7 @@ import pytest
 from cheetah_ocp.collision import CLEARANCE, collision_checker
 from cheetah_ocp.ddp import DDPOptions
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.guesses import checked_guess, repaired
+from cheetah_ocp.guesses import checked_guess, repaired, shifted
 from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.ocp_functions import ocp_functions
 from cheetah_ocp.problem import JOINT_ANGLES, Limits, Problem, standing_state
@@ -191,3 +191,12 @@ def test_ddp_starts_from_another_solvers_optimum(boots):
     assert from_ipopt.cost == pytest.approx(ipopt.cost, rel=1e-6)
     from_ip = solve(boots, DDPOptions(), guess=(ip.xs, ip.us))
     assert from_ip.converged and from_ip.stats["repaired_nodes"] == 0 and from_ip.iterations <= 3
+
+
+def test_shifted_moves_a_neighbours_solution_to_the_drop(boots):
+    """``shifted``: another drop's states moved by the change of x0, so they start at this drop's x0."""
+    neighbour = boots.with_initial_state(boots.x0 + np.r_[0.05, 0.1, np.zeros(8)])
+    other = solve(neighbour, InteriorPointOptions())
+    xs = shifted(boots, other)
+    np.testing.assert_allclose(xs[0], boots.x0, atol=1e-12)
+    np.testing.assert_allclose(xs - other.xs, np.tile(boots.x0 - neighbour.x0, (len(xs), 1)), atol=1e-12)
