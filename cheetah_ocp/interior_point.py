@@ -13,10 +13,15 @@ mapped call of the compiled stage functions. Nothing runs in Python per stage.
 - Hessian: the cost's (constant), the barrier's ``J' Sigma J``, the margins'
   curvature ``-lam' d2 h`` at the nodes within ``curvature_distance`` of contact, and
   the dynamics' curvature ``nu' d2 F``: of the explicit midpoint step by default
-  (``"midpoint"``: it differs from RK4's by O(dt^3); evaluated with the RK4 step and
-  its Jacobian in one compiled Function, 1.3 ms more than the Jacobian alone for the
-  500 stages, against 14 ms for RK4's own curvature, ``"exact"``), or none
-  (``"gauss_newton"``, definite by construction). Regularised by ``delta I`` until
+  (``"midpoint"``: it differs from RK4's by O(dt^3)), or RK4's own (``"exact"``), or
+  none (``"gauss_newton"``, definite by construction). With ``"midpoint"`` the Newton
+  system also takes the midpoint step's Jacobian (relative difference from RK4's
+  3e-6 to 3e-5), while the gaps, the stationarity ``grad + (dF/dz)' nu`` and the
+  stopping test use RK4's (its adjoint, one reverse sweep), and the gradient of the
+  Newton system gets ``(dF/dz - dF_mid/dz)' nu``: so the iterates converge to the
+  KKT point of the RK4 transcription (an adjoint-corrected inexact Newton method).
+  The four are one compiled Function: 55.6k instructions a stage against 79.1k with
+  RK4's Jacobian. Regularised by ``delta I`` until
   every ``Q_uu`` of the sweep is definite (Ipopt's inertia correction, read from the
   Riccati pivots).
 - Globalisation: Ipopt's filter line search (Wachter and Biegler 2006) on the
@@ -178,14 +183,13 @@ _MIDPOINT: dict[tuple[str, float, bool], ca.Function] = {}
 
 
 def _midpoint_derivatives(problem: Problem, functions: OcpFunctions, compiled: bool) -> ca.Function:
-    """``(x, u, nu) -> (x_next, dF/dz, h)``: the RK4 step and its Jacobian, and the midpoint step's curvature.
+    """``(x, u, nu) -> (x_next, dF_mid/dz, (dF/dz)' nu, h)``: RK4's step and adjoint, the midpoint step's derivatives.
 
-    ``h`` is the upper triangle of the Hessian of ``nu' F_mid(x, u)`` w.r.t. z (in the
-    order of ``upper_triangle(nz)``), ``F_mid = x + dt f(x + dt/2 f(x, u), u)`` the
-    explicit midpoint step, whose curvature differs from RK4's by O(dt^3). One SX
-    Function, so that the compiler shares the evaluations of f and of its derivatives
-    at x and at the midpoint between the two: measured, 5.0 ms for the 500 stages
-    against 6.3 ms for ``step_jac`` and the curvature apart (two threads).
+    ``F_mid = x + dt f(x + dt/2 f(x, u), u)`` is the explicit midpoint step, whose
+    derivatives differ from RK4's by O(dt^3); ``h`` is the upper triangle of the
+    Hessian of ``nu' F_mid(x, u)`` w.r.t. z (in the order of ``upper_triangle(nz)``).
+    One SX Function, so that the compiler shares the evaluations of f and of its
+    derivatives at x and at the midpoint between the two.
     """
     key = (problem.model_fingerprint(), problem.dt, compiled)
     if key not in _MIDPOINT:
@@ -193,10 +197,12 @@ def _midpoint_derivatives(problem: Problem, functions: OcpFunctions, compiled: b
         x, u, lam = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("nu", nx)
         z = ca.vertcat(x, u)
         x_next = rk4(f, x, u, dt)
-        hess = ca.densify(ca.hessian(ca.dot(lam, dt * f(x + 0.5 * dt * f(x, u), u)), z)[0])
-        function = ca.Function("cat_step_jac_midpoint_hess", [x, u, lam],
-                               [x_next, ca.densify(ca.jacobian(x_next, z)), upper_entries(hess, nx + nu)],
-                               ["x", "u", "nu"], ["x_next", "jac", "hess_upper"])
+        midpoint = x + dt * f(x + 0.5 * dt * f(x, u), u)
+        hess = ca.densify(ca.hessian(ca.dot(lam, midpoint), z)[0])
+        function = ca.Function("cat_step_adjoint_midpoint_derivatives", [x, u, lam],
+                               [x_next, ca.densify(ca.jacobian(midpoint, z)), ca.jtimes(x_next, z, lam, True),
+                                upper_entries(hess, nx + nu)],
+                               ["x", "u", "nu"], ["x_next", "jac_midpoint", "adjoint", "hess_upper"])
         _MIDPOINT[key] = compile_functions([function], "cheetah_ocp_midpoint")[0] if compiled else function
     return _MIDPOINT[key]
 
@@ -218,7 +224,7 @@ class _Evaluator:
         shapes = [(N, nx), (N, nu), (N, nx)]
         if self.hessian == "midpoint":
             self.step_derivatives = Buffered(mapped(_midpoint_derivatives(problem, functions, compiled)), shapes,
-                                             [(N, nx), (N, nz, nx), (N, self.n_upper)])
+                                             [(N, nx), (N, nz, nx), (N, nz), (N, self.n_upper)])
         else:
             self.step_jac = Buffered(mapped(functions.step_jac), shapes[:2], [(N, nx), (N, nz, nx)])
         if self.hessian == "exact":
@@ -231,17 +237,20 @@ class _Evaluator:
             self._collision_hess = functions.collision_hess
         self.riccati, self.model = buffered_sweeps(*_sweep_stages(nx, nu, compiled), nx, nu, N)
 
-    def dynamics(self, xs: np.ndarray, us: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """RK4 steps (N, nx), their Jacobians transposed (N, nz, nx) and the dynamics' curvature (N, n_upper).
+    def dynamics(self, xs: np.ndarray, us: np.ndarray,
+                 nu: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """RK4 steps (N, nx), the Newton system's Jacobians transposed (N, nz, nx), RK4's adjoint, the curvature.
 
-        The curvature is that of ``nu' F``, F as ``hessian`` says (zero for Gauss-Newton).
+        The Jacobians are RK4's, or the midpoint step's with ``hessian="midpoint"``; the
+        adjoint ``(dF/dz)' nu`` (N, nz) is RK4's; the curvature (N, n_upper) that of
+        ``nu' F``, F as ``hessian`` says (zero for Gauss-Newton).
         """
         if self.hessian == "midpoint":
             return tuple(out.copy() for out in self.step_derivatives(xs, us, nu))
         x_next, jac_t = (out.copy() for out in self.step_jac(xs, us))
         curvature = (self.step_hess(xs, us, nu)[0].copy() if self.hessian == "exact" else
                      np.zeros((self.N, self.n_upper)))
-        return x_next, jac_t, curvature
+        return x_next, jac_t, (jac_t @ nu[:, :, None])[:, :, 0], curvature
 
     def margin_hess(self, joints: np.ndarray, mu: np.ndarray) -> np.ndarray:
         """Upper triangles of the Hessians of ``mu_k' h(q_k)`` for a few nodes (n, 4), (n, nc) -> (n, 10).
@@ -311,7 +320,7 @@ class _InteriorPoint:
         """Constraint values and first derivatives at p, and the scaled cost gradient."""
         start = time.perf_counter()
         fns, N, nu = self.functions, self.N, self.nu
-        x_next, jac_t, dyn_curvature = self.ev.dynamics(p.xs[:-1], p.us, p.nu_dyn)
+        x_next, jac_t, adjoint, dyn_curvature = self.ev.dynamics(p.xs[:-1], p.us, p.nu_dyn)
         self.timers["dynamics"] += time.perf_counter() - start
         start = time.perf_counter()
         q = p.xs[1:, JOINT_ANGLES]
@@ -326,6 +335,9 @@ class _InteriorPoint:
         lin = {
             "gaps": x_next - p.xs[1:],
             "jac_t": jac_t,
+            "adjoint": adjoint,
+            # what makes the Newton system's fixed point RK4's KKT point (zero with RK4's Jacobians)
+            "correction": adjoint - (jac_t @ p.nu_dyn[:, :, None])[:, :, 0],
             "dyn_curvature": dyn_curvature,
             "c_u": c_u,
             "c_q": c_q,
@@ -339,7 +351,7 @@ class _InteriorPoint:
     def stationarity(self, p: _Point, lin: dict) -> float:
         """Largest entry of the gradient of the Lagrangian w.r.t. the free variables (x_0 is fixed)."""
         nx, nu = self.nx, self.nu
-        r = lin["grad"] + (lin["jac_t"] @ p.nu_dyn[:, :, None])[:, :, 0]
+        r = lin["grad"] + lin["adjoint"]
         r[1:, :nx] -= p.nu_dyn[:-1]
         r[:, nx:] -= p.lam_u[:, :nu] - p.lam_u[:, nu:]
         joint_force = (p.lam_q[:, None, :] @ lin["J_q"])[:, 0]  # (N, nu) on nodes 1..N
@@ -382,7 +394,7 @@ class _InteriorPoint:
         J_q = lin["J_q"]
         joint_grad = -(gamma_q[:, None, :] @ J_q)[:, 0]  # (N, nu), nodes 1..N
         joint_hess = (J_q * sigma_q[:, :, None]).transpose(0, 2, 1) @ J_q + margin_curvature  # nodes 1..N
-        lz = lin["grad"].copy()
+        lz = lin["grad"] + lin["correction"]
         lz[:, nx:] -= gamma_u[:, :nu] - gamma_u[:, nu:]
         lz[1:, JOINT_ANGLES] += joint_grad[:-1]
         h_upper = lin["dyn_curvature"].copy()
@@ -511,7 +523,8 @@ class _InteriorPoint:
         Returns:
             (alpha, trial point, step), or None when no such step exists.
         """
-        flat = {**lin, "grad": np.zeros_like(lin["grad"]), "grad_N": np.zeros_like(lin["grad_N"])}
+        flat = {**lin, "grad": np.zeros_like(lin["grad"]), "grad_N": np.zeros_like(lin["grad_N"]),
+                "correction": np.zeros_like(lin["correction"])}
         step = self.newton_step(p, flat, mu, self.delta, self.condense(p, flat, mu, margin_curvature))
         if step is None:
             return None

@@ -230,27 +230,39 @@ def test_other_hessians_reach_the_same_optimum(hessian, name, rel, problems, ip)
     _assert_within_limits(solution)
 
 
-def test_midpoint_derivatives_are_rk4s_jacobian_and_the_midpoint_steps_curvature(boxed, functions):
-    """The fused stage Function (compiled, as the solver uses it): its step and Jacobian are
-    ``step_jac``'s (uncompiled MX), its curvature the finite-difference Hessian of nu' F_mid."""
+def test_midpoint_derivatives_are_rk4s_step_and_adjoint_and_the_midpoint_steps_jacobian_and_curvature(
+        boxed, functions):
+    """The fused stage Function (compiled, as the solver uses it): its step and its adjoint
+    ``(dF/dz)' nu`` are RK4's (``step_jac``, uncompiled MX); its Jacobian and curvature are the
+    finite-difference derivatives of the midpoint step F_mid, whose Jacobian differs from RK4's."""
     fns = functions["boxed"]
     fused = _midpoint_derivatives(boxed, ocp_functions(boxed), compiled=True)
     f, dt = fns.dynamics.f, boxed.dt
     rows, cols = upper_triangle(14)
     rng = np.random.default_rng(3)
+
+    def midpoint(z):
+        xz, uz = z[:10], z[10:]
+        return xz + dt * np.asarray(f(xz + 0.5 * dt * np.asarray(f(xz, uz)).ravel(), uz)).ravel()
+
     for _ in range(3):
         x = boxed.x0 + rng.normal(scale=[0.3, 2.0, 0.3, 0.3, 0.3, 0.3, 5.0, 5.0, 5.0, 5.0])
         u, lam = rng.uniform(-30.0, 30.0, 4), rng.normal(size=10)
-        x_next, jac, upper = (np.asarray(out) for out in fused(x, u, lam))
+        x_next, jac, adjoint, upper = (np.asarray(out) for out in fused(x, u, lam))
         ref_next, ref_jac = (np.asarray(out) for out in fns.step_jac(x, u))
         np.testing.assert_allclose(x_next, ref_next, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(jac, ref_jac, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(adjoint.ravel(), ref_jac.T @ lam, rtol=1e-10, atol=1e-10)
+        z, h = np.concatenate([x, u]), 1e-5
+        fd_jac = np.column_stack([(midpoint(z + h * e) - midpoint(z - h * e)) / (2 * h) for e in np.eye(14)])
+        np.testing.assert_allclose(jac, fd_jac, rtol=1e-6, atol=1e-8)
+        # RK4's Jacobian differs by O(dt^3): measured 3e-6 to 3e-5 of its largest entry.
+        gap = np.abs(jac - ref_jac).max()
+        assert 1e-9 < gap < 1e-3 * np.abs(ref_jac).max()
 
         def phi(z, lam=lam):
-            xz, uz = z[:10], z[10:]
-            return float(lam @ (xz + dt * np.asarray(f(xz + 0.5 * dt * np.asarray(f(xz, uz)).ravel(), uz)).ravel()))
+            return float(lam @ midpoint(z))
 
-        z, h = np.concatenate([x, u]), 1e-4
+        h = 1e-4
         hess = np.zeros((14, 14))
         for i in range(14):
             for j in range(i, 14):
@@ -263,18 +275,24 @@ def test_midpoint_derivatives_are_rk4s_jacobian_and_the_midpoint_steps_curvature
 @pytest.mark.parametrize("hessian", ["midpoint", "exact", "gauss_newton"])
 def test_evaluator_returns_each_hessians_dynamics_derivatives(hessian, easy, functions):
     """What the solver evaluates for all stages at once, against the uncompiled stage functions
-    called stage by stage: the RK4 step, its Jacobian (transposed) and the chosen curvature."""
+    called stage by stage: the RK4 step and its adjoint, the Newton system's Jacobian (transposed:
+    RK4's, or close to it for the midpoint step) and the chosen curvature."""
     fns = functions["easy"]
     evaluator = _solver(easy, InteriorPointOptions(hessian=hessian), compiled=True).ev
     rng = np.random.default_rng(4)
     xs = easy.x0 + rng.normal(scale=0.2, size=(easy.N, 10))
     us, nu = rng.uniform(-20.0, 20.0, (easy.N, 4)), rng.normal(size=(easy.N, 10))
-    x_next, jac_t, curvature = evaluator.dynamics(xs, us, nu)
+    x_next, jac_t, adjoint, curvature = evaluator.dynamics(xs, us, nu)
     rows, cols = upper_triangle(14)
     for k in (0, 17, easy.N - 1):
         ref_next, ref_jac = (np.asarray(out) for out in fns.step_jac(xs[k], us[k]))
         np.testing.assert_allclose(x_next[k], ref_next.ravel(), rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(jac_t[k], ref_jac.T, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(adjoint[k], ref_jac.T @ nu[k], rtol=1e-10, atol=1e-10)
+        if hessian == "midpoint":
+            gap = np.abs(jac_t[k] - ref_jac.T).max()
+            assert 0.0 < gap < 1e-3 * np.abs(ref_jac).max()
+        else:
+            np.testing.assert_allclose(jac_t[k], ref_jac.T, rtol=1e-10, atol=1e-10)
         rk4_curvature = np.asarray(fns.step_hess(xs[k], us[k], nu[k])).ravel()
         if hessian == "gauss_newton":
             assert np.all(curvature[k] == 0.0)
