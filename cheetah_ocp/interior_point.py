@@ -78,6 +78,13 @@ class InteriorPointOptions:
             129 / 128 iterations in 1.5 / 1.8 s, 0.005 m 137 / 127 in 1.7 / 1.7 s,
             every node 137 / 125 in 2.1 / 2.3 s; none 190 at +90 and a line-search
             failure at -90.
+        curvature_reuse: a node's margins' Hessians are evaluated again only once its
+            joints have moved more than this [rad] (infinity norm) since they were; the
+            current multipliers weigh them (the gradients stay exact). Measured on 13
+            drops (-90 to 90 deg every 15 deg, 2026-12-17): 0.01 took 1089 / 450 iterations
+            cold / warm in all, in 29.0 / 14.0 s, against 1089 / 471 in 30.8 / 16.4 s with
+            0 (every near node evaluated at each iteration), and 0.05 1098 / 451; at +90 deg
+            warm 840 evaluations against 2675, the same 27 iterations.
         tol: tolerance on the scaled KKT error.
         max_iter: iteration cap.
         mu_init: initial barrier weight (of the scaled objective).
@@ -121,6 +128,7 @@ class InteriorPointOptions:
 
     hessian: Hessian = "midpoint"
     curvature_distance: float = 0.01
+    curvature_reuse: float = 0.01
     tol: float = 1e-8
     max_iter: int = 500
     mu_init: float = 1e-1
@@ -141,6 +149,8 @@ class InteriorPointOptions:
             raise SolverError(f"unknown hessian '{self.hessian}' (expected midpoint, exact or gauss_newton)")
         if not self.curvature_distance >= 0:
             raise SolverError(f"curvature_distance must be >= 0, got {self.curvature_distance}")
+        if not self.curvature_reuse >= 0:
+            raise SolverError(f"curvature_reuse must be >= 0, got {self.curvature_reuse}")
         if self.start not in ("collision_free_box", "rest"):
             raise SolverError(f"unknown start '{self.start}' (expected collision_free_box or rest)")
         if not (0 < self.mu_factor < 1 and self.mu_superlinear > 1
@@ -233,8 +243,8 @@ class _Evaluator:
         if nc:
             self.margin = Buffered(mapped(functions.collision), [(N, nu)], [(N, nc)])
             self.margin_jac = Buffered(mapped(functions.collision_jac), [(N, nu)], [(N, nc), (N, nu, nc)])
-            self._margin_hess: dict[int, Buffered] = {}
-            self._collision_hess = functions.collision_hess
+            self._margin_hessians: dict[int, Buffered] = {}
+            self._collision_hessians = functions.collision_hessians
         self.riccati, self.model = buffered_sweeps(*_sweep_stages(nx, nu, compiled), nx, nu, N)
 
     def dynamics(self, xs: np.ndarray, us: np.ndarray,
@@ -252,21 +262,22 @@ class _Evaluator:
                      np.zeros((self.N, self.n_upper)))
         return x_next, jac_t, (jac_t @ nu[:, :, None])[:, :, 0], curvature
 
-    def margin_hess(self, joints: np.ndarray, mu: np.ndarray) -> np.ndarray:
-        """Upper triangles of the Hessians of ``mu_k' h(q_k)`` for a few nodes (n, 4), (n, nc) -> (n, 10).
+    def margin_hessians(self, joints: np.ndarray) -> np.ndarray:
+        """Upper triangles of each margin's Hessian for a few nodes: (n, 4) -> (n, nc, 10).
 
         Evaluated by a map over the smallest multiple of N/16 nodes that holds them (padded).
         """
         n, nu = joints.shape
         chunk = max(1, self.N // 16)
         size = min(self.N, chunk * -(-n // chunk))
-        if size not in self._margin_hess:
-            self._margin_hess[size] = Buffered(self.mapped(self._collision_hess, size) if size > 1 else
-                                               self._collision_hess, [(size, nu), (size, mu.shape[1])],
-                                               [(size, nu * (nu + 1) // 2)])
-        padded_q, padded_mu = np.repeat(joints[:1], size, axis=0), np.zeros((size, mu.shape[1]))
-        padded_q[:n], padded_mu[:n] = joints, mu
-        return self._margin_hess[size](padded_q, padded_mu)[0][:n].copy()
+        if size not in self._margin_hessians:
+            function = self._collision_hessians
+            nc = function.size2_out(0)
+            self._margin_hessians[size] = Buffered(self.mapped(function, size) if size > 1 else function,
+                                                   [(size, nu)], [(size, nc, nu * (nu + 1) // 2)])
+        padded = np.repeat(joints[:1], size, axis=0)
+        padded[:n] = joints
+        return self._margin_hessians[size](padded)[0][:n].copy()
 
 
 class _InteriorPoint:
@@ -290,13 +301,16 @@ class _InteriorPoint:
         joint_entries = (rows >= q0) & (rows < JOINT_ANGLES.stop) & (cols >= q0) & (cols < JOINT_ANGLES.stop)
         self.joint_entries = np.flatnonzero(joint_entries)
         self.joint_pairs = (rows[joint_entries] - q0, cols[joint_entries] - q0)
-        self.hess4 = upper_triangle(self.nu)  # the order of collision_hess's entries
+        self.hess4 = upper_triangle(self.nu)  # the order of collision_hessians's entries
         self.box = np.hstack([np.full((self.N, self.nu), -np.inf), np.full((self.N, self.nu), np.inf)])
         self.margin_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (q, margins, Jacobian)
+        # (joints where each node's margins' Hessians were evaluated (N, nu), those Hessians (N, nc, 10))
+        self.hessian_cache: tuple[np.ndarray, np.ndarray] | None = None
         # dynamics: steps, Jacobians, curvature; margins: the margins' values, Jacobians and curvature
         # (with the constraint values and cost gradient) at the iterates, the trials' in line_search
         self.timers = {"dynamics": 0.0, "margins": 0.0, "riccati": 0.0, "line_search": 0.0}
-        self.counts = {"riccati_sweeps": 0, "trial_points": 0, "mu_updates": 0, "feasibility_steps": 0}
+        self.counts = {"riccati_sweeps": 0, "trial_points": 0, "mu_updates": 0, "feasibility_steps": 0,
+                       "margin_hessians": 0}
 
     # --- constraint values -------------------------------------------------------------
     def constraints(self, xs: np.ndarray, us: np.ndarray,
@@ -363,6 +377,9 @@ class _InteriorPoint:
     def margin_curvature(self, p: _Point, lin: dict) -> np.ndarray:
         """The margins' curvature ``-lam' d2 h`` on nodes 1..N (N, nu, nu), zero far from contact.
 
+        Each margin's Hessian is evaluated at the nodes within ``curvature_distance`` of
+        contact, and kept for the next iterations while the node's joints stay within
+        ``curvature_reuse`` of where it was evaluated; the current multipliers weigh them.
         (The dynamics' curvature comes with the linearisation, ``lin["dyn_curvature"]``.)
         """
         start = time.perf_counter()
@@ -371,7 +388,15 @@ class _InteriorPoint:
             margins_now = np.minimum(lin["c_q"][:, 2 * self.nu:], p.s_q[:, 2 * self.nu:])
             near = np.flatnonzero(margins_now.min(axis=1) < self.options.curvature_distance)
             if len(near):
-                upper = self.ev.margin_hess(p.xs[near + 1, JOINT_ANGLES], -p.lam_q[near, 2 * self.nu:])
+                q = p.xs[near + 1, JOINT_ANGLES]
+                kept_q, kept = self.hessian_cache
+                with np.errstate(invalid="ignore"):  # NaN: never evaluated
+                    fresh = ~(np.abs(q - kept_q[near]).max(axis=1) <= self.options.curvature_reuse)
+                if np.any(fresh):
+                    kept[near[fresh]] = self.ev.margin_hessians(q[fresh])
+                    kept_q[near[fresh]] = q[fresh]
+                    self.counts["margin_hessians"] += int(np.count_nonzero(fresh))
+                upper = np.einsum("nc,nce->ne", -p.lam_q[near, 2 * self.nu:], kept[near])
                 rows, cols = self.hess4
                 block = np.zeros((len(near), self.nu, self.nu))
                 block[:, rows, cols] = upper
@@ -593,6 +618,8 @@ class _InteriorPoint:
             p.nu_dyn, p.lam_u, p.lam_q = (np.array(d, dtype=float) for d in duals)
         self.delta = self.delta_last = 0.0
         self.margin_cache = None
+        self.hessian_cache = (np.full((self.N, self.nu), np.nan),
+                              np.zeros((self.N, self.nc, self.nu * (self.nu + 1) // 2)))
         filter_ = _Filter()
         status, converged, iterations = "max_iter", False, 0
         mu_final = self.options.tol / 10

@@ -46,6 +46,8 @@ class OcpFunctions:
         collision_jac: ``joints -> (margins, d margins / d joints (nc, 4))``.
         collision_hess: ``(joints, mu) -> h``, upper triangle (column-major) of the
             Hessian of ``mu' margins`` w.r.t. the joints, 10 numbers.
+        collision_hessians: ``joints -> (10, nc)``, the same upper triangle of each
+            margin's Hessian (a column per margin).
         collision_pairs: the pairs of bodies behind the margins.
     """
 
@@ -63,6 +65,7 @@ class OcpFunctions:
     collision_graph: ca.Function | None = None
     collision_jac: ca.Function | None = None
     collision_hess: ca.Function | None = None
+    collision_hessians: ca.Function | None = None
     collision_pairs: tuple[tuple[str, str], ...] = ()
 
     @property
@@ -211,9 +214,12 @@ def _collision_functions(problem: Problem, compiled: bool) -> dict:
                     ["joints"], ["margin", "jac"]),
         ca.Function("collision_hess", [joints, mu], [upper_entries(hess, problem.nu)],
                     ["joints", "mu"], ["hess_upper"]),
+        ca.Function("collision_hessians", [joints],
+                    [ca.horzcat(*[upper_entries(ca.densify(ca.hessian(margin[i], joints)[0]), problem.nu)
+                                  for i in range(margin.numel())])], ["joints"], ["hess_upper"]),
     ]
     graph = functions[0]
     if compiled:
         functions = compile_functions(functions, "cheetah_ocp_collision")
     return {"collision": functions[0], "collision_graph": graph, "collision_jac": functions[1],
-            "collision_hess": functions[2], "collision_pairs": bounds.pairs}
+            "collision_hess": functions[2], "collision_hessians": functions[3], "collision_pairs": bounds.pairs}

@@ -163,6 +163,15 @@ def test_derivatives_match_finite_differences():
         fd = np.column_stack([(mu @ np.asarray(fns.collision_jac(q + h * e)[1]) - mu @ np.asarray(
             fns.collision_jac(q - h * e)[1])) / (2 * h) for e in np.eye(4)])
         np.testing.assert_allclose(hess, fd, atol=1e-4)
+        # Each margin's Hessian (the IP keeps them to weigh by later multipliers): they add up
+        # to the weighted one, and the first alone is the finite difference of its gradient.
+        each = np.asarray(fns.collision_hessians(q))  # (10, nc)
+        np.testing.assert_allclose(each @ mu, upper, rtol=1e-10, atol=1e-10)
+        first = np.zeros((4, 4))
+        first[rows, cols] = first[cols, rows] = each[:, 0]
+        fd = np.column_stack([(np.asarray(fns.collision_jac(q + h * e)[1])[0] - np.asarray(
+            fns.collision_jac(q - h * e)[1])[0]) / (2 * h) for e in np.eye(4)])
+        np.testing.assert_allclose(first, fd, atol=1e-4)
 
 
 def test_optimum_stops_at_the_clearance(checker):

@@ -304,6 +304,29 @@ def test_evaluator_returns_each_hessians_dynamics_derivatives(hessian, easy, fun
     assert len(rows) == curvature.shape[1] == len(cols)
 
 
+def test_margins_curvature_reuse_reaches_the_same_optimum_with_fewer_evaluations(boots, ip):
+    """Each margin's Hessian is kept while its node moves less than ``curvature_reuse``: the
+    gradients stay exact, so the optimum is the same as with every Hessian evaluated afresh
+    (``curvature_reuse=0``), with fewer evaluations; the kept ones do not leak into the next solve."""
+    fresh = solve_interior_point(boots, InteriorPointOptions(curvature_reuse=0.0))
+    reused = ip["boots"]  # the default, 0.01 rad
+    assert fresh.converged and reused.converged
+    assert reused.cost == pytest.approx(fresh.cost, rel=1e-9)
+    np.testing.assert_allclose(reused.xs, fresh.xs, atol=1e-6)
+    # Measured: 34 evaluations afresh against 11 kept up to 0.01 rad, the same 18 iterations.
+    assert 0 < reused.stats["margin_hessians"] < 0.5 * fresh.stats["margin_hessians"]
+    # A warm solve does not depend on what the solver (shared by problems of one structure) solved
+    # before: after a drop 0.002 rad away, whose Hessians would be kept if they leaked, and after
+    # one 0.5 rad away, the same iterates bit for bit.
+    guess = (reused.xs, reused.us)
+    warm = []
+    for shift in (0.002, 0.5):
+        solve_interior_point(boots.with_initial_state(boots.x0 + shift * np.eye(10)[0]))
+        warm.append(solve_interior_point(boots, guess=guess, duals=reused.duals))
+    assert warm[0].iterations == warm[1].iterations
+    np.testing.assert_array_equal(warm[0].xs, warm[1].xs)
+
+
 def test_inertia_correction_follows_ipopts_rule(easy, monkeypatch):
     """The sequence of delta trials, with a stub sweep that is definite from a threshold on:
     zero first, then 1e-4 cost_scale growing by 100; after a regularised iteration delta_last / 3
@@ -438,6 +461,7 @@ def test_bad_duals_are_refused(easy, ip):
 @pytest.mark.parametrize(("options", "message"), [
     ({"hessian": "bogus"}, "unknown hessian 'bogus'"),
     ({"curvature_distance": -1.0}, "curvature_distance must be >= 0"),
+    ({"curvature_reuse": float("nan")}, "curvature_reuse must be >= 0"),
     ({"start": "x"}, "unknown start 'x'"),
     ({"mu_factor": 1.5}, r"mu_factor must be in \(0, 1\)"),
     ({"mu_factor": 0.0}, r"mu_factor must be in \(0, 1\)"),
