@@ -533,9 +533,9 @@ def test_cli_multistart_with_ip(capsys):
 
 def test_feasibility_step_rescues_a_failed_line_search(planar_model):
     """Full size (N = 500): the +90 deg drop warm-started from the 85 deg optimum as it is (not
-    shifted, no multipliers). Without the feasibility step its line search failed after 11
-    iterations (cost 1340.9, infeasible); with it, one such step and convergence to the
-    optimum of the cold start (measured: 45 iterations, cost 1555.69 against 1555.64)."""
+    shifted, no multipliers). Without the feasibility step its line search failed after 7
+    iterations (cost 1338.06, infeasible); with it, one such step and convergence to the
+    optimum of the cold start (measured: 39 iterations, cost 1556.10 against 1555.72)."""
     problem = Problem(model=planar_model).with_initial_pitch(np.deg2rad(90.0))
     neighbour = solve_interior_point(problem.with_initial_pitch(np.deg2rad(85.0)))
     warm = solve_interior_point(problem, guess=(neighbour.xs, neighbour.us))
