@@ -78,9 +78,10 @@ class InteriorPointOptions:
             129 / 128 iterations in 1.5 / 1.8 s, 0.005 m 137 / 127 in 1.7 / 1.7 s,
             every node 137 / 125 in 2.1 / 2.3 s; none 190 at +90 and a line-search
             failure at -90.
-        curvature_reuse: a node's margins' Hessians are evaluated again only once its
-            joints have moved more than this [rad] (infinity norm) since they were; the
-            current multipliers weigh them (the gradients stay exact). Measured on 13
+        curvature_reuse: a node's margins' Hessians are evaluated again once its joints
+            have moved this far [rad] (infinity norm) since they were, and kept until then,
+            weighed by the current multipliers (the gradients stay exact); 0 evaluates
+            them afresh at every iteration. Measured on 13
             drops (-90 to 90 deg every 15 deg, 2026-12-17): 0.01 took 1089 / 450 iterations
             cold / warm in all, in 29.0 / 14.0 s, against 1089 / 471 in 30.8 / 16.4 s with
             0 (every near node evaluated at each iteration), and 0.05 1098 / 451; at +90 deg
@@ -312,6 +313,12 @@ class _InteriorPoint:
         self.counts = {"riccati_sweeps": 0, "trial_points": 0, "mu_updates": 0, "feasibility_steps": 0,
                        "margin_hessians": 0}
 
+    def reset_caches(self) -> None:
+        """Forget the margins' values, Jacobians and Hessians kept from earlier iterates (a new run)."""
+        self.margin_cache = None
+        self.hessian_cache = (np.full((self.N, self.nu), np.nan),
+                              np.zeros((self.N, self.nc, self.nu * (self.nu + 1) // 2)))
+
     # --- constraint values -------------------------------------------------------------
     def constraints(self, xs: np.ndarray, us: np.ndarray,
                     margins: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -391,7 +398,7 @@ class _InteriorPoint:
                 q = p.xs[near + 1, JOINT_ANGLES]
                 kept_q, kept = self.hessian_cache
                 with np.errstate(invalid="ignore"):  # NaN: never evaluated
-                    fresh = ~(np.abs(q - kept_q[near]).max(axis=1) <= self.options.curvature_reuse)
+                    fresh = ~(np.abs(q - kept_q[near]).max(axis=1) < self.options.curvature_reuse)
                 if np.any(fresh):
                     kept[near[fresh]] = self.ev.margin_hessians(q[fresh])
                     kept_q[near[fresh]] = q[fresh]
@@ -542,7 +549,7 @@ class _InteriorPoint:
         definite, Hessian), backtracked from the fraction to the boundary until it reduces
         the infeasibility by 0.1 %: a cheap stand-in for Ipopt's restoration phase.
         Measured: it rescued the warm start of the +90 deg drop from the unshifted
-        neighbouring optimum (no multipliers), whose line search failed after 11
+        neighbouring optimum (no multipliers), whose line search failed after 7
         iterations; it does not rescue starts whose links overlap.
 
         Returns:
@@ -617,9 +624,7 @@ class _InteriorPoint:
         if duals is not None:
             p.nu_dyn, p.lam_u, p.lam_q = (np.array(d, dtype=float) for d in duals)
         self.delta = self.delta_last = 0.0
-        self.margin_cache = None
-        self.hessian_cache = (np.full((self.N, self.nu), np.nan),
-                              np.zeros((self.N, self.nc, self.nu * (self.nu + 1) // 2)))
+        self.reset_caches()
         filter_ = _Filter()
         status, converged, iterations = "max_iter", False, 0
         mu_final = self.options.tol / 10

@@ -20,6 +20,7 @@ from cheetah_ocp.interior_point import (
     InteriorPointOptions,
     _Filter,
     _midpoint_derivatives,
+    _Point,
     _solver,
     solve_interior_point,
 )
@@ -304,6 +305,82 @@ def test_evaluator_returns_each_hessians_dynamics_derivatives(hessian, easy, fun
     assert len(rows) == curvature.shape[1] == len(cols)
 
 
+def _point_at(solver, solution) -> _Point:
+    """An iterate at a solution: its states, torques and multipliers, slacks at the bounds' values
+    (at least mu / lam, the solution's complementarity)."""
+    nu, lam_u, lam_q = solution.duals
+    _, c_u, c_q = solver.constraints(solution.xs, solution.us)
+    mu = solution.stats["mu"]
+    return _Point(xs=solution.xs.copy(), us=solution.us.copy(), s_u=np.maximum(c_u, mu / lam_u),
+                  s_q=np.maximum(c_q, mu / lam_q), lam_u=lam_u.copy(), lam_q=lam_q.copy(), nu_dyn=nu.copy())
+
+
+def test_the_adjoint_correction_makes_rk4s_optimum_the_fixed_point(easy):
+    """From the exact Newton method's optimum (RK4's Jacobian and curvature) with its multipliers,
+    one Newton step with the midpoint step's Jacobian stays there: the correction
+    (dF/dz - dF_mid/dz)' nu makes it so. Without it the step moves away. Measured: 8e-10 rad and
+    6e-9 N m with the correction, 5e-3 and 3e-2 without."""
+    exact = solve_interior_point(easy, InteriorPointOptions(hessian="exact"))
+    assert exact.converged
+    solver = _solver(easy, InteriorPointOptions(), compiled=True)
+    p = _point_at(solver, exact)
+    lin = solver.linearise(p)
+    mu = exact.stats["mu"]
+    assert solver.stationarity(p, lin) < 1e-9  # RK4's stationarity, at RK4's optimum
+    assert np.abs(lin["correction"]).max() > 1e-7  # the two Jacobians differ
+    moves = []
+    for terms in (lin, {**lin, "correction": np.zeros_like(lin["correction"])}):
+        step = solver.newton_step(p, terms, mu, 0.0, solver.condense(p, terms, mu, solver.margin_curvature(p, terms)))
+        assert step is not None
+        moves.append(max(np.abs(step["dxs"]).max(), np.abs(step["dus"]).max()))
+    assert moves[0] < 1e-7 < 1e-3 < moves[1]
+
+
+def test_margin_curvature_weighs_each_margins_hessian_where_it_was_evaluated(boots, ip, functions):
+    """At the nodes near contact the curvature is -lam' d2h, from Hessians evaluated at the
+    nodes' joints, or, for nodes moved less than curvature_reuse since, at the joints where they
+    were evaluated (the uncompiled weighted Hessian as reference); zero elsewhere."""
+    fns = functions["boots"]
+    solver = _solver(boots, InteriorPointOptions(), compiled=True)
+    solver.reset_caches()
+    p = _point_at(solver, ip["boots"])
+    nu_ = boots.nu
+
+    def near_nodes(point, lin):
+        margins = np.minimum(lin["c_q"][:, 2 * nu_:], point.s_q[:, 2 * nu_:])
+        return np.flatnonzero(margins.min(axis=1) < solver.options.curvature_distance)
+
+    def expected(joints, lam):
+        upper = np.asarray(fns.collision_hess(joints, -lam)).ravel()
+        rows, cols = upper_triangle(nu_)
+        block = np.zeros((nu_, nu_))
+        block[rows, cols] = block[cols, rows] = upper
+        return block
+
+    lin = solver.linearise(p)
+    near = near_nodes(p, lin)
+    assert 4 <= len(near) < boots.N
+    curvature = solver.margin_curvature(p, lin)
+    for k in range(boots.N):
+        reference = expected(p.xs[k + 1, JOINT_ANGLES], p.lam_q[k, 2 * nu_:]) if k in near else 0.0
+        np.testing.assert_allclose(curvature[k], reference, rtol=1e-9, atol=1e-12)
+    # Move half of the near nodes by 5 mrad (kept) and the other half by 20 mrad (evaluated
+    # again), and change every multiplier: the kept Hessians are weighed by the new multipliers.
+    evaluated = solver.counts["margin_hessians"]
+    moved = dataclasses.replace(p, xs=p.xs.copy(), lam_q=1.5 * p.lam_q)
+    little, far = near[::2], near[1::2]
+    moved.xs[little + 1, JOINT_ANGLES] += 0.005
+    moved.xs[far + 1, JOINT_ANGLES] += 0.02
+    lin = solver.linearise(moved)
+    now_near = near_nodes(moved, lin)
+    curvature = solver.margin_curvature(moved, lin)
+    for k in np.intersect1d(now_near, near):
+        where = p if k in little else moved
+        np.testing.assert_allclose(curvature[k], expected(where.xs[k + 1, JOINT_ANGLES], moved.lam_q[k, 2 * nu_:]),
+                                   rtol=1e-9, atol=1e-12)
+    assert solver.counts["margin_hessians"] - evaluated == len(np.setdiff1d(now_near, np.intersect1d(now_near, little)))
+
+
 def test_margins_curvature_reuse_reaches_the_same_optimum_with_fewer_evaluations(boots, ip):
     """Each margin's Hessian is kept while its node moves less than ``curvature_reuse``: the
     gradients stay exact, so the optimum is the same as with every Hessian evaluated afresh
@@ -323,7 +400,8 @@ def test_margins_curvature_reuse_reaches_the_same_optimum_with_fewer_evaluations
     for shift in (0.002, 0.5):
         solve_interior_point(boots.with_initial_state(boots.x0 + shift * np.eye(10)[0]))
         warm.append(solve_interior_point(boots, guess=guess, duals=reused.duals))
-    assert warm[0].iterations == warm[1].iterations
+    assert warm[0].iterations == warm[1].iterations > 0
+    assert warm[0].stats["margin_hessians"] > 0
     np.testing.assert_array_equal(warm[0].xs, warm[1].xs)
 
 
