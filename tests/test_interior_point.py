@@ -11,6 +11,7 @@ than the differences measured on this machine (quoted next to each).
 import dataclasses
 import json
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -234,13 +235,19 @@ def test_other_hessians_reach_the_same_optimum(hessian, name, rel, problems, ip)
 def test_midpoint_derivatives_are_rk4s_step_and_adjoint_and_the_midpoint_steps_jacobian_and_curvature(
         boxed, functions):
     """The fused stage Function (compiled, as the solver uses it): its step and its adjoint
-    ``(dF/dz)' nu`` are RK4's (``step_jac``, uncompiled MX); its Jacobian and curvature are the
-    finite-difference derivatives of the midpoint step F_mid, whose Jacobian differs from RK4's."""
+    ``(dF/dz)' nu`` are RK4's (``step_jac``, uncompiled MX); its Jacobian and curvature (by the
+    chain rule through the midpoint) are CasADi's of the composed midpoint step F_mid to rounding,
+    and its finite-difference derivatives; the Jacobian differs from RK4's."""
     fns = functions["boxed"]
     fused = _midpoint_derivatives(boxed, ocp_functions(boxed), compiled=True)
     f, dt = fns.dynamics.f, boxed.dt
     rows, cols = upper_triangle(14)
     rng = np.random.default_rng(3)
+    xs, us, ws = ca.SX.sym("x", 10), ca.SX.sym("u", 4), ca.SX.sym("w", 10)
+    zs = ca.vertcat(xs, us)
+    composed = xs + dt * f(xs + 0.5 * dt * f(xs, us), us)
+    symbolic = ca.Function("composed", [xs, us, ws], [ca.jacobian(composed, zs),
+                                                      ca.hessian(ca.dot(ws, composed), zs)[0]])
 
     def midpoint(z):
         xz, uz = z[:10], z[10:]
@@ -250,6 +257,10 @@ def test_midpoint_derivatives_are_rk4s_step_and_adjoint_and_the_midpoint_steps_j
         x = boxed.x0 + rng.normal(scale=[0.3, 2.0, 0.3, 0.3, 0.3, 0.3, 5.0, 5.0, 5.0, 5.0])
         u, lam = rng.uniform(-30.0, 30.0, 4), rng.normal(size=10)
         x_next, jac, adjoint, upper = (np.asarray(out) for out in fused(x, u, lam))
+        exact_jac, exact_hess = (np.asarray(ca.densify(out)) for out in symbolic(x, u, lam))
+        np.testing.assert_allclose(jac, exact_jac, rtol=0, atol=1e-12 * np.abs(exact_jac).max())
+        np.testing.assert_allclose(upper.ravel(), exact_hess[rows, cols], rtol=0,
+                                   atol=1e-12 * np.abs(exact_hess).max())
         ref_next, ref_jac = (np.asarray(out) for out in fns.step_jac(x, u))
         np.testing.assert_allclose(x_next, ref_next, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(adjoint.ravel(), ref_jac.T @ lam, rtol=1e-10, atol=1e-10)
