@@ -48,7 +48,7 @@ import casadi as ca
 import numpy as np
 
 from cheetah_ocp.codegen import compile_functions
-from cheetah_ocp.dynamics import rk4
+from cheetah_ocp.dynamics import MIDPOINT_TABLEAU, explicit_rk_derivatives, rk4
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.guesses import check_repair_depth, repaired_guess
 from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_entries, upper_triangle
@@ -197,35 +197,20 @@ _MIDPOINT: dict[tuple[str, float, bool], ca.Function] = {}
 def _midpoint_derivatives(problem: Problem, functions: OcpFunctions, compiled: bool) -> ca.Function:
     """``(x, u, nu) -> (x_next, dF_mid/dz, (dF/dz)' nu, h)``: RK4's step and adjoint, the midpoint step's derivatives.
 
-    ``F_mid = x + dt f(x_m, u)``, ``x_m = x + dt/2 f(x, u)``, is the explicit midpoint
-    step, whose derivatives differ from RK4's by O(dt^3); ``h`` is the upper triangle of
-    the Hessian of ``nu' F_mid(x, u)`` w.r.t. z = (x, u) (in the order of
-    ``upper_triangle(nz)``). Both by the chain rule through ``(x_m, u)``, whose Jacobian
-    is ``M = [I + dt/2 f_x, dt/2 f_u; 0, I]`` (f's derivatives at (x, u)):
-    ``dF_mid/dz = [I 0] + dt f_z(x_m, u) M`` and
-    ``h = dt M' d2(nu' f)(x_m, u) M + dt^2/2 d2(w' f)(x, u)`` with ``w = f_x(x_m, u)' nu``:
-    32.4k instructions against 55.6k for CasADi's Hessian of the composed step (the
-    same values to rounding, tested), 4.1 against 7.6 ms for 500 stages on two threads.
-    One SX Function, so that the compiler shares f's evaluations and derivatives.
+    ``F_mid = x + dt f(x + dt/2 f(x, u), u)`` is the explicit midpoint step, whose
+    derivatives differ from RK4's by O(dt^3); ``h`` is the upper triangle of the Hessian
+    of ``nu' F_mid(x, u)`` w.r.t. z = (x, u) (in the order of ``upper_triangle(nz)``).
+    Both by the chain rule through the midpoint (``dynamics.explicit_rk_derivatives``):
+    32.4k instructions a stage against 55.6k with CasADi's Hessian of the composed
+    step, 4.1 against 7.6 ms for 500 stages on two threads (2026-12-17). One SX
+    Function, so that the compiler shares f's evaluations and derivatives.
     """
     key = (problem.model_fingerprint(), problem.dt, compiled)
     if key not in _MIDPOINT:
         nx, nu, dt, f = problem.nx, problem.nu, problem.dt, functions.dynamics.f
         x, u, lam = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("nu", nx)
         z = ca.vertcat(x, u)
-        # f's Jacobian and weighted Hessian w.r.t. z, at any point
-        xa, ua, wa = ca.SX.sym("xa", nx), ca.SX.sym("ua", nu), ca.SX.sym("wa", nx)
-        za = ca.vertcat(xa, ua)
-        f_z = ca.Function("f_z", [xa, ua], [ca.densify(ca.jacobian(f(xa, ua), za))])
-        f_zz = ca.Function("f_zz", [xa, ua, wa], [ca.densify(ca.hessian(ca.dot(wa, f(xa, ua)), za)[0])])
-        x_m = x + 0.5 * dt * f(x, u)
-        jac = f_z(x, u)
-        M = ca.vertcat(ca.horzcat(ca.SX.eye(nx) + 0.5 * dt * jac[:, :nx], 0.5 * dt * jac[:, nx:]),
-                       ca.horzcat(ca.SX.zeros(nu, nx), ca.SX.eye(nu)))
-        jac_m = f_z(x_m, u)
-        jac_midpoint = ca.horzcat(ca.SX.eye(nx), ca.SX.zeros(nx, nu)) + dt * ca.mtimes(jac_m, M)
-        hess = (dt * ca.mtimes([M.T, f_zz(x_m, u, lam), M])
-                + 0.5 * dt**2 * f_zz(x, u, ca.mtimes(jac_m[:, :nx].T, lam)))
+        _, jac_midpoint, hess = explicit_rk_derivatives(f, x, u, lam, dt, MIDPOINT_TABLEAU)
         x_next = rk4(f, x, u, dt)
         function = ca.Function("cat_step_adjoint_midpoint_derivatives", [x, u, lam],
                                [x_next, jac_midpoint, ca.jtimes(x_next, z, lam, True),

@@ -17,7 +17,7 @@ import numpy as np
 
 from cheetah_ocp.codegen import compile_functions
 from cheetah_ocp.collision_constraints import CollisionConstraints
-from cheetah_ocp.dynamics import FallingCatDynamics, falling_cat_dynamics, rk4
+from cheetah_ocp.dynamics import RK4_TABLEAU, FallingCatDynamics, explicit_rk_derivatives, falling_cat_dynamics, rk4
 from cheetah_ocp.problem import Problem
 
 T = TypeVar("T")
@@ -159,17 +159,16 @@ def _step_functions(problem: Problem, compiled: bool) -> tuple:
     nx, nu = problem.nx, problem.nu
     x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
     step = ca.Function("cat_step", [x, u], [dynamics.step(x, u, problem.dt)], ["x", "u"], ["x_next"])
-    # Derivatives through an MX graph of four calls of f: built from f's own
-    # derivatives, they stay small (an inlined SX Hessian is ~130k instructions).
-    xm, um, lam = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("lam", nx)
-    z = ca.vertcat(xm, um)
-    x_next = rk4(dynamics.f, xm, um, problem.dt)
-    hess = ca.densify(ca.hessian(ca.dot(lam, x_next), z)[0])
-    upper = upper_entries(hess, nx + nu)
-    step_jac = ca.Function("cat_step_jac", [xm, um], [x_next, ca.densify(ca.jacobian(x_next, z))],
-                           ["x", "u"], ["x_next", "jac"])
-    step_hess = ca.Function("cat_step_hess", [xm, um, lam], [upper], ["x", "u", "lam"], ["hess_upper"])
-    step_graph = ca.Function("cat_step_graph", [xm, um], [x_next], ["x", "u"], ["x_next"])
+    # The derivatives by the chain rule through RK4's four stages (``explicit_rk_derivatives``):
+    # 59k instructions for the Hessian, 3.3 times faster compiled than CasADi's of the composed step.
+    lam = ca.SX.sym("lam", nx)
+    x_next, jac, hess = explicit_rk_derivatives(dynamics.f, x, u, lam, problem.dt, RK4_TABLEAU)
+    step_jac = ca.Function("cat_step_jac", [x, u], [x_next, jac], ["x", "u"], ["x_next", "jac"], {"cse": True})
+    step_hess = ca.Function("cat_step_hess", [x, u, lam], [upper_entries(hess, nx + nu)], ["x", "u", "lam"],
+                            ["hess_upper"], {"cse": True})
+    # An MX graph of four calls of f, for symbolic use (the shooting NLP's constraints).
+    xm, um = ca.MX.sym("x", nx), ca.MX.sym("u", nu)
+    step_graph = ca.Function("cat_step_graph", [xm, um], [rk4(dynamics.f, xm, um, problem.dt)], ["x", "u"], ["x_next"])
     if compiled:
         step, step_jac, step_hess = compile_functions([step, step_jac, step_hess], "cheetah_ocp_stage")
     return dynamics, step, step_graph, step_jac, step_hess

@@ -7,7 +7,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from cheetah_ocp.dynamics import FallingCatDynamics, RigidBodyDynamics, falling_cat_dynamics
+from cheetah_ocp.dynamics import (
+    MIDPOINT_TABLEAU,
+    RK4_TABLEAU,
+    FallingCatDynamics,
+    RigidBodyDynamics,
+    explicit_rk_derivatives,
+    falling_cat_dynamics,
+    rk4,
+)
 from cheetah_ocp.model import PlanarModel
 
 N_STATES = 200
@@ -205,3 +213,28 @@ def test_step_hessian_stays_compact(planar_model):
         plus, minus = (_vec(G((zv + s * e)[:10], (zv + s * e)[10:], lv, 1e-3)) for s in (1, -1))
         fd[:, j] = (plus - minus) / (2 * h)
     assert np.linalg.norm(fd - hv, np.inf) <= 1e-5 * np.linalg.norm(hv, np.inf)
+
+
+@pytest.mark.parametrize("scheme", ["rk4", "midpoint"])
+def test_explicit_rk_derivatives_are_casadis_of_the_composed_step(dynamics, scheme):
+    """The chain rule through the stages gives the step, its Jacobian and the Hessian of
+    ``lam' F`` that CasADi's differentiation of the composed step gives, to rounding, and in
+    fewer instructions (RK4: 59k for the Hessian against 157k)."""
+    f, dt = dynamics.f, 1e-3
+    x, u, lam = ca.SX.sym("x", 10), ca.SX.sym("u", 4), ca.SX.sym("lam", 10)
+    z = ca.vertcat(x, u)
+    tableau, composed = ((RK4_TABLEAU, rk4(f, x, u, dt)) if scheme == "rk4" else
+                         (MIDPOINT_TABLEAU, x + dt * f(x + 0.5 * dt * f(x, u), u)))
+    step, jac, hess = explicit_rk_derivatives(f, x, u, lam, dt, tableau)
+    ours = ca.Function("ours", [x, u, lam], [step, jac, hess], {"cse": True})
+    ours_hess = ca.Function("ours_hess", [x, u, lam], [hess], {"cse": True})
+    theirs = ca.Function("theirs", [x, u, lam], [composed, ca.jacobian(composed, z),
+                                                 ca.hessian(ca.dot(lam, composed), z)[0]])
+    theirs_hess = ca.Function("theirs_hess", [x, u, lam], [ca.hessian(ca.dot(lam, composed), z)[0]])
+    assert ours_hess.n_instructions() < 0.6 * theirs_hess.n_instructions()
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        args = (_random_x(rng), rng.uniform(-30.0, 30.0, 4), rng.normal(size=10))
+        for mine, reference in zip(ours(*args), theirs(*args), strict=True):
+            mine, reference = np.asarray(ca.densify(mine)), np.asarray(ca.densify(reference))
+            np.testing.assert_allclose(mine, reference, rtol=0, atol=1e-12 * max(1.0, np.abs(reference).max()))
