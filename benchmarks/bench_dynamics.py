@@ -1,14 +1,14 @@
 """Cost of the falling-cat dynamics in CasADi: graph sizes and evaluation times.
 
 For the stage functions the solvers use (``ocp_functions``: RK4 step, its
-Jacobian w.r.t. (x, u), the exact Hessian of lambda' step, built as an MX graph of
-four calls of f) and, for contrast, the same Hessian with RK4 inlined into one
-SX graph (what to avoid), and the self-collision bounds with their Jacobian and
-Hessian (``collision_constraints``): instruction counts and the median time of one stage
-inside a serial ``map`` over 500 stages (what a shooting transcription pays), in
-CasADi's virtual machine (VM) and compiled to C (``codegen``, cached), next to
-pinocchio.aba and pinocchio.computeABADerivatives on the same 7-DoF model, all in
-one run.
+Jacobian w.r.t. (x, u), the exact Hessian of lambda' step, built by the chain rule
+through RK4's four stages, ``dynamics.explicit_rk_derivatives``) and, for contrast,
+the same Hessian by CasADi's differentiation of RK4 inlined into one SX graph, and
+the self-collision bounds with their Jacobian and Hessian (``collision_constraints``):
+instruction counts and the median time of one stage inside a serial ``map`` over 500
+stages (what a shooting transcription pays), in CasADi's virtual machine (VM) and
+compiled to C (``codegen``, cached), next to pinocchio.aba and
+pinocchio.computeABADerivatives on the same 7-DoF model, all in one run.
 
     python benchmarks/bench_dynamics.py [--model hardware|paper] [--no-compile]
 """

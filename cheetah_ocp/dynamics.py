@@ -300,9 +300,10 @@ def explicit_rk_derivatives(f: ca.Function, x: ca.SX, u: ca.SX, lam: ca.SX, dt: 
     the stages' adjoints ``w_i = d(lam' F)/dk_i = dt b_i lam + dt sum_{l > i} a_li f_x(p_l)' w_l``
     come from one reverse sweep; and, everything but f being linear, the Hessian is
     ``sum_i M_i' d2(w_i' f)(p_i) M_i``. For RK4 that is 59k instructions (with common
-    subexpressions merged) against 157k for CasADi's Hessian of the composed step, and
-    11 against 37 ms compiled for 500 stages (2026-12-17); the same values to rounding
-    (tested). dt in s, x and u in the units of f.
+    subexpressions merged) against 130k for CasADi's Hessian of the composed SX step
+    (157k for the MX graph of four calls of f, expanded, which the solvers used before),
+    and 11 against 37 ms compiled for 500 stages against that MX graph (2026-12-17); the
+    same values to rounding (tested). dt in s, x and u in the units of f.
     """
     a, b = tableau
     nx, nu = x.numel(), u.numel()

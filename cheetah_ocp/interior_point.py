@@ -21,8 +21,8 @@ mapped call of the compiled stage functions. Nothing runs in Python per stage.
   Newton system gets ``(dF/dz - dF_mid/dz)' nu``: so the iterates converge to the
   KKT point of the RK4 transcription (an adjoint-corrected inexact Newton method).
   The four are one compiled Function, the midpoint step's derivatives by the chain rule
-  through the midpoint: 32.4k instructions a stage (55.6k with CasADi's Hessian of the
-  composed step, 79.1k with RK4's Jacobian). Regularised by ``delta I`` until
+  through the midpoint: 32.3k instructions a stage (46.1k with CasADi's derivatives of the
+  composed step, both with common subexpressions merged; 79.1k with RK4's Jacobian). Regularised by ``delta I`` until
   every ``Q_uu`` of the sweep is definite (Ipopt's inertia correction, read from the
   Riccati pivots).
 - Globalisation: Ipopt's filter line search (Wachter and Biegler 2006) on the
@@ -201,9 +201,10 @@ def _midpoint_derivatives(problem: Problem, functions: OcpFunctions, compiled: b
     derivatives differ from RK4's by O(dt^3); ``h`` is the upper triangle of the Hessian
     of ``nu' F_mid(x, u)`` w.r.t. z = (x, u) (in the order of ``upper_triangle(nz)``).
     Both by the chain rule through the midpoint (``dynamics.explicit_rk_derivatives``):
-    32.4k instructions a stage against 55.6k with CasADi's Hessian of the composed
-    step, 4.1 against 7.6 ms for 500 stages on two threads (2026-12-17). One SX
-    Function, so that the compiler shares f's evaluations and derivatives.
+    32.3k instructions a stage against 46.1k with CasADi's derivatives of the composed
+    step (both with common subexpressions merged; 55.6k without, as before), about 3.6
+    against 5.2 ms for 500 stages on two threads (2026-12-17, medians of three runs in
+    turn). One SX Function, so that the compiler shares f's evaluations and derivatives.
     """
     key = (problem.model_fingerprint(), problem.dt, compiled)
     if key not in _MIDPOINT:

@@ -219,7 +219,7 @@ def test_step_hessian_stays_compact(planar_model):
 def test_explicit_rk_derivatives_are_casadis_of_the_composed_step(dynamics, scheme):
     """The chain rule through the stages gives the step, its Jacobian and the Hessian of
     ``lam' F`` that CasADi's differentiation of the composed step gives, to rounding, and in
-    fewer instructions (RK4: 59k for the Hessian against 157k)."""
+    fewer instructions (RK4: 59k for the Hessian against 130k)."""
     f, dt = dynamics.f, 1e-3
     x, u, lam = ca.SX.sym("x", 10), ca.SX.sym("u", 4), ca.SX.sym("lam", 10)
     z = ca.vertcat(x, u)

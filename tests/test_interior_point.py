@@ -235,7 +235,7 @@ def test_other_hessians_reach_the_same_optimum(hessian, name, rel, problems, ip)
 def test_midpoint_derivatives_are_rk4s_step_and_adjoint_and_the_midpoint_steps_jacobian_and_curvature(
         boxed, functions):
     """The fused stage Function (compiled, as the solver uses it): its step and its adjoint
-    ``(dF/dz)' nu`` are RK4's (``step_jac``, uncompiled MX); its Jacobian and curvature (by the
+    ``(dF/dz)' nu`` are RK4's (``step_jac``, uncompiled); its Jacobian and curvature (by the
     chain rule through the midpoint) are CasADi's of the composed midpoint step F_mid to rounding,
     and its finite-difference derivatives; the Jacobian differs from RK4's."""
     fns = functions["boxed"]
