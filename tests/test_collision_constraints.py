@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -146,10 +147,14 @@ def test_collisions_are_negative_bounds_of_the_right_pair(bounds, checker):
 
 
 def test_derivatives_match_finite_differences():
+    """The margins' Jacobian and Hessians against finite differences; the Hessians (Jacobians
+    of the Jacobian) also against CasADi's forward-over-reverse Hessian, to rounding."""
     problem = Problem(horizon=0.004)
     fns = build_ocp_functions(problem, compiled=False)
     rng = np.random.default_rng(6)
     h = 1e-6
+    qs, ms = ca.SX.sym("q", 4), ca.SX.sym("mu", fns.nc)
+    reference = ca.Function("reference", [qs, ms], [ca.hessian(ca.dot(ms, fns.collision_graph(qs)), qs)[0]])
     for q in _samples(10, 7):
         jac = np.asarray(fns.collision_jac(q)[1])
         fd = np.column_stack([(np.asarray(fns.collision(q + h * e)) - np.asarray(fns.collision(q - h * e))).ravel()
@@ -163,6 +168,8 @@ def test_derivatives_match_finite_differences():
         fd = np.column_stack([(mu @ np.asarray(fns.collision_jac(q + h * e)[1]) - mu @ np.asarray(
             fns.collision_jac(q - h * e)[1])) / (2 * h) for e in np.eye(4)])
         np.testing.assert_allclose(hess, fd, atol=1e-4)
+        exact = np.asarray(ca.densify(reference(q, mu)))
+        np.testing.assert_allclose(hess, exact, rtol=0, atol=1e-10 * max(1.0, np.abs(exact).max()))
         # Each margin's Hessian (the IP keeps them to weigh by later multipliers): they add up
         # to the weighted one, and the first alone is the finite difference of its gradient.
         each = np.asarray(fns.collision_hessians(q))  # (10, nc)
