@@ -207,9 +207,12 @@ def _collision_functions(problem: Problem, compiled: bool) -> dict:
     mu = ca.SX.sym("mu", bounds.distance.size1_out(0))
     margin = bounds.distance(joints) - clearance
     jac = ca.densify(ca.jacobian(margin, joints))
-    # The Hessians as Jacobians of the (forward-mode) Jacobian, common subexpressions merged:
-    # 67k instructions against 99k for CasADi's forward-over-reverse Hessian, and 21 against
-    # 27 ms compiled for 501 nodes (2026-12-17); the same values to rounding.
+    # Ipopt's weighted Hessian as the Jacobian of the (forward-mode) Jacobian, common
+    # subexpressions merged: 67k instructions against 99k for CasADi's forward-over-reverse
+    # Hessian, and 21 against 27 ms compiled for 501 nodes (2026-12-17); the same values to
+    # rounding. The IP's per-margin Hessians stay CasADi's: in that form, the rounding alone
+    # turned one of the 27 random guesses of experiments/guess_study.py (+90 deg, links
+    # overlapping by 12 mm) into a line-search failure, and they are evaluated at few nodes.
     hess = ca.densify(ca.jacobian(ca.mtimes(jac.T, mu), joints))
     functions = [
         ca.Function("collision", [joints], [margin], ["joints"], ["margin"]),
@@ -217,8 +220,8 @@ def _collision_functions(problem: Problem, compiled: bool) -> dict:
         ca.Function("collision_hess", [joints, mu], [upper_entries(hess, problem.nu)],
                     ["joints", "mu"], ["hess_upper"], {"cse": True}),
         ca.Function("collision_hessians", [joints],
-                    [ca.horzcat(*[upper_entries(ca.densify(ca.jacobian(jac[i, :].T, joints)), problem.nu)
-                                  for i in range(margin.numel())])], ["joints"], ["hess_upper"], {"cse": True}),
+                    [ca.horzcat(*[upper_entries(ca.densify(ca.hessian(margin[i], joints)[0]), problem.nu)
+                                  for i in range(margin.numel())])], ["joints"], ["hess_upper"]),
     ]
     graph = functions[0]
     if compiled:

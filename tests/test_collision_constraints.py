@@ -147,8 +147,9 @@ def test_collisions_are_negative_bounds_of_the_right_pair(bounds, checker):
 
 
 def test_derivatives_match_finite_differences():
-    """The margins' Jacobian and Hessians against finite differences; the Hessians (Jacobians
-    of the Jacobian) also against CasADi's forward-over-reverse Hessian, to rounding."""
+    """The margins' Jacobian and Hessians against finite differences; the weighted Hessian
+    (the Jacobian of the Jacobian) also against CasADi's forward-over-reverse Hessian, to
+    rounding, and the per-margin ones against the weighted one."""
     problem = Problem(horizon=0.004)
     fns = build_ocp_functions(problem, compiled=False)
     rng = np.random.default_rng(6)
