@@ -160,7 +160,8 @@ def _step_functions(problem: Problem, compiled: bool) -> tuple:
     x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
     step = ca.Function("cat_step", [x, u], [dynamics.step(x, u, problem.dt)], ["x", "u"], ["x_next"])
     # The derivatives by the chain rule through RK4's four stages (``explicit_rk_derivatives``):
-    # 59k instructions for the Hessian, 3.3 times faster compiled than CasADi's of the composed step.
+    # 59k instructions for the Hessian, 3.3 times faster compiled than CasADi's Hessian of the
+    # MX graph of four calls of f used before.
     lam = ca.SX.sym("lam", nx)
     x_next, jac, hess = explicit_rk_derivatives(dynamics.f, x, u, lam, problem.dt, RK4_TABLEAU)
     step_jac = ca.Function("cat_step_jac", [x, u], [x_next, jac], ["x", "u"], ["x_next", "jac"], {"cse": True})
@@ -210,9 +211,8 @@ def _collision_functions(problem: Problem, compiled: bool) -> dict:
     # Ipopt's weighted Hessian as the Jacobian of the (forward-mode) Jacobian, common
     # subexpressions merged: 67k instructions against 99k for CasADi's forward-over-reverse
     # Hessian, and 21 against 27 ms compiled for 501 nodes (2026-12-17); the same values to
-    # rounding. The IP's per-margin Hessians stay CasADi's: in that form, the rounding alone
-    # turned one of the 27 random guesses of experiments/guess_study.py (+90 deg, links
-    # overlapping by 12 mm) into a line-search failure, and they are evaluated at few nodes.
+    # rounding. The IP's per-margin Hessians stay CasADi's (docs/solver.md, "Eighth session":
+    # in this form a guess of experiments/guess_study.py failed); the IP evaluates few of them.
     hess = ca.densify(ca.jacobian(ca.mtimes(jac.T, mu), joints))
     functions = [
         ca.Function("collision", [joints], [margin], ["joints"], ["margin"]),
