@@ -186,7 +186,7 @@ def _sweep_stages(nx: int, nu: int, compiled: bool) -> list[ca.Function]:
     """The Riccati and linear-rollout stages (no box on the inputs), built (and compiled) once per process."""
     key = (nx, nu, compiled)
     if key not in _STAGES:
-        stages = [riccati_stage(nx, nu, box_iter=0), model_stage(nx, nu)]
+        stages = [riccati_stage(nx, nu, box_iter=None), model_stage(nx, nu)]
         _STAGES[key] = compile_functions(stages, "cheetah_ocp_ip") if compiled else stages
     return _STAGES[key]
 

@@ -33,16 +33,26 @@ def _cholesky(M: ca.SX) -> tuple[ca.SX, list[ca.SX]]:
     return L, pivots
 
 
+def _forward_substitution(L: ca.SX, B: ca.SX) -> ca.SX:
+    """Solve ``L Y = B``, L lower triangular."""
+    Y = ca.SX.zeros(B.shape)
+    for i in range(L.shape[0]):
+        Y[i, :] = (B[i, :] - sum((L[i, m] * Y[m, :] for m in range(i)), ca.SX.zeros(1, B.shape[1]))) / L[i, i]
+    return Y
+
+
+def _backward_substitution(L: ca.SX, Y: ca.SX) -> ca.SX:
+    """Solve ``L' X = Y``, L lower triangular."""
+    n = L.shape[0]
+    X = ca.SX.zeros(Y.shape)
+    for i in reversed(range(n)):
+        X[i, :] = (Y[i, :] - sum((L[m, i] * X[m, :] for m in range(i + 1, n)), ca.SX.zeros(1, Y.shape[1]))) / L[i, i]
+    return X
+
+
 def _cholesky_solve(L: ca.SX, B: ca.SX) -> ca.SX:
     """Solve ``L L' X = B`` by substitution, L lower triangular."""
-    n = L.shape[0]
-    Y = ca.SX.zeros(B.shape)
-    for i in range(n):
-        Y[i, :] = (B[i, :] - sum((L[i, m] * Y[m, :] for m in range(i)), ca.SX.zeros(1, B.shape[1]))) / L[i, i]
-    X = ca.SX.zeros(B.shape)
-    for i in reversed(range(n)):
-        X[i, :] = (Y[i, :] - sum((L[m, i] * X[m, :] for m in range(i + 1, n)), ca.SX.zeros(1, B.shape[1]))) / L[i, i]
-    return X
+    return _backward_substitution(L, _forward_substitution(L, B))
 
 
 def _free_set(x: ca.SX, grad: ca.SX, lower: ca.SX, upper: ca.SX) -> ca.SX:
@@ -75,7 +85,17 @@ def _projected_newton_step(H: ca.SX, g: ca.SX, lower: ca.SX, upper: ca.SX, x: ca
     return chosen
 
 
-def riccati_stage(nx: int, nu: int, box_iter: int, line_steps: int = 10) -> ca.Function:
+def _symmetric_product(A: ca.SX, B: ca.SX) -> ca.SX:
+    """``A' B`` for a product known to be symmetric: the upper triangle computed, mirrored."""
+    n = A.shape[1]
+    C = ca.SX.zeros(n, n)
+    for j in range(n):
+        for i in range(j + 1):
+            C[i, j] = C[j, i] = ca.dot(A[:, i], B[:, j])
+    return C
+
+
+def riccati_stage(nx: int, nu: int, box_iter: int | None, line_steps: int = 10) -> ca.Function:
     """One stage of the backward pass, as an SX Function to map backwards over the horizon.
 
     Inputs: ``V = [V_x'; vec(V_xx')]`` of the next node (nx + nx^2), the dynamics
@@ -91,7 +111,12 @@ def riccati_stage(nx: int, nu: int, box_iter: int, line_steps: int = 10) -> ca.F
     Args:
         nx, nu: state and input dimensions.
         box_iter: projected-Newton iterations of the box QP, from the unconstrained
-            solution clipped to the box.
+            solution clipped to the box; None for no box (the input is ignored): the
+            unconstrained policy from one Cholesky factor of ``H = Q_uu + reg I`` and
+            ``V`` by its Schur complement (``V_xx = Q_xx - Q_ux' H^-1 Q_ux``, the
+            regularised problem's value function), with the symmetric products
+            computed once: 6.8k instructions a stage (10, 4) against 10.6k
+            before (9.6k for the stage with a box).
         line_steps: step lengths tried in each iteration's projected line search.
     """
     nz = nx + nu
@@ -112,24 +137,32 @@ def riccati_stage(nx: int, nu: int, box_iter: int, line_steps: int = 10) -> ca.F
             curvature[col, row] = h_upper[index]
             index += 1
     lam = Vx + Vxx @ gap
-    Qzz = ca.diag(h_diag) + curvature + F.T @ (Vxx @ F)
+    Qzz = ca.diag(h_diag) + curvature + _symmetric_product(F, Vxx @ F)
     Qz = lz + F.T @ lam
     Qxx, Qux, Quu = Qzz[:nx, :nx], Qzz[nx:, :nx], Qzz[nx:, nx:]
     Qx, Qu = Qz[:nx], Qz[nx:]
     H = Quu + reg * ca.SX.eye(nu)
     L, pivots = _cholesky(H)
-    lower, upper = box[:nu], box[nu:]
-    k = ca.fmin(ca.fmax(-_cholesky_solve(L, Qu), lower), upper)
-    for _ in range(box_iter):
-        k = _projected_newton_step(H, Qu, lower, upper, k, line_steps)
-    grad = Qu + H @ k
-    free = _free_set(k, grad, lower, upper)
-    L_free, _ = _cholesky(_masked(H, free))
-    K = -_cholesky_solve(L_free, free * Qux)  # rows of clamped inputs: zero
-    Vx_new = Qx + K.T @ (Quu @ k) + K.T @ Qu + Qux.T @ k
-    Vxx_new = Qxx + K.T @ Quu @ K + K.T @ Qux + Qux.T @ K
-    Vxx_new = 0.5 * (Vxx_new + Vxx_new.T)
-    flags = ca.vertcat(ca.mmin(ca.vertcat(*pivots)), ca.mmax(ca.fabs(free * grad)))
+    if box_iter is None:
+        Y = _forward_substitution(L, ca.horzcat(Qux, Qu))  # L^-1 [Q_ux, Q_u]
+        gains = -_backward_substitution(L, Y)  # [K, k]
+        K, k = gains[:, :nx], gains[:, nx]
+        Vx_new = Qx - Y[:, :nx].T @ Y[:, nx]
+        Vxx_new = Qxx - _symmetric_product(Y[:, :nx], Y[:, :nx])
+        flags = ca.vertcat(ca.mmin(ca.vertcat(*pivots)), 0)
+    else:
+        lower, upper = box[:nu], box[nu:]
+        k = ca.fmin(ca.fmax(-_cholesky_solve(L, Qu), lower), upper)
+        for _ in range(box_iter):
+            k = _projected_newton_step(H, Qu, lower, upper, k, line_steps)
+        grad = Qu + H @ k
+        free = _free_set(k, grad, lower, upper)
+        L_free, _ = _cholesky(_masked(H, free))
+        K = -_cholesky_solve(L_free, free * Qux)  # rows of clamped inputs: zero
+        Vx_new = Qx + K.T @ (Quu @ k) + K.T @ Qu + Qux.T @ k
+        Vxx_new = Qxx + K.T @ Quu @ K + K.T @ Qux + Qux.T @ K
+        Vxx_new = 0.5 * (Vxx_new + Vxx_new.T)
+        flags = ca.vertcat(ca.mmin(ca.vertcat(*pivots)), ca.mmax(ca.fabs(free * grad)))
     return ca.Function("riccati_stage", [V, F, gap, lz, h_diag, h_upper, box, reg],
                        [ca.vertcat(Vx_new, ca.vec(Vxx_new)), k, K, flags],
                        ["V", "F", "f", "lz", "h_diag", "h_upper", "box", "reg"], ["V_prev", "k", "K", "flags"])
