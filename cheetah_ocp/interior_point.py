@@ -20,6 +20,10 @@ mapped call of the compiled stage functions. Nothing runs in Python per stage.
   stopping test use RK4's (its adjoint, one reverse sweep), and the gradient of the
   Newton system gets ``(dF/dz - dF_mid/dz)' nu``: so the iterates converge to the
   KKT point of the RK4 transcription (an adjoint-corrected inexact Newton method).
+  Once the barrier weight is at its final value (``tol / 10``) the Newton system takes
+  RK4's Jacobian (one more compiled call an iteration): near an optimum with large
+  multipliers the inexact iteration need not contract (the 150 deg drop in the
+  collision-free box came within 5e-8 of the tolerance, then wandered until ``max_iter``).
   The four are one compiled Function, the midpoint step's derivatives by the chain rule
   through the midpoint: 32.3k instructions a stage (46.1k with CasADi's derivatives of the
   composed step, both with common subexpressions merged; 79.1k with RK4's Jacobian). Regularised by ``delta I`` until
@@ -88,7 +92,10 @@ class InteriorPointOptions:
             0 (every near node evaluated at each iteration), and 0.05 1098 / 451; at +90 deg
             warm 840 evaluations against 2675, the same 27 iterations.
         tol: tolerance on the scaled KKT error.
-        max_iter: iteration cap.
+        max_iter: iteration cap of each stage (the collision-free box of a cold start, then
+            the problem). Measured on the 24 drops of ``compare_solvers.py --set beyond``
+            (2026-12-17): 1000 converged 20 (the hardware model in all 18; 150 deg in the
+            mechanical box took 664 iterations), 500 converged 18 (17).
         mu_init: initial barrier weight (of the scaled objective).
         mu_warm: initial barrier weight when a guess is given.
         mu_box_start: initial barrier weight of the solve that starts from the
@@ -105,7 +112,10 @@ class InteriorPointOptions:
             --set beyond`` 1e-3 converged in 19 (the hardware model in all 18) in 105 s, the
             box solved to ``tol`` in 18 (17) in 144 s, while 0.03 converged in 14 (12) and
             1e-4 missed 3 of the 5 hardest: the iterations to the constrained optimum from a
-            loose start scatter.
+            loose start scatter. Re-measured on 2026-12-17 (the code of the eighth session,
+            ``max_iter`` 500; see ``docs/solver.md``, "Ninth session"): 1e-3 / 3e-3 / 1e-2
+            converged in 16 / 15 / 14 of the 24 (hardware 16 / 15 / 14 of 18); 13 drops
+            1083 / 989 / 934 iterations (+-90 deg: 115 / 97, 99 / 103, 91 / 92).
         mu_factor: linear factor of the barrier decrease.
         mu_superlinear: superlinear power of the barrier decrease (Ipopt's is 1.5).
             Measured on 13 drops (-90 to 90 deg every 15 deg): 1.25 took 1423
@@ -132,7 +142,7 @@ class InteriorPointOptions:
     curvature_distance: float = 0.01
     curvature_reuse: float = 0.01
     tol: float = 1e-8
-    max_iter: int = 500
+    max_iter: int = 1000
     mu_init: float = 1e-1
     mu_warm: float = 1e-5
     mu_box_start: float = 1e-3
@@ -239,8 +249,7 @@ class _Evaluator:
         if self.hessian == "midpoint":
             self.step_derivatives = Buffered(mapped(_midpoint_derivatives(problem, functions, compiled)), shapes,
                                              [(N, nx), (N, nz, nx), (N, nz), (N, self.n_upper)])
-        else:
-            self.step_jac = Buffered(mapped(functions.step_jac), shapes[:2], [(N, nx), (N, nz, nx)])
+        self.step_jac = Buffered(mapped(functions.step_jac), shapes[:2], [(N, nx), (N, nz, nx)])
         if self.hessian == "exact":
             self.step_hess = Buffered(mapped(functions.step_hess), shapes, [(N, self.n_upper)])
         self.mapped = mapped
@@ -251,16 +260,19 @@ class _Evaluator:
             self._collision_hessians = functions.collision_hessians
         self.riccati, self.model = buffered_sweeps(*_sweep_stages(nx, nu, compiled), nx, nu, N)
 
-    def dynamics(self, xs: np.ndarray, us: np.ndarray,
-                 nu: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def dynamics(self, xs: np.ndarray, us: np.ndarray, nu: np.ndarray,
+                 rk4_jacobian: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """RK4 steps (N, nx), the Newton system's Jacobians transposed (N, nz, nx), RK4's adjoint, the curvature.
 
-        The Jacobians are RK4's, or the midpoint step's with ``hessian="midpoint"``; the
-        adjoint ``(dF/dz)' nu`` (N, nz) is RK4's; the curvature (N, n_upper) that of
-        ``nu' F``, F as ``hessian`` says (zero for Gauss-Newton).
+        The Jacobians are RK4's, or the midpoint step's with ``hessian="midpoint"`` unless
+        ``rk4_jacobian``; the adjoint ``(dF/dz)' nu`` (N, nz) is RK4's; the curvature
+        (N, n_upper) that of ``nu' F``, F as ``hessian`` says (zero for Gauss-Newton).
         """
         if self.hessian == "midpoint":
-            return tuple(out.copy() for out in self.step_derivatives(xs, us, nu))
+            x_next, jac_t, adjoint, curvature = (out.copy() for out in self.step_derivatives(xs, us, nu))
+            if rk4_jacobian:
+                jac_t = self.step_jac(xs, us)[1].copy()
+            return x_next, jac_t, adjoint, curvature
         x_next, jac_t = (out.copy() for out in self.step_jac(xs, us))
         curvature = (self.step_hess(xs, us, nu)[0].copy() if self.hessian == "exact" else
                      np.zeros((self.N, self.n_upper)))
@@ -340,11 +352,14 @@ class _InteriorPoint:
         return np.hstack([us + self.torque, self.torque - us]), np.hstack(parts)
 
     # --- the Newton step -----------------------------------------------------------------
-    def linearise(self, p: _Point) -> dict:
-        """Constraint values and first derivatives at p, and the scaled cost gradient."""
+    def linearise(self, p: _Point, rk4_jacobian: bool = False) -> dict:
+        """Constraint values and first derivatives at p, and the scaled cost gradient.
+
+        ``rk4_jacobian``: the Newton system takes RK4's Jacobian also with ``hessian="midpoint"``.
+        """
         start = time.perf_counter()
         fns, N, nu = self.functions, self.N, self.nu
-        x_next, jac_t, adjoint, dyn_curvature = self.ev.dynamics(p.xs[:-1], p.us, p.nu_dyn)
+        x_next, jac_t, adjoint, dyn_curvature = self.ev.dynamics(p.xs[:-1], p.us, p.nu_dyn, rk4_jacobian)
         self.timers["dynamics"] += time.perf_counter() - start
         start = time.perf_counter()
         q = p.xs[1:, JOINT_ANGLES]
@@ -632,7 +647,7 @@ class _InteriorPoint:
         status, converged, iterations = "max_iter", False, 0
         mu_final = self.options.tol / 10
         while True:
-            lin = self.linearise(p)
+            lin = self.linearise(p, rk4_jacobian=mu <= mu_final)
             error, barrier_error = self.kkt_errors(p, lin, mu)
             if error <= self.options.tol:
                 status, converged = "converged", True

@@ -295,11 +295,15 @@ def test_evaluator_returns_each_hessians_dynamics_derivatives(hessian, easy, fun
     xs = easy.x0 + rng.normal(scale=0.2, size=(easy.N, 10))
     us, nu = rng.uniform(-20.0, 20.0, (easy.N, 4)), rng.normal(size=(easy.N, 10))
     x_next, jac_t, adjoint, curvature = evaluator.dynamics(xs, us, nu)
+    rk4s_next, rk4s_jac_t, rk4s_adjoint, rk4s_curvature = evaluator.dynamics(xs, us, nu, rk4_jacobian=True)
+    for a, b in ((x_next, rk4s_next), (adjoint, rk4s_adjoint), (curvature, rk4s_curvature)):
+        np.testing.assert_array_equal(a, b)  # only the Jacobian changes
     rows, cols = upper_triangle(14)
     for k in (0, 17, easy.N - 1):
         ref_next, ref_jac = (np.asarray(out) for out in fns.step_jac(xs[k], us[k]))
         np.testing.assert_allclose(x_next[k], ref_next.ravel(), rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(adjoint[k], ref_jac.T @ nu[k], rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(rk4s_jac_t[k], ref_jac.T, rtol=1e-10, atol=1e-10)
         if hessian == "midpoint":
             gap = np.abs(jac_t[k] - ref_jac.T).max()
             assert 0.0 < gap < 1e-3 * np.abs(ref_jac).max()
@@ -314,6 +318,27 @@ def test_evaluator_returns_each_hessians_dynamics_derivatives(hessian, easy, fun
             gap = np.abs(curvature[k] - rk4_curvature).max()
             assert 0.0 < gap <= 1e-2 * np.abs(rk4_curvature).max()
     assert len(rows) == curvature.shape[1] == len(cols)
+
+
+def test_the_end_game_takes_rk4s_jacobian(easy, monkeypatch):
+    """With the midpoint Hessian, the Newton system takes the midpoint step's Jacobian (the adjoint
+    correction non-zero) until the barrier weight is at its final value, and RK4's from then on
+    (the correction zero to rounding): the exact Newton method's end game."""
+    solver = _solver(easy, InteriorPointOptions(), compiled=True)
+    linearise, calls = solver.linearise, []
+
+    def recording(p, rk4_jacobian=False):
+        lin = linearise(p, rk4_jacobian)
+        calls.append((rk4_jacobian, np.abs(lin["correction"]).max(), np.abs(lin["adjoint"]).max()))
+        return lin
+
+    monkeypatch.setattr(solver, "linearise", recording)
+    solution = solve_interior_point(easy)
+    assert solution.converged and len(calls) == solution.iterations + 1
+    flags = [flag for flag, _, _ in calls]
+    assert flags.index(True) > 0 and all(flags[flags.index(True):])  # from some iteration on, to the end
+    for flag, correction, adjoint in calls[1:]:  # (the first iterate has no multipliers yet)
+        assert correction < 1e-12 * adjoint if flag else correction > 1e-9 * adjoint  # measured 1e-16; 5e-8 to 5e-7
 
 
 def _point_at(solver, solution) -> _Point:
