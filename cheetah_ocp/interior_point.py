@@ -23,7 +23,9 @@ mapped call of the compiled stage functions. Nothing runs in Python per stage.
   Once the barrier weight is at its final value (``tol / 10``) the Newton system takes
   RK4's Jacobian (one more compiled call an iteration): near an optimum with large
   multipliers the inexact iteration need not contract (the 150 deg drop in the
-  collision-free box came within 5e-8 of the tolerance, then wandered until ``max_iter``).
+  collision-free box came within 5e-8 of the tolerance, then wandered until ``max_iter``);
+  so it does from the first line search that finds no acceptable trial of the midpoint
+  Jacobian's step on (the step taken again), before any feasibility step.
   The four are one compiled Function, the midpoint step's derivatives by the chain rule
   through the midpoint: 32.3k instructions a stage (46.1k with CasADi's derivatives of the
   composed step, both with common subexpressions merged; 79.1k with RK4's Jacobian). Regularised by ``delta I`` until
@@ -326,7 +328,7 @@ class _InteriorPoint:
         # (with the constraint values and cost gradient) at the iterates, the trials' in line_search
         self.timers = {"dynamics": 0.0, "margins": 0.0, "riccati": 0.0, "line_search": 0.0}
         self.counts = {"riccati_sweeps": 0, "trial_points": 0, "mu_updates": 0, "feasibility_steps": 0,
-                       "margin_hessians": 0}
+                       "margin_hessians": 0, "midpoint_line_search_failures": 0}
 
     def reset_caches(self) -> None:
         """Forget the margins' values, Jacobians and Hessians kept from earlier iterates (a new run)."""
@@ -374,6 +376,7 @@ class _InteriorPoint:
         lin = {
             "gaps": x_next - p.xs[1:],
             "jac_t": jac_t,
+            "rk4_jacobian": rk4_jacobian or self.ev.hessian != "midpoint",
             "adjoint": adjoint,
             # what makes the Newton system's fixed point RK4's KKT point (zero with RK4's Jacobians)
             "correction": adjoint - (jac_t @ p.nu_dyn[:, :, None])[:, :, 0],
@@ -646,8 +649,9 @@ class _InteriorPoint:
         filter_ = _Filter()
         status, converged, iterations = "max_iter", False, 0
         mu_final = self.options.tol / 10
+        rk4_jacobian = False  # set when a step with the midpoint Jacobian finds no acceptable trial
         while True:
-            lin = self.linearise(p, rk4_jacobian=mu <= mu_final)
+            lin = self.linearise(p, rk4_jacobian=rk4_jacobian or mu <= mu_final)
             error, barrier_error = self.kkt_errors(p, lin, mu)
             if error <= self.options.tol:
                 status, converged = "converged", True
@@ -669,6 +673,12 @@ class _InteriorPoint:
             alpha_max = min(_fraction_to_boundary(p.s_u, step["ds_u"], tau),
                             _fraction_to_boundary(p.s_q, step["ds_q"], tau))
             found = self.line_search(p, lin, step, mu, alpha_max, filter_)
+            if found is None and not lin["rk4_jacobian"]:
+                # Near a barrier problem's solution the inexact step need not reduce the
+                # infeasibility: from here on the Newton system takes RK4's Jacobian.
+                rk4_jacobian = True
+                self.counts["midpoint_line_search_failures"] += 1
+                continue
             if found is None:
                 rescue = self.feasibility_step(p, lin, mu, margin_curvature, tau)
                 if rescue is not None:

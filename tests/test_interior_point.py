@@ -341,6 +341,23 @@ def test_the_end_game_takes_rk4s_jacobian(easy, monkeypatch):
         assert correction < 1e-12 * adjoint if flag else correction > 1e-9 * adjoint  # measured 1e-16; 5e-8 to 5e-7
 
 
+def test_a_failed_line_search_of_the_midpoint_step_retries_with_rk4s_jacobian(easy, monkeypatch):
+    """Where no trial of the midpoint Jacobian's step is acceptable, the iteration is taken again
+    with RK4's Jacobian, and so are all later ones, before any feasibility step."""
+    solver = _solver(easy, InteriorPointOptions(), compiled=True)
+    line_search, seen = solver.line_search, []
+
+    def failing_once(p, lin, *args):
+        seen.append(lin["rk4_jacobian"])
+        return None if len(seen) == 3 else line_search(p, lin, *args)
+
+    monkeypatch.setattr(solver, "line_search", failing_once)
+    solution = solve_interior_point(easy)
+    assert solution.converged and solution.stats["midpoint_line_search_failures"] == 1
+    assert seen[:3] == [False, False, False] and len(seen) > 3 and all(seen[3:])
+    assert solution.stats["feasibility_steps"] == 0
+
+
 def _point_at(solver, solution) -> _Point:
     """An iterate at a solution: its states, torques and multipliers, slacks at the bounds' values
     (at least mu / lam, the solution's complementarity)."""
