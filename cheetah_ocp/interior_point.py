@@ -23,9 +23,10 @@ mapped call of the compiled stage functions. Nothing runs in Python per stage.
   Once the barrier weight is at its final value (``tol / 10``) the Newton system takes
   RK4's Jacobian (one more compiled call an iteration): near an optimum with large
   multipliers the inexact iteration need not contract (the 150 deg drop in the
-  collision-free box came within 5e-8 of the tolerance, then wandered until ``max_iter``);
-  so it does from the first line search that finds no acceptable trial of the midpoint
-  Jacobian's step on (the step taken again), before any feasibility step.
+  collision-free box came within 5e-8 of the tolerance, then wandered until ``max_iter``).
+  It also does so for the rest of the solve once a line search finds no acceptable trial
+  of the midpoint Jacobian's step (that iteration is then taken again, before any
+  feasibility step).
   The four are one compiled Function, the midpoint step's derivatives by the chain rule
   through the midpoint: 32.3k instructions a stage (46.1k with CasADi's derivatives of the
   composed step, both with common subexpressions merged; 79.1k with RK4's Jacobian). Regularised by ``delta I`` until
