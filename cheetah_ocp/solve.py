@@ -106,7 +106,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "its states are shifted by the change of the initial state, and its nodes in deep "
                              "self-collision move toward the drop's pose (not with --starts or --symmetric)")
     parser.add_argument("--max-iter", type=int, default=argparse.SUPPRESS,
-                        help="iteration cap of each solver stage (default: the solver's own, 500)")
+                        help="iteration cap of each solver stage "
+                             "(default: the solver's own: 1000 for ip, 500 for the others)")
     parser.add_argument("--horizon", type=_finite, default=0.5, help="horizon [s]")
     parser.add_argument("--dt", type=_finite, default=1e-3, help="RK4 step [s]")
     parser.add_argument("--out", type=Path, help="write the solution to FILE.npz")
