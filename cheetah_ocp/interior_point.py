@@ -139,6 +139,9 @@ class InteriorPointOptions:
             joint errors of 0.05-0.5 rad; 20 with nodes to repair, margins down to -79 mm):
             as they were, 7 ended in line-search failures; repaired, all 41 converged,
             within 1.7 of the optimum's cost (the unrepaired ones as before).
+        screen_distance: a node whose self-collision margins all exceed this [m] is screened
+            out of the iteration until a bound says they may have come within half of it
+            (``_Screen``); None evaluates every node's margins at every iterate.
     """
 
     hessian: Hessian = "midpoint"
@@ -158,6 +161,7 @@ class InteriorPointOptions:
     verbose: bool = False
     start: Start = "collision_free_box"
     repair_depth: float | None = 0.02
+    screen_distance: float | None = 0.1
 
     def __post_init__(self) -> None:
         if self.hessian not in ("midpoint", "exact", "gauss_newton"):
@@ -177,6 +181,8 @@ class InteriorPointOptions:
         if not (self.bound_push > 0 and self.cost_scale > 0):
             raise SolverError("bound_push and cost_scale must be positive")
         check_repair_depth(self.repair_depth)
+        if self.screen_distance is not None and not self.screen_distance > 0:
+            raise SolverError(f"screen_distance must be positive or None, got {self.screen_distance}")
 
 
 @dataclass
@@ -257,10 +263,9 @@ class _Evaluator:
             self.step_hess = Buffered(mapped(functions.step_hess), shapes, [(N, self.n_upper)])
         self.mapped = mapped
         if nc:
-            self.margin = Buffered(mapped(functions.collision), [(N, nu)], [(N, nc)])
-            self.margin_jac = Buffered(mapped(functions.collision_jac), [(N, nu)], [(N, nc), (N, nu, nc)])
-            self._margin_hessians: dict[int, Buffered] = {}
-            self._collision_hessians = functions.collision_hessians
+            self._margin_functions = {"values": functions.collision, "jacobian": functions.collision_jac,
+                                      "hessians": functions.collision_hessians}
+            self._on_nodes: dict[tuple[str, int], Buffered] = {}
         self.riccati, self.model = buffered_sweeps(*_sweep_stages(nx, nu, compiled), nx, nu, N)
 
     def dynamics(self, xs: np.ndarray, us: np.ndarray, nu: np.ndarray,
@@ -281,22 +286,90 @@ class _Evaluator:
                      np.zeros((self.N, self.n_upper)))
         return x_next, jac_t, (jac_t @ nu[:, :, None])[:, :, 0], curvature
 
-    def margin_hessians(self, joints: np.ndarray) -> np.ndarray:
-        """Upper triangles of each margin's Hessian for a few nodes: (n, 4) -> (n, nc, 10).
+    def margins(self, kind: Literal["values", "jacobian", "hessians"], joints: np.ndarray) -> list[np.ndarray]:
+        """The margins [m] at n <= N nodes' joints (n, nu) [rad], or their derivatives (copies).
 
+        ``"values"``: (n, nc); ``"jacobian"``: the values and the Jacobians transposed (n, nu, nc);
+        ``"hessians"``: the upper triangle of each margin's Hessian (n, nc, nu (nu + 1) / 2).
         Evaluated by a map over the smallest multiple of N/16 nodes that holds them (padded).
         """
         n, nu = joints.shape
+        function = self._margin_functions[kind]
+        outputs = [(function.size2_out(i), function.size1_out(i)) if function.size2_out(i) > 1
+                   else (function.size1_out(i),) for i in range(function.n_out())]
+        if n == 0:
+            return [np.zeros((0, *shape)) for shape in outputs]
         chunk = max(1, self.N // 16)
         size = min(self.N, chunk * -(-n // chunk))
-        if size not in self._margin_hessians:
-            function = self._collision_hessians
-            nc = function.size2_out(0)
-            self._margin_hessians[size] = Buffered(self.mapped(function, size) if size > 1 else function,
-                                                   [(size, nu)], [(size, nc, nu * (nu + 1) // 2)])
+        if (kind, size) not in self._on_nodes:
+            self._on_nodes[kind, size] = Buffered(self.mapped(function, size) if size > 1 else function,
+                                                  [(size, nu)], [(size, *shape) for shape in outputs])
         padded = np.repeat(joints[:1], size, axis=0)
         padded[:n] = joints
-        return self._margin_hessians[size](padded)[0][:n].copy()
+        return [out[:n].copy() for out in self._on_nodes[kind, size](padded)]
+
+
+#: The margins' slack, and their value, at a screened node: any positive constant [m].
+_SCREENED = 1.0
+
+
+def _margin_lipschitz(functions: OcpFunctions, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Each joint's largest effect on a margin [m/rad] (nu,): 1.5 times the largest ``|d h / d q_i|``.
+
+    Sampled at 2048 joint configurations drawn uniformly from the joint box widened by 0.5
+    rad (within +-pi): 0.48, 0.34, 0.47, 0.28 m/rad for the default URDF, about the lengths of
+    the levers that each joint turns.
+    """
+    n, nu = 2048, len(lower)
+    low, high = np.maximum(lower, -np.pi) - 0.5, np.minimum(upper, np.pi) + 0.5
+    q = low + (high - low) * np.random.default_rng(0).random((n, nu))
+    jac = np.asarray(functions.collision_jac.map(n)(q.T)[1]).reshape(functions.nc, nu, n, order="F")
+    return 1.5 * np.abs(jac).max(axis=(0, 2))
+
+
+class _Screen:
+    """Which nodes' self-collision margins are constraints of the iteration: the working nodes.
+
+    A node whose margins all exceed the screen distance d is screened out: its margins are
+    not evaluated and enter neither the Newton system nor the line search (slack and value
+    ``_SCREENED``, multiplier zero). A bound keeps them positive: from the joints q_ref where
+    they were last evaluated, ``h(q) >= min h(q_ref) - L' |q - q_ref|`` (L from
+    ``_margin_lipschitz``). Where that bound falls below d / 2 the node's margins are
+    evaluated again; if they are then below d, the node joins the working nodes at the next
+    iterate (``_InteriorPoint.admit``). Margins cost most of an iteration, and at the
+    optima of the +-90 deg drops 70-90 % of the nodes are farther than 5 cm from contact.
+    """
+
+    def __init__(self, N: int, nu: int, lipschitz: np.ndarray | None) -> None:
+        self.lipschitz = lipschitz
+        self.working = np.ones(N, dtype=bool)
+        self.q_ref = np.full((N, nu), np.nan)
+        self.h_ref = np.full(N, np.nan)
+
+    def reset(self) -> None:
+        """Every node working, none evaluated."""
+        self.working[:] = True
+        self.q_ref[:] = self.h_ref[:] = np.nan
+
+    def to_evaluate(self, q: np.ndarray, distance: float | None) -> np.ndarray:
+        """The nodes (mask (N,)) whose margins must be evaluated at joints q (N, nu) [rad]."""
+        if distance is None:
+            return np.ones(len(q), dtype=bool)
+        with np.errstate(invalid="ignore"):  # NaN: never evaluated
+            guaranteed = self.h_ref - np.abs(q - self.q_ref) @ self.lipschitz >= 0.5 * distance
+        return self.working | ~guaranteed
+
+    def record(self, nodes: np.ndarray, q: np.ndarray, margins: np.ndarray, distance: float | None) -> np.ndarray:
+        """Note the margins (n, nc) [m] evaluated at the nodes' joints q (n, nu); the screened nodes below distance."""
+        screened = ~self.working[nodes]
+        new = nodes[screened]
+        self.q_ref[new], self.h_ref[new] = q[screened], margins[screened].min(axis=1)
+        return new[self.h_ref[new] < distance] if distance is not None else new
+
+    def screen_out(self, nodes: np.ndarray, q: np.ndarray, margins: np.ndarray) -> None:
+        """Screen out the nodes, whose margins (n, nc) at joints q (n, nu) are known."""
+        self.working[nodes] = False
+        self.q_ref[nodes], self.h_ref[nodes] = q, margins.min(axis=1)
 
 
 class _InteriorPoint:
@@ -322,18 +395,26 @@ class _InteriorPoint:
         self.joint_pairs = (rows[joint_entries] - q0, cols[joint_entries] - q0)
         self.hess4 = upper_triangle(self.nu)  # the order of collision_hessians's entries
         self.box = np.hstack([np.full((self.N, self.nu), -np.inf), np.full((self.N, self.nu), np.inf)])
-        self.margin_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (q, margins, Jacobian)
+        self.screen = _Screen(self.N, self.nu, _margin_lipschitz(functions, self.q_lower, self.q_upper)
+                              if self.nc else None)
+        # the last evaluation of the margins: joints q, the nodes evaluated, their margins and
+        # Jacobians (NaN and zero elsewhere; None without Jacobians), the screened nodes it found below
+        # the screen distance
+        self.margin_cache: dict | None = None
         # (joints where each node's margins' Hessians were evaluated (N, nu), those Hessians (N, nc, 10))
         self.hessian_cache: tuple[np.ndarray, np.ndarray] | None = None
         # dynamics: steps, Jacobians, curvature; margins: the margins' values, Jacobians and curvature
         # (with the constraint values and cost gradient) at the iterates, the trials' in line_search
         self.timers = {"dynamics": 0.0, "margins": 0.0, "riccati": 0.0, "line_search": 0.0}
         self.counts = {"riccati_sweeps": 0, "trial_points": 0, "mu_updates": 0, "feasibility_steps": 0,
-                       "margin_hessians": 0, "midpoint_line_search_failures": 0}
+                       "margin_hessians": 0, "midpoint_line_search_failures": 0, "margin_evaluations": 0,
+                       "admitted_nodes": 0, "screen_failures": 0}
 
     def reset_caches(self) -> None:
-        """Forget the margins' values, Jacobians and Hessians kept from earlier iterates (a new run)."""
+        """Forget the margins and Hessians kept from earlier iterates (a new run): every node working."""
         self.margin_cache = None
+        if self.nc:
+            self.screen.reset()
         self.hessian_cache = (np.full((self.N, self.nu), np.nan),
                               np.zeros((self.N, self.nc, self.nu * (self.nu + 1) // 2)))
 
@@ -346,7 +427,7 @@ class _InteriorPoint:
         """
         q = xs[1:, JOINT_ANGLES]
         return (self.ev.step(xs[:-1], us)[0] - xs[1:],
-                *self.inequalities(us, q, self.ev.margin(q)[0] if self.nc and margins else None))
+                *self.inequalities(us, q, self.margins(q, jacobian=False)[0] if self.nc and margins else None))
 
     def inequalities(self, us: np.ndarray, q: np.ndarray,
                      margins: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
@@ -369,9 +450,7 @@ class _InteriorPoint:
         J_q = np.broadcast_to(self.bound_jac, (N, 2 * nu, nu))
         margin = None
         if self.nc:
-            cached, self.margin_cache = self.margin_cache, None
-            margin, margin_jac_t = (cached[1:] if cached is not None and np.array_equal(cached[0], q)
-                                    else self.ev.margin_jac(q))
+            margin, margin_jac_t = self.margins(q, jacobian=True)
             J_q = np.concatenate([J_q, margin_jac_t.transpose(0, 2, 1)], axis=1)
         c_u, c_q = self.inequalities(p.us, q, margin)
         lin = {
@@ -422,7 +501,7 @@ class _InteriorPoint:
                 with np.errstate(invalid="ignore"):  # NaN: never evaluated
                     fresh = ~(np.abs(q - kept_q[near]).max(axis=1) < self.options.curvature_reuse)
                 if np.any(fresh):
-                    kept[near[fresh]] = self.ev.margin_hessians(q[fresh])
+                    kept[near[fresh]] = self.ev.margins("hessians", q[fresh])[0]
                     kept_q[near[fresh]] = q[fresh]
                     self.counts["margin_hessians"] += int(np.count_nonzero(fresh))
                 upper = np.einsum("nc,nce->ne", -p.lam_q[near, 2 * self.nu:], kept[near])
@@ -534,7 +613,10 @@ class _InteriorPoint:
         compl_u, compl_q = p.s_u * p.lam_u, p.s_q * p.lam_q
         self.errors = {"stationarity": stat, "primal": primal,
                        "complementarity": float(max(compl_u.max(), compl_q.max()))}
-        barrier = max(np.abs(compl_u - mu).max(), np.abs(compl_q - mu).max())
+        barrier_q = np.abs(compl_q - mu)
+        if self.nc:
+            barrier_q[~self.screen.working, 2 * self.nu:] = 0.0  # screened: not constraints of the iteration
+        barrier = max(np.abs(compl_u - mu).max(), barrier_q.max())
         return (max(stat / s_d, primal, self.errors["complementarity"] / s_c),
                 max(stat / s_d, primal, barrier / s_c))
 
@@ -599,15 +681,90 @@ class _InteriorPoint:
         """``|margins - their slacks|_1`` of states xs (N+1, nx), slacks s_q (N, 2 nu + nc).
 
         With ``jacobian``, the margins' Jacobian is evaluated with them and kept for
-        ``linearise`` (the first trial of a line search is most often accepted).
+        ``linearise`` (the first trial of a line search is most often accepted). Infinite
+        where a screened node's margins have come within a fifth of the screen distance:
+        a node joins the working nodes only at an iterate, so its slack must start positive.
         """
-        q = xs[1:, JOINT_ANGLES]
-        if jacobian:
-            margin, jac_t = (out.copy() for out in self.ev.margin_jac(q))
-            self.margin_cache = (q.copy(), margin, jac_t)
-        else:
-            margin = self.ev.margin(q)[0]
+        margin = self.margins(xs[1:, JOINT_ANGLES], jacobian)[0]
+        joining = self.margin_cache["joining"]
+        if len(joining) and self.margin_cache["values"][joining].min() < 0.2 * self.options.screen_distance:
+            return np.inf
         return float(np.abs(margin - s_q[:, 2 * self.nu:]).sum())
+
+    # --- the screened nodes ----------------------------------------------------------------
+    def margins(self, q: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """The margins (N, nc) [m] at joints q (N, nu) [rad], and with ``jacobian`` their Jacobians transposed.
+
+        ``_SCREENED`` and zero Jacobians at the screened nodes. Evaluated at the working
+        nodes and at the screened ones whose bound no longer holds (``_Screen``), or taken from
+        the last evaluation where it was at q and holds what is asked.
+        """
+        cache, working = self.margin_cache, self.screen.working
+        if not (cache is not None and np.array_equal(cache["q"], q) and (cache["jac_t"] is not None or not jacobian)
+                and np.all(cache["evaluated"][working])):
+            distance = self.options.screen_distance
+            evaluated = self.screen.to_evaluate(q, distance)
+            nodes = np.flatnonzero(evaluated)
+            out = self.ev.margins("jacobian" if jacobian else "values", q[nodes])
+            self.counts["margin_evaluations"] += len(nodes)
+            values = np.full((self.N, self.nc), np.nan)
+            values[nodes] = out[0]
+            jac_t = None
+            if jacobian:
+                jac_t = np.zeros((self.N, self.nu, self.nc))
+                jac_t[nodes] = out[1]
+            cache = self.margin_cache = {"q": q.copy(), "evaluated": evaluated, "values": values, "jac_t": jac_t,
+                                         "joining": self.screen.record(nodes, q[nodes], out[0], distance)}
+        margins = np.where(working[:, None], cache["values"], _SCREENED)
+        return margins, None if not jacobian else np.where(working[:, None, None], cache["jac_t"], 0.0)
+
+    def screen_out(self, p: _Point, c_q: np.ndarray) -> None:
+        """Screen out the nodes whose margins at p (from the constraint values c_q) all exceed the screen distance."""
+        distance = self.options.screen_distance
+        if not self.nc or distance is None:
+            return
+        margins = c_q[:, 2 * self.nu:]
+        far = np.flatnonzero(self.screen.working & (margins.min(axis=1) > distance))
+        self.screen.screen_out(far, p.xs[far + 1, JOINT_ANGLES], margins[far])
+        p.s_q[far, 2 * self.nu:], p.lam_q[far, 2 * self.nu:] = _SCREENED, 0.0
+        self.margin_cache = None
+
+    def admit(self, p: _Point, mu: float) -> bool:
+        """Make the screened nodes whose margins at p are below the screen distance working; whether any were.
+
+        Their slacks start at their margins (at least ``bound_push``), their multipliers at
+        ``mu / slack``. The margins' Jacobians at p are evaluated (or kept from the line
+        search) for the next linearisation.
+        """
+        if not self.nc:
+            return False
+        self.margins(p.xs[1:, JOINT_ANGLES], jacobian=True)
+        joining = self.margin_cache["joining"]
+        if not len(joining):
+            return False
+        self.screen.working[joining] = True
+        self.counts["admitted_nodes"] += len(joining)
+        slack = np.maximum(self.margin_cache["values"][joining], self.options.bound_push)
+        p.s_q[joining, 2 * self.nu:], p.lam_q[joining, 2 * self.nu:] = slack, mu / slack
+        self.margin_cache["joining"] = joining[:0]
+        return True
+
+    def unscreen(self, p: _Point, mu: float) -> bool:
+        """Make every node working, its margins evaluated at p; whether the screened ones were all >= 0.
+
+        Slacks start at the margins (at least ``bound_push``), multipliers at ``mu / slack``:
+        the iterate of the whole problem, with positive multipliers for a warm start.
+        """
+        screened = np.flatnonzero(~self.screen.working) if self.nc else np.zeros(0, dtype=int)
+        if not len(screened):
+            return True
+        margins = self.ev.margins("values", p.xs[screened + 1, JOINT_ANGLES])[0]
+        self.counts["margin_evaluations"] += len(screened)
+        self.screen.working[:] = True
+        slack = np.maximum(margins, self.options.bound_push)
+        p.s_q[screened, 2 * self.nu:], p.lam_q[screened, 2 * self.nu:] = slack, mu / slack
+        self.margin_cache = None
+        return bool(margins.min() >= 0)
 
     def line_search(self, p: _Point, lin: dict, step: dict, mu: float, alpha_max: float,
                     filter_: _Filter) -> tuple[float, tuple] | None:
@@ -640,13 +797,14 @@ class _InteriorPoint:
             The last iterate, the status, whether it converged, the iteration count
             and the final KKT errors and barrier weight.
         """
+        self.reset_caches()
         _, c_u, c_q = self.constraints(xs, us)
         s_u, s_q = np.maximum(c_u, self.options.bound_push), np.maximum(c_q, self.options.bound_push)
         p = _Point(xs=xs, us=us, s_u=s_u, s_q=s_q, lam_u=mu / s_u, lam_q=mu / s_q, nu_dyn=np.zeros((self.N, self.nx)))
         if duals is not None:
             p.nu_dyn, p.lam_u, p.lam_q = (np.array(d, dtype=float) for d in duals)
+        self.screen_out(p, c_q)
         self.delta = self.delta_last = 0.0
-        self.reset_caches()
         filter_ = _Filter()
         status, converged, iterations = "max_iter", False, 0
         mu_final = self.options.tol / 10
@@ -655,8 +813,12 @@ class _InteriorPoint:
             lin = self.linearise(p, rk4_jacobian=rk4_jacobian or mu <= mu_final)
             error, barrier_error = self.kkt_errors(p, lin, mu)
             if error <= self.options.tol:
-                status, converged = "converged", True
-                break
+                if self.unscreen(p, mu):
+                    status, converged = "converged", True
+                    break
+                self.counts["screen_failures"] += 1  # a screened node's bound failed: go on with all nodes
+                filter_.reset()
+                continue
             while mu > mu_final and barrier_error <= 10 * mu:  # Fiacco-McCormick
                 mu = max(mu_final, min(self.options.mu_factor * mu, mu**self.options.mu_superlinear))
                 self.counts["mu_updates"] += 1
@@ -700,6 +862,11 @@ class _InteriorPoint:
             p.lam_u = np.clip(p.lam_u + alpha_dual * step["dlam_u"], mu / (kappa * p.s_u), kappa * mu / p.s_u)
             p.lam_q = np.clip(p.lam_q + alpha_dual * step["dlam_q"], mu / (kappa * p.s_q), kappa * mu / p.s_q)
             p.nu_dyn = p.nu_dyn + alpha * (step["nu_qp"] - p.nu_dyn)
+            if self.nc:
+                p.lam_q[~self.screen.working, 2 * self.nu:] = 0.0
+            if self.admit(p, mu):
+                filter_.reset()
+        self.unscreen(p, mu)
         return p, status, converged, iterations, {**self.errors, "mu": mu}
 
 

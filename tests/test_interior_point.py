@@ -20,8 +20,10 @@ from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.interior_point import (
     InteriorPointOptions,
     _Filter,
+    _margin_lipschitz,
     _midpoint_derivatives,
     _Point,
+    _Screen,
     _solver,
     solve_interior_point,
 )
@@ -543,7 +545,80 @@ def test_warm_start_from_a_neighbouring_drop_on_the_constraint(boots, ip):
     assert warm.stats["repaired_nodes"] == 0  # a neighbour's optimum has no node in deep collision
 
 
-# --- 5. honest non-convergence -------------------------------------------------------------------
+# --- 5. screening far nodes out of the margins --------------------------------------------------
+
+@pytest.fixture(scope="module")
+def every_node(boots):
+    """The boots problem solved with every node's margins evaluated at every iterate."""
+    return solve_interior_point(boots, InteriorPointOptions(screen_distance=None))
+
+
+def test_the_screen_evaluates_a_node_again_where_its_bound_may_fail():
+    """A screened node is evaluated where ``h(q_ref) - L' |q - q_ref|`` may be below half the
+    screen distance, and reported for admission where its margins are then below it."""
+    screen = _Screen(3, 2, np.array([0.5, 0.25]))
+    screen.screen_out(np.array([0, 1]), np.zeros((2, 2)), np.array([[0.1, 0.2], [0.06, 0.3]]))
+    q = np.array([[0.1, 0.0], [0.0, 0.0], [5.0, 5.0]])
+    # node 0: 0.1 - 0.5 * 0.1 = 0.05 >= 0.025; node 1: 0.06 >= 0.025; node 2 works
+    np.testing.assert_array_equal(screen.to_evaluate(q, 0.05), [False, False, True])
+    q[0] = [0.1, 0.11]  # 0.1 - 0.05 - 0.0275 < 0.025
+    q[1] = [0.0, 0.15]  # 0.06 - 0.0375 < 0.025
+    np.testing.assert_array_equal(screen.to_evaluate(q, 0.05), [True, True, True])
+    np.testing.assert_array_equal(screen.to_evaluate(q, None), [True, True, True])
+    joining = screen.record(np.array([0, 1, 2]), q, np.array([[0.07, 0.08], [0.04, 0.1], [0.0, 0.0]]), 0.05)
+    np.testing.assert_array_equal(joining, [1])  # node 0 stays out (7 cm), node 2 already works
+    np.testing.assert_array_equal(screen.q_ref[:2], q[:2])  # their new references
+    np.testing.assert_array_equal(screen.to_evaluate(q, 0.05), [False, False, True])
+
+
+def test_the_margins_lipschitz_bound_holds_between_random_configurations(boots, functions):
+    """``|h(q) - h(q')| <= L' |q - q'|`` for 4000 pairs of configurations of the widened joint box,
+    drawn independently of the 2048 that set L (measured: at most 0.55 of the bound)."""
+    lim = boots.limits
+    lipschitz = _margin_lipschitz(ocp_functions(boots), lim.joint_lower, lim.joint_upper)
+    rng = np.random.default_rng(7)
+    n = 4000
+    q = lim.joint_lower - 0.5 + (lim.joint_upper - lim.joint_lower + 1.0) * rng.random((n, boots.nu))
+    moved = q + rng.uniform(-0.3, 0.3, q.shape)
+    margins = functions["boots"].collision.map(n)
+    change = np.abs(np.asarray(margins(q.T)) - np.asarray(margins(moved.T))).max(axis=0)
+    bound = np.abs(q - moved) @ lipschitz
+    assert np.all(change <= bound)
+
+
+def test_screened_nodes_reach_the_optimum_of_every_node(boots, ip, every_node):
+    """Nodes farther than ``screen_distance`` from contact leave the iteration and join it again as
+    they approach: the optimum is the one with every node's margins, with fewer evaluations."""
+    screened = solve_interior_point(boots, InteriorPointOptions(screen_distance=0.03))
+    assert every_node.converged and screened.converged and ip["boots"].converged
+    assert screened.stats["admitted_nodes"] > 0  # nodes came within 3 cm during the iteration
+    assert screened.stats["screen_failures"] == 0
+    # Measured: 333 and 361 (the default 5 cm) node evaluations against 720.
+    assert screened.stats["margin_evaluations"] < 0.6 * every_node.stats["margin_evaluations"]
+    for solution in (screened, ip["boots"]):  # measured: rel 2e-10, 2e-8 rad
+        assert solution.cost == pytest.approx(every_node.cost, rel=1e-8)
+        np.testing.assert_allclose(solution.xs[:, ANGLES], every_node.xs[:, ANGLES], atol=2e-6)
+    # The returned multipliers are those of every node, positive: a warm start takes them.
+    assert np.all(screened.duals[2] > 0)
+    warm = solve_interior_point(boots, guess=(screened.xs, screened.us), duals=screened.duals)
+    assert warm.converged and warm.cost == pytest.approx(every_node.cost, rel=1e-8)
+
+
+def test_a_screened_node_that_its_bound_missed_is_caught_before_convergence(boots, functions, monkeypatch):
+    """With a bound that never asks for an evaluation (L = 0), the nodes that approach contact stay
+    screened and pass through it; the check of every node before convergence finds them, and the
+    iteration goes on with every node to a feasible KKT point. (Measured: the local optimum of
+    cost 89.383 that a warm start from +5 deg also reaches, against 96.470 from the default start.)"""
+    solver = _solver(boots, InteriorPointOptions(), compiled=True)
+    monkeypatch.setattr(solver.screen, "lipschitz", np.zeros(boots.nu))
+    solution = solve_interior_point(boots, InteriorPointOptions(screen_distance=0.03))
+    assert solution.stats["screen_failures"] == 1
+    assert solution.converged and solution.stats["complementarity"] <= TOL
+    assert _margins(functions["boots"], solution.xs).min() >= -1e-8
+    assert solution.min_link_distance >= CLEARANCE - 1e-5
+
+
+# --- 6. honest non-convergence -------------------------------------------------------------------
 
 def test_max_iter_is_reported_honestly(boxed, boots):
     short = solve_interior_point(boxed, InteriorPointOptions(max_iter=2))
@@ -558,7 +633,7 @@ def test_max_iter_is_reported_honestly(boxed, boots):
     assert short.stats["start"]["status"] == "max_iter" and short.iterations == 4
 
 
-# --- 6. input checks ---------------------------------------------------------------------------
+# --- 7. input checks ---------------------------------------------------------------------------
 
 def test_bad_guesses_are_refused(easy):
     xs, us = easy.cold_start_guess()
@@ -626,7 +701,7 @@ def test_colliding_initial_state_is_refused(planar_model):
         solve_interior_point(Problem(model=planar_model, horizon=0.004, x0=x0))
 
 
-# --- 7. the two cold starts ---------------------------------------------------------------------
+# --- 8. the two cold starts ---------------------------------------------------------------------
 
 def test_rest_and_collision_free_box_starts_both_converge(boots, ip):
     box = ip["boots"]
@@ -642,7 +717,7 @@ def test_rest_and_collision_free_box_starts_both_converge(boots, ip):
     _assert_within_limits(rest)
 
 
-# --- 8. command line -----------------------------------------------------------------------------
+# --- 9. command line -----------------------------------------------------------------------------
 
 def test_cli_solves_with_ip(capsys):
     assert main(["--pitch", "30", "--solver", "ip", "--horizon", "0.05", "--json"]) == 0
@@ -666,10 +741,12 @@ def test_feasibility_step_rescues_a_failed_line_search(planar_model):
     """Full size (N = 500): the +90 deg drop warm-started from the 85 deg optimum as it is (not
     shifted, no multipliers). Without the feasibility step its line search failed after 7
     iterations (cost 1338.06, infeasible); with it, one such step and convergence to the
-    optimum of the cold start (measured: 39 iterations, cost 1556.10 against 1555.72)."""
+    optimum of the cold start (measured: 39 iterations, cost 1556.10 against 1555.72). With every
+    node's margins evaluated: screening far nodes out takes another path, which needs no such step."""
     problem = Problem(model=planar_model).with_initial_pitch(np.deg2rad(90.0))
     neighbour = solve_interior_point(problem.with_initial_pitch(np.deg2rad(85.0)))
-    warm = solve_interior_point(problem, guess=(neighbour.xs, neighbour.us))
+    warm = solve_interior_point(problem, InteriorPointOptions(screen_distance=None),
+                                guess=(neighbour.xs, neighbour.us))
     assert neighbour.converged and warm.converged, warm.status
     assert warm.stats["feasibility_steps"] >= 1
     assert warm.cost == pytest.approx(solve_interior_point(problem).cost, rel=1e-3)
