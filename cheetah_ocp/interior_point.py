@@ -139,9 +139,16 @@ class InteriorPointOptions:
             joint errors of 0.05-0.5 rad; 20 with nodes to repair, margins down to -79 mm):
             as they were, 7 ended in line-search failures; repaired, all 41 converged,
             within 1.7 of the optimum's cost (the unrepaired ones as before).
-        screen_distance: a node whose self-collision margins all exceed this [m] is screened
-            out of the iteration until a bound says they may have come within half of it
-            (``_Screen``); None evaluates every node's margins at every iterate.
+        screen_distance: a node's self-collision margin (of one pair of bodies) above this [m]
+            is screened out of the iteration until a bound says it may have come within half
+            of it (``_Screen``); None evaluates every margin at every iterate.
+        screen_mu: margins are screened out once the barrier weight is at most this (at the
+            start and at each decrease): the barrier's push on a far margin, ``mu / h`` times
+            its gradient, is then small, and the iterates follow about the same path as with
+            every margin. Measured at +-90 deg (screen distance 0.1 m, 2026-12-17): 1e-4 took
+            107 / 99 iterations cold against 113 / 96 with every margin; 1e-3 144 / 126 (and
+            a costlier optimum at +90), 3e-4 a line-search failure at +90; 1e-5 and 1e-6 the
+            iterations of every margin, with fewer margins screened.
     """
 
     hessian: Hessian = "midpoint"
@@ -162,6 +169,7 @@ class InteriorPointOptions:
     start: Start = "collision_free_box"
     repair_depth: float | None = 0.02
     screen_distance: float | None = 0.1
+    screen_mu: float = 1e-4
 
     def __post_init__(self) -> None:
         if self.hessian not in ("midpoint", "exact", "gauss_newton"):
@@ -173,9 +181,10 @@ class InteriorPointOptions:
         if self.start not in ("collision_free_box", "rest"):
             raise SolverError(f"unknown start '{self.start}' (expected collision_free_box or rest)")
         if not (0 < self.mu_factor < 1 and self.mu_superlinear > 1
-                and min(self.mu_init, self.mu_warm, self.mu_box_start, self.tol, self.box_start_tol) > 0):
-            raise SolverError("mu_factor must be in (0, 1) and mu_superlinear > 1; the tolerances and the initial "
-                              "barrier weights positive")
+                and min(self.mu_init, self.mu_warm, self.mu_box_start, self.tol, self.box_start_tol,
+                        self.screen_mu) > 0):
+            raise SolverError("mu_factor must be in (0, 1) and mu_superlinear > 1; the tolerances, the initial "
+                              "barrier weights and screen_mu positive")
         if self.max_iter < 0 or self.threads < 1:
             raise SolverError("max_iter must be non-negative and threads positive")
         if not (self.bound_push > 0 and self.cost_scale > 0):
@@ -264,7 +273,9 @@ class _Evaluator:
         self.mapped = mapped
         if nc:
             self._margin_functions = {"values": functions.collision, "jacobian": functions.collision_jac,
-                                      "hessians": functions.collision_hessians}
+                                      "hessians": functions.collision_hessians,
+                                      **{("values", j): g for j, g in enumerate(functions.pair_margins)},
+                                      **{("jacobian", j): g for j, g in enumerate(functions.pair_margin_jacs)}}
             self._on_nodes: dict[tuple[str, int], Buffered] = {}
         self.riccati, self.model = buffered_sweeps(*_sweep_stages(nx, nu, compiled), nx, nu, N)
 
@@ -286,17 +297,23 @@ class _Evaluator:
                      np.zeros((self.N, self.n_upper)))
         return x_next, jac_t, (jac_t @ nu[:, :, None])[:, :, 0], curvature
 
-    def margins(self, kind: Literal["values", "jacobian", "hessians"], joints: np.ndarray) -> list[np.ndarray]:
+    def margins(self, kind: Literal["values", "jacobian", "hessians"], joints: np.ndarray,
+                pair: int | None = None) -> list[np.ndarray]:
         """The margins [m] at n <= N nodes' joints (n, nu) [rad], or their derivatives (copies).
 
         ``"values"``: (n, nc); ``"jacobian"``: the values and the Jacobians transposed (n, nu, nc);
         ``"hessians"``: the upper triangle of each margin's Hessian (n, nc, nu (nu + 1) / 2).
+        With ``pair`` j (values and Jacobians only), that margin alone: (n,) and (n, nu).
         Evaluated by a map over the smallest multiple of N/16 nodes that holds them (padded).
         """
         n, nu = joints.shape
+        if pair is not None:
+            kind = (kind, pair)
         function = self._margin_functions[kind]
         outputs = [(function.size2_out(i), function.size1_out(i)) if function.size2_out(i) > 1
                    else (function.size1_out(i),) for i in range(function.n_out())]
+        if pair is not None:  # one margin: a number and a row
+            outputs = [shape[:-1] for shape in outputs]
         if n == 0:
             return [np.zeros((0, *shape)) for shape in outputs]
         chunk = max(1, self.N // 16)
@@ -314,62 +331,67 @@ _SCREENED = 1.0
 
 
 def _margin_lipschitz(functions: OcpFunctions, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """Each joint's largest effect on a margin [m/rad] (nu,): 1.5 times the largest ``|d h / d q_i|``.
+    """Each joint's largest effect on each margin [m/rad] (nc, nu): 1.5 times the largest ``|d h_j / d q_i|``.
 
     Sampled at 2048 joint configurations drawn uniformly from the joint box widened by 0.5
-    rad (within +-pi): 0.48, 0.34, 0.47, 0.28 m/rad for the default URDF, about the lengths of
-    the levers that each joint turns.
+    rad (within +-pi); zero where a margin does not depend on a joint (a pair of the trunk and
+    a front leg on the hind joints). For the default URDF at most 0.48 m/rad (the front hip),
+    about the length of the lever it turns.
     """
     n, nu = 2048, len(lower)
     low, high = np.maximum(lower, -np.pi) - 0.5, np.minimum(upper, np.pi) + 0.5
     q = low + (high - low) * np.random.default_rng(0).random((n, nu))
     jac = np.asarray(functions.collision_jac.map(n)(q.T)[1]).reshape(functions.nc, nu, n, order="F")
-    return 1.5 * np.abs(jac).max(axis=(0, 2))
+    return 1.5 * np.abs(jac).max(axis=2)
 
 
 class _Screen:
-    """Which nodes' self-collision margins are constraints of the iteration: the working nodes.
+    """Which margins of which nodes are constraints of the iteration: the working (node, pair) entries.
 
-    A node whose margins all exceed the screen distance d is screened out: its margins are
-    not evaluated and enter neither the Newton system nor the line search (slack and value
-    ``_SCREENED``, multiplier zero). A bound keeps them positive: from the joints q_ref where
-    they were last evaluated, ``h(q) >= min h(q_ref) - L' |q - q_ref|`` (L from
-    ``_margin_lipschitz``). Where that bound falls below d / 2 the node's margins are
-    evaluated again; if they are then below d, the node joins the working nodes at the next
-    iterate (``_InteriorPoint.admit``). Margins cost most of an iteration, and at the
-    optima of the +-90 deg drops 70-90 % of the nodes are farther than 5 cm from contact.
+    A node's margin (of one pair of bodies) above the screen distance d is screened out: it is
+    not evaluated and enters neither the Newton system nor the line search (slack and value
+    ``_SCREENED``, multiplier zero). A bound keeps it positive: from the joints q_ref where it
+    was last evaluated, ``h_j(q) >= h_j(q_ref) - L_j' |q - q_ref|`` (L from
+    ``_margin_lipschitz``). Where that bound falls below d / 2 the margin is evaluated again;
+    if it is then below d, it joins the working entries at the next iterate
+    (``_InteriorPoint.admit``). The margins cost most of an iteration; at the optima of the
+    +-90 deg drops 83-85 % of the (node, pair) entries, weighed by their pairs' terms, are
+    farther than 5 cm from contact.
     """
 
     def __init__(self, N: int, nu: int, lipschitz: np.ndarray | None) -> None:
-        self.lipschitz = lipschitz
-        self.working = np.ones(N, dtype=bool)
-        self.q_ref = np.full((N, nu), np.nan)
-        self.h_ref = np.full(N, np.nan)
+        self.lipschitz = lipschitz  # (nc, nu)
+        nc = 0 if lipschitz is None else len(lipschitz)
+        self.working = np.ones((N, nc), dtype=bool)
+        self.q_ref = np.full((N, nc, nu), np.nan)
+        self.h_ref = np.full((N, nc), np.nan)
 
     def reset(self) -> None:
-        """Every node working, none evaluated."""
+        """Every entry working, none evaluated."""
         self.working[:] = True
         self.q_ref[:] = self.h_ref[:] = np.nan
 
     def to_evaluate(self, q: np.ndarray, distance: float | None) -> np.ndarray:
-        """The nodes (mask (N,)) whose margins must be evaluated at joints q (N, nu) [rad]."""
+        """The entries (mask (N, nc)) whose margins must be evaluated at joints q (N, nu) [rad]."""
         if distance is None:
-            return np.ones(len(q), dtype=bool)
+            return np.ones_like(self.working)
         with np.errstate(invalid="ignore"):  # NaN: never evaluated
-            guaranteed = self.h_ref - np.abs(q - self.q_ref) @ self.lipschitz >= 0.5 * distance
+            bound = self.h_ref - (np.abs(q[:, None, :] - self.q_ref) * self.lipschitz).sum(axis=2)
+            guaranteed = bound >= 0.5 * distance
         return self.working | ~guaranteed
 
-    def record(self, nodes: np.ndarray, q: np.ndarray, margins: np.ndarray, distance: float | None) -> np.ndarray:
-        """Note the margins (n, nc) [m] evaluated at the nodes' joints q (n, nu); the screened nodes below distance."""
-        screened = ~self.working[nodes]
-        new = nodes[screened]
-        self.q_ref[new], self.h_ref[new] = q[screened], margins[screened].min(axis=1)
-        return new[self.h_ref[new] < distance] if distance is not None else new
+    def record(self, evaluated: np.ndarray, q: np.ndarray, margins: np.ndarray, distance: float | None) -> np.ndarray:
+        """Note the margins (N, nc) [m] evaluated (mask) at joints q (N, nu); the screened ones below distance."""
+        new = evaluated & ~self.working
+        self.q_ref[new] = np.broadcast_to(q[:, None, :], self.q_ref.shape)[new]
+        self.h_ref[new] = margins[new]
+        return new & (self.h_ref < distance) if distance is not None else new
 
-    def screen_out(self, nodes: np.ndarray, q: np.ndarray, margins: np.ndarray) -> None:
-        """Screen out the nodes, whose margins (n, nc) at joints q (n, nu) are known."""
-        self.working[nodes] = False
-        self.q_ref[nodes], self.h_ref[nodes] = q, margins.min(axis=1)
+    def screen_out(self, entries: np.ndarray, q: np.ndarray, margins: np.ndarray) -> None:
+        """Screen out the entries (mask (N, nc)), whose margins (N, nc) at joints q (N, nu) are known there."""
+        self.working &= ~entries
+        self.q_ref[entries] = np.broadcast_to(q[:, None, :], self.q_ref.shape)[entries]
+        self.h_ref[entries] = margins[entries]
 
 
 class _InteriorPoint:
@@ -408,7 +430,7 @@ class _InteriorPoint:
         self.timers = {"dynamics": 0.0, "margins": 0.0, "riccati": 0.0, "line_search": 0.0}
         self.counts = {"riccati_sweeps": 0, "trial_points": 0, "mu_updates": 0, "feasibility_steps": 0,
                        "margin_hessians": 0, "midpoint_line_search_failures": 0, "margin_evaluations": 0,
-                       "admitted_nodes": 0, "screen_failures": 0}
+                       "admitted_margins": 0, "screen_failures": 0}
 
     def reset_caches(self) -> None:
         """Forget the margins and Hessians kept from earlier iterates (a new run): every node working."""
@@ -615,7 +637,7 @@ class _InteriorPoint:
                        "complementarity": float(max(compl_u.max(), compl_q.max()))}
         barrier_q = np.abs(compl_q - mu)
         if self.nc:
-            barrier_q[~self.screen.working, 2 * self.nu:] = 0.0  # screened: not constraints of the iteration
+            barrier_q[:, 2 * self.nu:][~self.screen.working] = 0.0  # screened: not constraints of the iteration
         barrier = max(np.abs(compl_u - mu).max(), barrier_q.max())
         return (max(stat / s_d, primal, self.errors["complementarity"] / s_c),
                 max(stat / s_d, primal, barrier / s_c))
@@ -682,12 +704,12 @@ class _InteriorPoint:
 
         With ``jacobian``, the margins' Jacobian is evaluated with them and kept for
         ``linearise`` (the first trial of a line search is most often accepted). Infinite
-        where a screened node's margins have come within a fifth of the screen distance:
-        a node joins the working nodes only at an iterate, so its slack must start positive.
+        where a screened margin has come within a fifth of the screen distance: a margin
+        joins the working ones only at an iterate, so its slack must start positive.
         """
         margin = self.margins(xs[1:, JOINT_ANGLES], jacobian)[0]
         joining = self.margin_cache["joining"]
-        if len(joining) and self.margin_cache["values"][joining].min() < 0.2 * self.options.screen_distance:
+        if np.any(joining) and self.margin_cache["values"][joining].min() < 0.2 * self.options.screen_distance:
             return np.inf
         return float(np.abs(margin - s_q[:, 2 * self.nu:]).sum())
 
@@ -695,44 +717,51 @@ class _InteriorPoint:
     def margins(self, q: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
         """The margins (N, nc) [m] at joints q (N, nu) [rad], and with ``jacobian`` their Jacobians transposed.
 
-        ``_SCREENED`` and zero Jacobians at the screened nodes. Evaluated at the working
-        nodes and at the screened ones whose bound no longer holds (``_Screen``), or taken from
-        the last evaluation where it was at q and holds what is asked.
+        ``_SCREENED`` and zero Jacobians at the screened entries. Evaluated, pair by pair, at
+        the working entries and at the screened ones whose bound no longer holds (``_Screen``),
+        or taken from the last evaluation where it was at q and holds what is asked.
         """
         cache, working = self.margin_cache, self.screen.working
         if not (cache is not None and np.array_equal(cache["q"], q) and (cache["jac_t"] is not None or not jacobian)
                 and np.all(cache["evaluated"][working])):
             distance = self.options.screen_distance
             evaluated = self.screen.to_evaluate(q, distance)
-            nodes = np.flatnonzero(evaluated)
-            out = self.ev.margins("jacobian" if jacobian else "values", q[nodes])
-            self.counts["margin_evaluations"] += len(nodes)
             values = np.full((self.N, self.nc), np.nan)
-            values[nodes] = out[0]
-            jac_t = None
-            if jacobian:
-                jac_t = np.zeros((self.N, self.nu, self.nc))
-                jac_t[nodes] = out[1]
+            jac_t = np.zeros((self.N, self.nu, self.nc)) if jacobian else None
+            for pair in range(self.nc):
+                nodes = np.flatnonzero(evaluated[:, pair])
+                out = self.ev.margins("jacobian" if jacobian else "values", q[nodes], pair)
+                values[nodes, pair] = out[0]
+                if jacobian:
+                    jac_t[nodes, :, pair] = out[1]
+            self.counts["margin_evaluations"] += int(np.count_nonzero(evaluated))
             cache = self.margin_cache = {"q": q.copy(), "evaluated": evaluated, "values": values, "jac_t": jac_t,
-                                         "joining": self.screen.record(nodes, q[nodes], out[0], distance)}
-        margins = np.where(working[:, None], cache["values"], _SCREENED)
-        return margins, None if not jacobian else np.where(working[:, None, None], cache["jac_t"], 0.0)
+                                         "joining": self.screen.record(evaluated, q, values, distance)}
+        margins = np.where(working, cache["values"], _SCREENED)
+        return margins, None if not jacobian else np.where(working[:, None, :], cache["jac_t"], 0.0)
 
-    def screen_out(self, p: _Point, c_q: np.ndarray) -> None:
-        """Screen out the nodes whose margins at p (from the constraint values c_q) all exceed the screen distance."""
+    def screen_out(self, p: _Point, c_q: np.ndarray, lin: dict | None = None) -> None:
+        """Screen out the margins at p (from the constraint values c_q) above the screen distance.
+
+        ``lin``: p's linearisation, whose values and Jacobians of those margins become the
+        screened ones'.
+        """
         distance = self.options.screen_distance
         if not self.nc or distance is None:
             return
         margins = c_q[:, 2 * self.nu:]
-        far = np.flatnonzero(self.screen.working & (margins.min(axis=1) > distance))
-        self.screen.screen_out(far, p.xs[far + 1, JOINT_ANGLES], margins[far])
-        p.s_q[far, 2 * self.nu:], p.lam_q[far, 2 * self.nu:] = _SCREENED, 0.0
+        far = self.screen.working & (margins > distance)
+        self.screen.screen_out(far, p.xs[1:, JOINT_ANGLES], margins.copy())
+        p.s_q[:, 2 * self.nu:][far], p.lam_q[:, 2 * self.nu:][far] = _SCREENED, 0.0
+        if lin is not None:
+            lin["c_q"][:, 2 * self.nu:][far] = _SCREENED
+            lin["J_q"][:, 2 * self.nu:, :][far] = 0.0
         self.margin_cache = None
 
     def admit(self, p: _Point, mu: float) -> bool:
-        """Make the screened nodes whose margins at p are below the screen distance working; whether any were.
+        """Make the screened margins at p below the screen distance working; whether there were any.
 
-        Their slacks start at their margins (at least ``bound_push``), their multipliers at
+        Their slacks start at the margins (at least ``bound_push``), their multipliers at
         ``mu / slack``. The margins' Jacobians at p are evaluated (or kept from the line
         search) for the next linearisation.
         """
@@ -740,31 +769,33 @@ class _InteriorPoint:
             return False
         self.margins(p.xs[1:, JOINT_ANGLES], jacobian=True)
         joining = self.margin_cache["joining"]
-        if not len(joining):
+        if not np.any(joining):
             return False
-        self.screen.working[joining] = True
-        self.counts["admitted_nodes"] += len(joining)
+        self.screen.working |= joining
+        self.counts["admitted_margins"] += int(np.count_nonzero(joining))
         slack = np.maximum(self.margin_cache["values"][joining], self.options.bound_push)
-        p.s_q[joining, 2 * self.nu:], p.lam_q[joining, 2 * self.nu:] = slack, mu / slack
-        self.margin_cache["joining"] = joining[:0]
+        p.s_q[:, 2 * self.nu:][joining], p.lam_q[:, 2 * self.nu:][joining] = slack, mu / slack
+        self.margin_cache["joining"] = np.zeros_like(joining)
         return True
 
     def unscreen(self, p: _Point, mu: float) -> bool:
-        """Make every node working, its margins evaluated at p; whether the screened ones were all >= 0.
+        """Make every margin working, evaluated at p; whether the screened ones were all >= 0.
 
         Slacks start at the margins (at least ``bound_push``), multipliers at ``mu / slack``:
         the iterate of the whole problem, with positive multipliers for a warm start.
         """
-        screened = np.flatnonzero(~self.screen.working) if self.nc else np.zeros(0, dtype=int)
-        if not len(screened):
+        screened = ~self.screen.working
+        if not np.any(screened):
             return True
-        margins = self.ev.margins("values", p.xs[screened + 1, JOINT_ANGLES])[0]
-        self.counts["margin_evaluations"] += len(screened)
+        nodes = np.flatnonzero(screened.any(axis=1))
+        margins = np.full((self.N, self.nc), np.nan)
+        margins[nodes] = self.ev.margins("values", p.xs[nodes + 1, JOINT_ANGLES])[0]
+        self.counts["margin_evaluations"] += int(np.count_nonzero(screened))
         self.screen.working[:] = True
-        slack = np.maximum(margins, self.options.bound_push)
-        p.s_q[screened, 2 * self.nu:], p.lam_q[screened, 2 * self.nu:] = slack, mu / slack
+        slack = np.maximum(margins[screened], self.options.bound_push)
+        p.s_q[:, 2 * self.nu:][screened], p.lam_q[:, 2 * self.nu:][screened] = slack, mu / slack
         self.margin_cache = None
-        return bool(margins.min() >= 0)
+        return bool(margins[screened].min() >= 0)
 
     def line_search(self, p: _Point, lin: dict, step: dict, mu: float, alpha_max: float,
                     filter_: _Filter) -> tuple[float, tuple] | None:
@@ -803,7 +834,8 @@ class _InteriorPoint:
         p = _Point(xs=xs, us=us, s_u=s_u, s_q=s_q, lam_u=mu / s_u, lam_q=mu / s_q, nu_dyn=np.zeros((self.N, self.nx)))
         if duals is not None:
             p.nu_dyn, p.lam_u, p.lam_q = (np.array(d, dtype=float) for d in duals)
-        self.screen_out(p, c_q)
+        if mu <= self.options.screen_mu:
+            self.screen_out(p, c_q)
         self.delta = self.delta_last = 0.0
         filter_ = _Filter()
         status, converged, iterations = "max_iter", False, 0
@@ -823,6 +855,8 @@ class _InteriorPoint:
                 mu = max(mu_final, min(self.options.mu_factor * mu, mu**self.options.mu_superlinear))
                 self.counts["mu_updates"] += 1
                 filter_.reset()
+                if mu <= self.options.screen_mu:
+                    self.screen_out(p, lin["c_q"], lin)
                 _, barrier_error = self.kkt_errors(p, lin, mu)
             if iterations >= self.options.max_iter:
                 break
@@ -863,7 +897,7 @@ class _InteriorPoint:
             p.lam_q = np.clip(p.lam_q + alpha_dual * step["dlam_q"], mu / (kappa * p.s_q), kappa * mu / p.s_q)
             p.nu_dyn = p.nu_dyn + alpha * (step["nu_qp"] - p.nu_dyn)
             if self.nc:
-                p.lam_q[~self.screen.working, 2 * self.nu:] = 0.0
+                p.lam_q[:, 2 * self.nu:][~self.screen.working] = 0.0
             if self.admit(p, mu):
                 filter_.reset()
         self.unscreen(p, mu)

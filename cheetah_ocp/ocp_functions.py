@@ -49,6 +49,10 @@ class OcpFunctions:
         collision_hessians: ``joints -> (10, nc)``, the same upper triangle of each
             margin's Hessian (a column per margin).
         collision_pairs: the pairs of bodies behind the margins.
+        pair_margins: for each pair j, ``joints -> margin j`` [m] alone (the pair's own
+            terms: a seventh to a third of ``collision``'s work), for solvers that evaluate
+            only the pairs near contact.
+        pair_margin_jacs: for each pair j, ``joints -> (margin j, d margin j / d joints (1, 4))``.
     """
 
     dynamics: FallingCatDynamics
@@ -67,6 +71,8 @@ class OcpFunctions:
     collision_hess: ca.Function | None = None
     collision_hessians: ca.Function | None = None
     collision_pairs: tuple[tuple[str, str], ...] = ()
+    pair_margins: tuple[ca.Function, ...] = ()
+    pair_margin_jacs: tuple[ca.Function, ...] = ()
 
     @property
     def nx(self) -> int:
@@ -224,7 +230,16 @@ def _collision_functions(problem: Problem, compiled: bool) -> dict:
                                   for i in range(margin.numel())])], ["joints"], ["hess_upper"]),
     ]
     graph = functions[0]
+    # Each pair's margin on its own (CasADi keeps only the expressions it depends on); a library of
+    # their own, so that the one above stays cached.
+    pairs = [ca.Function(f"collision_pair_{j}", [joints], [margin[j]], ["joints"], ["margin"])
+             for j in range(margin.numel())]
+    pairs += [ca.Function(f"collision_pair_jac_{j}", [joints], [margin[j], jac[j, :]], ["joints"], ["margin", "jac"])
+              for j in range(margin.numel())]
     if compiled:
         functions = compile_functions(functions, "cheetah_ocp_collision")
+        pairs = compile_functions(pairs, "cheetah_ocp_collision_pairs")
+    nc = margin.numel()
     return {"collision": functions[0], "collision_graph": graph, "collision_jac": functions[1],
-            "collision_hess": functions[2], "collision_hessians": functions[3], "collision_pairs": bounds.pairs}
+            "collision_hess": functions[2], "collision_hessians": functions[3], "collision_pairs": bounds.pairs,
+            "pair_margins": tuple(pairs[:nc]), "pair_margin_jacs": tuple(pairs[nc:])}

@@ -545,7 +545,7 @@ def test_warm_start_from_a_neighbouring_drop_on_the_constraint(boots, ip):
     assert warm.stats["repaired_nodes"] == 0  # a neighbour's optimum has no node in deep collision
 
 
-# --- 5. screening far nodes out of the margins --------------------------------------------------
+# --- 5. screening far margins out ----------------------------------------------------------------
 
 @pytest.fixture(scope="module")
 def every_node(boots):
@@ -553,52 +553,63 @@ def every_node(boots):
     return solve_interior_point(boots, InteriorPointOptions(screen_distance=None))
 
 
-def test_the_screen_evaluates_a_node_again_where_its_bound_may_fail():
-    """A screened node is evaluated where ``h(q_ref) - L' |q - q_ref|`` may be below half the
-    screen distance, and reported for admission where its margins are then below it."""
-    screen = _Screen(3, 2, np.array([0.5, 0.25]))
-    screen.screen_out(np.array([0, 1]), np.zeros((2, 2)), np.array([[0.1, 0.2], [0.06, 0.3]]))
+def test_the_screen_evaluates_a_margin_again_where_its_bound_may_fail():
+    """A screened margin is evaluated where ``h_j(q_ref) - L_j' |q - q_ref|`` may be below half the
+    screen distance, and reported for admission where it is then below the distance."""
+    lipschitz = np.array([[0.5, 0.25], [0.0, 0.4]])  # margin 1 does not depend on joint 0
+    screen = _Screen(3, 2, lipschitz)
+    far = np.array([[True, True], [True, False], [False, False]])
+    screen.screen_out(far, np.zeros((3, 2)), np.array([[0.1, 0.2], [0.06, 0.0], [0.0, 0.0]]))
+    np.testing.assert_array_equal(screen.working, ~far)
     q = np.array([[0.1, 0.0], [0.0, 0.0], [5.0, 5.0]])
-    # node 0: 0.1 - 0.5 * 0.1 = 0.05 >= 0.025; node 1: 0.06 >= 0.025; node 2 works
-    np.testing.assert_array_equal(screen.to_evaluate(q, 0.05), [False, False, True])
-    q[0] = [0.1, 0.11]  # 0.1 - 0.05 - 0.0275 < 0.025
-    q[1] = [0.0, 0.15]  # 0.06 - 0.0375 < 0.025
-    np.testing.assert_array_equal(screen.to_evaluate(q, 0.05), [True, True, True])
-    np.testing.assert_array_equal(screen.to_evaluate(q, None), [True, True, True])
-    joining = screen.record(np.array([0, 1, 2]), q, np.array([[0.07, 0.08], [0.04, 0.1], [0.0, 0.0]]), 0.05)
-    np.testing.assert_array_equal(joining, [1])  # node 0 stays out (7 cm), node 2 already works
-    np.testing.assert_array_equal(screen.q_ref[:2], q[:2])  # their new references
-    np.testing.assert_array_equal(screen.to_evaluate(q, 0.05), [False, False, True])
+    # (0, 0): 0.1 - 0.5 * 0.1 = 0.05 >= 0.025; (0, 1): 0.2 (joint 0 does not move it); (1, 0): 0.06
+    np.testing.assert_array_equal(screen.to_evaluate(q, 0.05), ~far)
+    q[0] = [0.1, 0.11]  # (0, 0): 0.1 - 0.05 - 0.0275 < 0.025; (0, 1): 0.2 - 0.044 still above
+    q[1] = [0.0, 0.15]  # (1, 0): 0.06 - 0.0375 < 0.025
+    expected = [[True, False], [True, True], [True, True]]
+    np.testing.assert_array_equal(screen.to_evaluate(q, 0.05), expected)
+    np.testing.assert_array_equal(screen.to_evaluate(q, None), np.ones((3, 2), dtype=bool))
+    joining = screen.record(np.array(expected), q, np.array([[0.07, np.nan], [0.04, 0.0], [0.0, 0.0]]), 0.05)
+    np.testing.assert_array_equal(joining, [[False, False], [True, False], [False, False]])  # (0, 0) stays out
+    np.testing.assert_array_equal(screen.q_ref[:2, 0], q[:2])  # their new references
+    np.testing.assert_array_equal(screen.q_ref[0, 1], [0.0, 0.0])  # not evaluated: the old one
+    np.testing.assert_array_equal(screen.to_evaluate(q, 0.05), ~far)  # both now referenced at q
 
 
 def test_the_margins_lipschitz_bound_holds_between_random_configurations(boots, functions):
-    """``|h(q) - h(q')| <= L' |q - q'|`` for 4000 pairs of configurations of the widened joint box,
-    drawn independently of the 2048 that set L (measured: at most 0.55 of the bound)."""
+    """``|h_j(q) - h_j(q')| <= L_j' |q - q'|`` for 4000 pairs of configurations of the widened joint
+    box, drawn independently of the 2048 that set L (measured: at most 0.66 of the bound); L is
+    zero where a margin does not depend on a joint."""
     lim = boots.limits
+    fns = functions["boots"]
     lipschitz = _margin_lipschitz(ocp_functions(boots), lim.joint_lower, lim.joint_upper)
+    assert lipschitz.shape == (fns.nc, boots.nu)
     rng = np.random.default_rng(7)
     n = 4000
     q = lim.joint_lower - 0.5 + (lim.joint_upper - lim.joint_lower + 1.0) * rng.random((n, boots.nu))
     moved = q + rng.uniform(-0.3, 0.3, q.shape)
-    margins = functions["boots"].collision.map(n)
-    change = np.abs(np.asarray(margins(q.T)) - np.asarray(margins(moved.T))).max(axis=0)
-    bound = np.abs(q - moved) @ lipschitz
+    margins = fns.collision.map(n)
+    change = np.abs(np.asarray(margins(q.T)) - np.asarray(margins(moved.T))).T  # (n, nc)
+    bound = np.abs(q - moved) @ lipschitz.T
     assert np.all(change <= bound)
+    trunk_front = fns.collision_pairs.index(("trunk", "front_knee"))
+    np.testing.assert_array_equal(lipschitz[trunk_front, 2:], 0.0)  # the hind joints do not move it
 
 
-def test_screened_nodes_reach_the_optimum_of_every_node(boots, ip, every_node):
-    """Nodes farther than ``screen_distance`` from contact leave the iteration and join it again as
-    they approach: the optimum is the one with every node's margins, with fewer evaluations."""
-    screened = solve_interior_point(boots, InteriorPointOptions(screen_distance=0.03))
+def test_screened_margins_reach_the_optimum_of_every_margin(boots, ip, every_node):
+    """Margins farther than ``screen_distance`` from contact leave the iteration and join it again as
+    they approach (screened from the start of the constrained stage, mu = 1e-3, to make it so): the
+    optimum is the one with every margin, with fewer evaluations."""
+    screened = solve_interior_point(boots, InteriorPointOptions(screen_distance=0.03, screen_mu=1e-3))
     assert every_node.converged and screened.converged and ip["boots"].converged
-    assert screened.stats["admitted_nodes"] > 0  # nodes came within 3 cm during the iteration
+    assert screened.stats["admitted_margins"] > 0  # margins came within 3 cm during the iteration
     assert screened.stats["screen_failures"] == 0
-    # Measured: 333 and 361 (the default 5 cm) node evaluations against 720.
+    # Measured: 949 and 3120 (the default, 10 cm once mu <= 1e-4) against 4320 margin evaluations.
     assert screened.stats["margin_evaluations"] < 0.6 * every_node.stats["margin_evaluations"]
     for solution in (screened, ip["boots"]):  # measured: rel 2e-10, 2e-8 rad
         assert solution.cost == pytest.approx(every_node.cost, rel=1e-8)
         np.testing.assert_allclose(solution.xs[:, ANGLES], every_node.xs[:, ANGLES], atol=2e-6)
-    # The returned multipliers are those of every node, positive: a warm start takes them.
+    # The returned multipliers are those of every margin, positive: a warm start takes them.
     assert np.all(screened.duals[2] > 0)
     warm = solve_interior_point(boots, guess=(screened.xs, screened.us), duals=screened.duals)
     assert warm.converged and warm.cost == pytest.approx(every_node.cost, rel=1e-8)
@@ -611,7 +622,7 @@ def test_a_screened_node_that_its_bound_missed_is_caught_before_convergence(boot
     cost 89.383 that a warm start from +5 deg also reaches, against 96.470 from the default start.)"""
     solver = _solver(boots, InteriorPointOptions(), compiled=True)
     monkeypatch.setattr(solver.screen, "lipschitz", np.zeros(boots.nu))
-    solution = solve_interior_point(boots, InteriorPointOptions(screen_distance=0.03))
+    solution = solve_interior_point(boots, InteriorPointOptions(screen_distance=0.03, screen_mu=1e-3))
     assert solution.stats["screen_failures"] == 1
     assert solution.converged and solution.stats["complementarity"] <= TOL
     assert _margins(functions["boots"], solution.xs).min() >= -1e-8
@@ -672,9 +683,12 @@ def test_bad_duals_are_refused(easy, ip):
     ({"mu_factor": 1.5}, r"mu_factor must be in \(0, 1\)"),
     ({"mu_factor": 0.0}, r"mu_factor must be in \(0, 1\)"),
     ({"mu_superlinear": 1.0}, "mu_superlinear > 1"),
-    ({"tol": 0.0}, "the tolerances and the initial barrier weights positive"),
-    ({"mu_init": -1.0}, "the tolerances and the initial barrier weights positive"),
-    ({"box_start_tol": 0.0}, "the tolerances and the initial barrier weights positive"),
+    ({"tol": 0.0}, "the tolerances, the initial barrier weights and screen_mu positive"),
+    ({"mu_init": -1.0}, "the tolerances, the initial barrier weights and screen_mu positive"),
+    ({"box_start_tol": 0.0}, "the tolerances, the initial barrier weights and screen_mu positive"),
+    ({"screen_mu": 0.0}, "the tolerances, the initial barrier weights and screen_mu positive"),
+    ({"screen_distance": 0.0}, "screen_distance must be positive or None"),
+    ({"screen_distance": float("nan")}, "screen_distance must be positive or None"),
     ({"max_iter": -1}, "max_iter must be non-negative"),
     ({"threads": 0}, "threads positive"),
 ])
