@@ -37,6 +37,14 @@ mapped call of the compiled stage functions. Nothing runs in Python per stage.
   fraction to the boundary for slacks and multipliers; where it fails, a feasibility
   step instead of Ipopt's restoration phase (``feasibility_step``). A trial's margins are
   evaluated only where it passes the filter without them (``margin_infeasibility``).
+- Screening (``_Screen``): once the barrier weight is at most ``screen_mu``, each node's
+  margin of a pair of bodies farther than ``screen_distance`` from contact leaves the
+  iteration (no slack, no multiplier, not evaluated) until a Lipschitz bound from where it
+  was last evaluated says it may have come within half that distance; it joins again at the
+  next iterate if it is then closer than the distance. Before convergence every margin is
+  evaluated, and the iteration goes on with all of them if a screened one is negative. The
+  margins' values and Jacobians are then evaluated pair by pair (``OcpFunctions.pair_margins``)
+  at a fifth to a half of the (node, pair) entries.
 - Barrier: Fiacco-McCormick (monotone) updates ``mu <- max(tol / 10, min(kappa mu,
   mu^theta))`` (``mu_factor``, ``mu_superlinear``) once the barrier problem's KKT error
   is below ``10 mu``.
@@ -141,7 +149,12 @@ class InteriorPointOptions:
             within 1.7 of the optimum's cost (the unrepaired ones as before).
         screen_distance: a node's self-collision margin (of one pair of bodies) above this [m]
             is screened out of the iteration until a bound says it may have come within half
-            of it (``_Screen``); None evaluates every margin at every iterate.
+            of it (``_Screen``); None evaluates every margin at every iterate. Measured
+            (2026-12-17, screened once mu <= 1e-4): 0.1 took 107 / 99 iterations cold at +-90
+            deg in 1.03 / 1.07 s, against 113 / 96 in 1.31 / 1.18 s with None, and warm with
+            duals 21 / 49 in 0.24 / 0.58 s against 23 / 49 in 0.34 / 0.77 s; 0.05 111 / 96 cold,
+            24 / 60 warm. On the 24 drops of ``compare_solvers.py --set beyond`` 0.1, 0.05 and
+            None all converged in 20 (the hardware model in 18).
         screen_mu: margins are screened out once the barrier weight is at most this (at the
             start and at each decrease): the barrier's push on a far margin, ``mu / h`` times
             its gradient, is then small, and the iterates follow about the same path as with
@@ -355,8 +368,8 @@ class _Screen:
     ``_margin_lipschitz``). Where that bound falls below d / 2 the margin is evaluated again;
     if it is then below d, it joins the working entries at the next iterate
     (``_InteriorPoint.admit``). The margins cost most of an iteration; at the optima of the
-    +-90 deg drops 83-85 % of the (node, pair) entries, weighed by their pairs' terms, are
-    farther than 5 cm from contact.
+    +-90 deg drops 85-87 % of the (node, pair) entries are above 10 cm, 76-81 % of the work
+    (weighed by the pairs' terms).
     """
 
     def __init__(self, N: int, nu: int, lipschitz: np.ndarray | None) -> None:
@@ -1007,7 +1020,9 @@ def solve_interior_point(
         weight, the time per part [s] (``timings_s``: ``dynamics``, ``margins``, ``riccati``,
         ``line_search``) and counters of the last stage, and
         ``start``, the first stage's, when the cold start solved the collision-free box first;
-        ``repaired_nodes``, how many of a guess's nodes were repaired.
+        ``repaired_nodes``, how many of a guess's nodes were repaired; ``margin_evaluations``
+        (node, pair) margins evaluated, ``admitted_margins`` screened ones that joined again,
+        ``screen_failures`` times a screened margin was found negative before convergence.
 
     Raises:
         SolverError: the guess or the duals have the wrong shape or values, or x0
