@@ -43,8 +43,8 @@ mapped call of the compiled stage functions. Nothing runs in Python per stage.
   was last evaluated says it may have come within half that distance; it joins again at the
   next iterate if it is then closer than the distance. Before convergence every margin is
   evaluated, and the iteration goes on with all of them if a screened one is negative. The
-  margins' values and Jacobians are then evaluated pair by pair (``OcpFunctions.pair_margins``)
-  at a fifth to a half of the (node, pair) entries.
+  margins' values and Jacobians are evaluated pair by pair (``OcpFunctions.pair_margins``),
+  only at the working entries and at those the bound no longer covers.
 - Barrier: Fiacco-McCormick (monotone) updates ``mu <- max(tol / 10, min(kappa mu,
   mu^theta))`` (``mu_factor``, ``mu_superlinear``) once the barrier problem's KKT error
   is below ``10 mu``.
@@ -348,8 +348,8 @@ def _margin_lipschitz(functions: OcpFunctions, lower: np.ndarray, upper: np.ndar
 
     Sampled at 2048 joint configurations drawn uniformly from the joint box widened by 0.5
     rad (within +-pi); zero where a margin does not depend on a joint (a pair of the trunk and
-    a front leg on the hind joints). For the default URDF at most 0.48 m/rad (the front hip),
-    about the length of the lever it turns.
+    a front leg on the hind joints). For the default URDF the largest sampled gradient is
+    0.48 m/rad (the front hip), about the length of the lever it turns.
     """
     n, nu = 2048, len(lower)
     low, high = np.maximum(lower, -np.pi) - 0.5, np.minimum(upper, np.pi) + 0.5
@@ -432,9 +432,9 @@ class _InteriorPoint:
         self.box = np.hstack([np.full((self.N, self.nu), -np.inf), np.full((self.N, self.nu), np.inf)])
         self.screen = _Screen(self.N, self.nu, _margin_lipschitz(functions, self.q_lower, self.q_upper)
                               if self.nc else None)
-        # the last evaluation of the margins: joints q, the nodes evaluated, their margins and
-        # Jacobians (NaN and zero elsewhere; None without Jacobians), the screened nodes it found below
-        # the screen distance
+        # the last evaluation of the margins: joints q, the (node, pair) entries evaluated, their
+        # margins and Jacobians (NaN and zero elsewhere; None without Jacobians), the screened entries
+        # it found below the screen distance (to admit)
         self.margin_cache: dict | None = None
         # (joints where each node's margins' Hessians were evaluated (N, nu), those Hessians (N, nc, 10))
         self.hessian_cache: tuple[np.ndarray, np.ndarray] | None = None
@@ -446,7 +446,7 @@ class _InteriorPoint:
                        "admitted_margins": 0, "screen_failures": 0}
 
     def reset_caches(self) -> None:
-        """Forget the margins and Hessians kept from earlier iterates (a new run): every node working."""
+        """Forget the margins and Hessians kept from earlier iterates (a new run): every margin working."""
         self.margin_cache = None
         if self.nc:
             self.screen.reset()
@@ -726,7 +726,7 @@ class _InteriorPoint:
             return np.inf
         return float(np.abs(margin - s_q[:, 2 * self.nu:]).sum())
 
-    # --- the screened nodes ----------------------------------------------------------------
+    # --- the screened margins --------------------------------------------------------------
     def margins(self, q: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
         """The margins (N, nc) [m] at joints q (N, nu) [rad], and with ``jacobian`` their Jacobians transposed.
 
