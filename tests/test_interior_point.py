@@ -548,8 +548,8 @@ def test_warm_start_from_a_neighbouring_drop_on_the_constraint(boots, ip):
 # --- 5. screening far margins out ----------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def every_node(boots):
-    """The boots problem solved with every node's margins evaluated at every iterate."""
+def every_margin(boots):
+    """The boots problem solved with every margin evaluated at every iterate."""
     return solve_interior_point(boots, InteriorPointOptions(screen_distance=None))
 
 
@@ -596,32 +596,32 @@ def test_the_margins_lipschitz_bound_holds_between_random_configurations(boots, 
     np.testing.assert_array_equal(lipschitz[trunk_front, 2:], 0.0)  # the hind joints do not move it
 
 
-def test_screened_margins_reach_the_optimum_of_every_margin(boots, ip, every_node):
+def test_screened_margins_reach_the_optimum_of_every_margin(boots, ip, every_margin):
     """Margins farther than ``screen_distance`` from contact leave the iteration and join it again as
     they approach (screened from the start of the constrained stage, mu = 1e-3, to make it so): the
     optimum is the one with every margin, with fewer evaluations."""
     screened = solve_interior_point(boots, InteriorPointOptions(screen_distance=0.03, screen_mu=1e-3))
-    assert every_node.converged and screened.converged and ip["boots"].converged
+    assert every_margin.converged and screened.converged and ip["boots"].converged
     assert screened.stats["admitted_margins"] > 0  # margins came within 3 cm during the iteration
     assert screened.stats["screen_failures"] == 0
     # Measured: 949 and 3120 (the default, 10 cm once mu <= 1e-4) against 4320 margin evaluations.
-    assert screened.stats["margin_evaluations"] < 0.6 * every_node.stats["margin_evaluations"]
+    assert screened.stats["margin_evaluations"] < 0.6 * every_margin.stats["margin_evaluations"]
     for solution in (screened, ip["boots"]):  # measured: rel 2e-10, 2e-8 rad
-        assert solution.cost == pytest.approx(every_node.cost, rel=1e-8)
-        np.testing.assert_allclose(solution.xs[:, ANGLES], every_node.xs[:, ANGLES], atol=2e-6)
+        assert solution.cost == pytest.approx(every_margin.cost, rel=1e-8)
+        np.testing.assert_allclose(solution.xs[:, ANGLES], every_margin.xs[:, ANGLES], atol=2e-6)
     # The returned multipliers are those of every margin, positive: a warm start takes them.
     assert np.all(screened.duals[2] > 0)
     warm = solve_interior_point(boots, guess=(screened.xs, screened.us), duals=screened.duals)
-    assert warm.converged and warm.cost == pytest.approx(every_node.cost, rel=1e-8)
+    assert warm.converged and warm.cost == pytest.approx(every_margin.cost, rel=1e-8)
 
 
-def test_a_screened_node_that_its_bound_missed_is_caught_before_convergence(boots, functions, monkeypatch):
-    """With a bound that never asks for an evaluation (L = 0), the nodes that approach contact stay
-    screened and pass through it; the check of every node before convergence finds them, and the
-    iteration goes on with every node to a feasible KKT point. (Measured: the local optimum of
+def test_a_screened_margin_that_its_bound_missed_is_caught_before_convergence(boots, functions, monkeypatch):
+    """With a bound that never asks for an evaluation (L = 0), the margins that approach contact stay
+    screened and pass through it; the check of every margin before convergence finds them, and the
+    iteration goes on with every margin to a feasible KKT point. (Measured: the local optimum of
     cost 89.383 that a warm start from +5 deg also reaches, against 96.470 from the default start.)"""
     solver = _solver(boots, InteriorPointOptions(), compiled=True)
-    monkeypatch.setattr(solver.screen, "lipschitz", np.zeros(boots.nu))
+    monkeypatch.setattr(solver.screen, "lipschitz", np.zeros_like(solver.screen.lipschitz))
     solution = solve_interior_point(boots, InteriorPointOptions(screen_distance=0.03, screen_mu=1e-3))
     assert solution.stats["screen_failures"] == 1
     assert solution.converged and solution.stats["complementarity"] <= TOL
