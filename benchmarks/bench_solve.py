@@ -7,7 +7,9 @@ collision-free box's optimum (the default start, its time included); ``ipopt-res
 the same from rest; ``fatrop`` the default problem with FATROP (from rest: the
 collision-free box's optimum is Ipopt's); ``ipopt-box`` and ``fatrop-box`` the
 collision-free box alone (no constraint); ``ip``, ``ip-rest`` and ``ip-box`` the same
-three with the Riccati interior point (``cheetah_ocp.interior_point``, default options).
+three with the Riccati interior point (``cheetah_ocp.interior_point``, default options);
+``ip-every-margin`` the default problem with the IP evaluating every self-collision margin
+at every iterate (``screen_distance=None``: the reference of its screening).
 Cold: from scratch. Warm: from the solution
 of the drop 5 deg away, its states shifted by the change of x0; for Ipopt and the IP
 also "warm+duals", with that solution's multipliers (for Ipopt, its warm-start options). The first run
@@ -41,13 +43,16 @@ CONFIGS = {
     "ip": ("ip", "mechanical", "collision_free_box"),
     "ip-rest": ("ip", "mechanical", "rest"),
     "ip-box": ("ip", "collision_free", "rest"),
+    "ip-every-margin": ("ip", "mechanical", "collision_free_box"),
 }
+#: IP options other than the defaults, by configuration
+IP_OPTIONS = {"ip-every-margin": {"screen_distance": None}}
 
 
-def _options(backend: str, start: str, threads: int) -> SolverOptions:
+def _options(name: str, backend: str, start: str, threads: int) -> SolverOptions:
     """The solver options of a configuration."""
     if backend == "ip":
-        return InteriorPointOptions(threads=threads, start=start)
+        return InteriorPointOptions(threads=threads, start=start, **IP_OPTIONS.get(name, {}))
     return ShootingOptions(backend=backend, threads=threads, start=start)
 
 
@@ -76,7 +81,7 @@ def main() -> None:
         if backend != "ip":
             shooting_nlp(base, threads=args.threads)
         print(f"{name}: build (compile or load stage functions, assemble NLP): {time.perf_counter() - start:.1f} s")
-        options = _options(backend, start_from, args.threads)
+        options = _options(name, backend, start_from, args.threads)
         for pitch in args.pitches:
             problem = base.with_initial_pitch(np.deg2rad(pitch))
             neighbour = base.with_initial_pitch(np.deg2rad(pitch - np.sign(pitch or 1) * 5.0))
@@ -93,12 +98,12 @@ def main() -> None:
                 rows.append((name, pitch, kind, last.converged, last.iterations, t,
                              t / max(last.iterations, 1), last.cost, np.rad2deg(last.final_pitch),
                              1e3 * last.min_link_distance, _timings(last.stats)))
-    header = (f"{'config':<12}{'pitch':>7}{'start':>11}{'conv':>6}{'iter':>6}{'time s':>9}"
+    header = (f"{'config':<16}{'pitch':>7}{'start':>11}{'conv':>6}{'iter':>6}{'time s':>9}"
               f"{'ms/iter':>9}{'cost':>11}{'final deg':>10}{'min dist mm':>12}")
     print(header)
     print("-" * len(header))
     for name, pitch, kind, conv, iters, t, per, cost, final, dist, _ in rows:
-        print(f"{name:<12}{pitch:>7.0f}{kind:>11}{conv!s:>6}{iters:>6}{t:>9.2f}{per * 1e3:>9.1f}"
+        print(f"{name:<16}{pitch:>7.0f}{kind:>11}{conv!s:>6}{iters:>6}{t:>9.2f}{per * 1e3:>9.1f}"
               f"{cost:>11.3f}{final:>10.2f}{dist:>12.1f}")
     print("\nwhere the time goes (last run of each row, both stages of a cold start) [s]:")
     for config, pitch, kind, *_, timings in rows:
