@@ -43,7 +43,8 @@ mapped call of the compiled stage functions. Nothing runs in Python per stage.
   was last evaluated says it may have come within half that distance; it joins again at the
   next iterate if it is then closer than the distance. Before convergence every margin is
   evaluated, and the iteration goes on with all of them if a screened one is negative. The
-  margins' values and Jacobians are evaluated pair by pair (``OcpFunctions.pair_margins``),
+  margins' values and gradients are evaluated pair by pair (``OcpFunctions.pair_margins``,
+  ``pair_margin_jacs``),
   only at the working entries and at those the bound no longer covers.
 - Barrier: Fiacco-McCormick (monotone) updates ``mu <- max(tol / 10, min(kappa mu,
   mu^theta))`` (``mu_factor``, ``mu_superlinear``) once the barrier problem's KKT error
@@ -285,11 +286,13 @@ class _Evaluator:
             self.step_hess = Buffered(mapped(functions.step_hess), shapes, [(N, self.n_upper)])
         self.mapped = mapped
         if nc:
-            self._margin_functions = {"values": functions.collision, "jacobian": functions.collision_jac,
-                                      "hessians": functions.collision_hessians,
-                                      **{("values", j): g for j, g in enumerate(functions.pair_margins)},
-                                      **{("jacobian", j): g for j, g in enumerate(functions.pair_margin_jacs)}}
-            self._on_nodes: dict[tuple[str, int], Buffered] = {}
+            # kind -> (Function, the shape of each output at one node)
+            self._margin_functions = {
+                "values": (functions.collision, [(nc,)]),
+                "hessians": (functions.collision_hessians, [(nc, nu * (nu + 1) // 2)]),
+                **{("values", j): (g, [()]) for j, g in enumerate(functions.pair_margins)},
+                **{("jacobian", j): (g, [(), (nu,)]) for j, g in enumerate(functions.pair_margin_jacs)}}
+            self._on_nodes: dict[tuple, Buffered] = {}
         self.riccati, self.model = buffered_sweeps(*_sweep_stages(nx, nu, compiled), nx, nu, N)
 
     def dynamics(self, xs: np.ndarray, us: np.ndarray, nu: np.ndarray,
@@ -314,19 +317,15 @@ class _Evaluator:
                 pair: int | None = None) -> list[np.ndarray]:
         """The margins [m] at n <= N nodes' joints (n, nu) [rad], or their derivatives (copies).
 
-        ``"values"``: (n, nc); ``"jacobian"``: the values and the Jacobians transposed (n, nu, nc);
-        ``"hessians"``: the upper triangle of each margin's Hessian (n, nc, nu (nu + 1) / 2).
-        With ``pair`` j (values and Jacobians only), that margin alone: (n,) and (n, nu).
+        ``"values"``: (n, nc); ``"hessians"``: the upper triangle of each margin's Hessian
+        (n, nc, nu (nu + 1) / 2). With ``pair`` j, that margin alone: ``"values"`` (n,),
+        ``"jacobian"`` the values and the gradients (n, nu).
         Evaluated by a map over the smallest multiple of N/16 nodes that holds them (padded).
         """
         n, nu = joints.shape
         if pair is not None:
             kind = (kind, pair)
-        function = self._margin_functions[kind]
-        outputs = [(function.size2_out(i), function.size1_out(i)) if function.size2_out(i) > 1
-                   else (function.size1_out(i),) for i in range(function.n_out())]
-        if pair is not None:  # one margin: a number and a row
-            outputs = [shape[:-1] for shape in outputs]
+        function, outputs = self._margin_functions[kind]
         if n == 0:
             return [np.zeros((0, *shape)) for shape in outputs]
         chunk = max(1, self.N // 16)
@@ -861,7 +860,7 @@ class _InteriorPoint:
                 if self.unscreen(p, mu):
                     status, converged = "converged", True
                     break
-                self.counts["screen_failures"] += 1  # a screened node's bound failed: go on with all nodes
+                self.counts["screen_failures"] += 1  # a screened margin's bound failed: go on with all margins
                 filter_.reset()
                 continue
             while mu > mu_final and barrier_error <= 10 * mu:  # Fiacco-McCormick

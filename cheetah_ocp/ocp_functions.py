@@ -50,7 +50,7 @@ class OcpFunctions:
             margin's Hessian (a column per margin).
         collision_pairs: the pairs of bodies behind the margins.
         pair_margins: for each pair j, ``joints -> margin j`` [m] alone (the pair's own
-            terms: a seventh to a third of ``collision``'s work), for solvers that evaluate
+            terms: 8-26 % of ``collision``'s instructions), for solvers that evaluate
             only the pairs near contact.
         pair_margin_jacs: for each pair j, ``joints -> (margin j, d margin j / d joints (1, 4))``.
     """
