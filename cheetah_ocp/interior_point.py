@@ -44,8 +44,7 @@ mapped call of the compiled stage functions. Nothing runs in Python per stage.
   next iterate if it is then closer than the distance. Before convergence every margin is
   evaluated, and the iteration goes on with all of them if a screened one is negative. The
   margins' values and gradients are evaluated pair by pair (``OcpFunctions.pair_margins``,
-  ``pair_margin_jacs``),
-  only at the working entries and at those the bound no longer covers.
+  ``pair_margin_jacs``), only at the working entries and at those the bound no longer covers.
 - Barrier: Fiacco-McCormick (monotone) updates ``mu <- max(tol / 10, min(kappa mu,
   mu^theta))`` (``mu_factor``, ``mu_superlinear``) once the barrier problem's KKT error
   is below ``10 mu``.
