@@ -133,6 +133,16 @@ class InteriorPointOptions:
             iterations in all, 1.5 1715, 1.1 / 1.2 / 1.3 1610 / 1652 / 1608.
         cost_scale: the objective is multiplied by this (the cost is about 1e3).
         bound_push: slacks start at least this far from zero.
+        dual_floor: a warm start's multipliers (``duals``) start at least at this times
+            ``mu_warm / s``, s their slacks: a neighbouring optimum's multipliers of the
+            inequalities away from their bounds are about its final barrier weight over
+            their slacks, 1e4 times below ``mu_warm``'s, and the Newton system, which weighs
+            each by ``lambda / s``, then ignores the barrier's curvature there: full steps
+            toward those bounds raise the barrier objective and the filter cuts them. 0 takes
+            the multipliers as they are. Measured on 13 drops (-90 to 90 deg every 15 deg,
+            warm with duals from the drop 5 deg closer to level, 2026-12-18): 0.1 took 421
+            iterations in all (+-90 deg: 22 / 43), 0.03 / 0.3 / 1 423 / 433 / 432, 0 457 (23 /
+            57); all converged.
         threads: threads over which the stage derivatives are evaluated.
         verbose: print one line per iteration.
         start: how a solve without a guess starts when the problem has the
@@ -177,6 +187,7 @@ class InteriorPointOptions:
     mu_superlinear: float = 1.25
     cost_scale: float = 1e-3
     bound_push: float = 1e-2
+    dual_floor: float = 0.1
     threads: int = 2
     verbose: bool = False
     start: Start = "collision_free_box"
@@ -202,6 +213,8 @@ class InteriorPointOptions:
             raise SolverError("max_iter must be non-negative and threads positive")
         if not (self.bound_push > 0 and self.cost_scale > 0):
             raise SolverError("bound_push and cost_scale must be positive")
+        if not self.dual_floor >= 0:
+            raise SolverError(f"dual_floor must be >= 0, got {self.dual_floor}")
         check_repair_depth(self.repair_depth)
         if self.screen_distance is not None and not self.screen_distance > 0:
             raise SolverError(f"screen_distance must be positive or None, got {self.screen_distance}")
@@ -845,6 +858,8 @@ class _InteriorPoint:
         p = _Point(xs=xs, us=us, s_u=s_u, s_q=s_q, lam_u=mu / s_u, lam_q=mu / s_q, nu_dyn=np.zeros((self.N, self.nx)))
         if duals is not None:
             p.nu_dyn, p.lam_u, p.lam_q = (np.array(d, dtype=float) for d in duals)
+            floor = self.options.dual_floor * mu
+            p.lam_u, p.lam_q = np.maximum(p.lam_u, floor / p.s_u), np.maximum(p.lam_q, floor / p.s_q)
         if mu <= self.options.screen_mu:
             self.screen_out(p, c_q)
         self.delta = self.delta_last = 0.0
@@ -1004,12 +1019,12 @@ def solve_interior_point(
             deep self-collision are moved toward x0 (``options.repair_depth``).
         duals: ``Solution.duals`` of an earlier interior-point solve (a neighbouring
             drop's): the multipliers of the gaps (N, 10), of the torque bounds (N, 8) and
-            of the joint bounds and margins (N, 8 + nc), all but the first positive; used
-            as they are, also when nodes of the guess are repaired.
+            of the joint bounds and margins (N, 8 + nc), all but the first positive; raised
+            to ``options.dual_floor`` times ``mu_warm`` over their slacks where below, used
+            also when nodes of the guess are repaired.
             Measured from the drop 5 deg closer to level (its states shifted by the
-            change of x0): 28 / 47 iterations at +-90 deg against 26 / 51 without (with the
-            box stage of the cold start solved to ``tol``, which changes the neighbours'
-            optima: 24 / 47 against 34 / 51).
+            change of x0, 2026-12-18): 22 / 43 iterations at +-90 deg against 28 / 51
+            without; over 13 drops (-90 to 90 deg every 15 deg) 421 against 469.
         compiled: compile the stage functions and the sweeps to C (cached on disk).
 
     Returns:

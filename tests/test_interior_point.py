@@ -528,6 +528,22 @@ def test_warm_start_from_a_neighbouring_drop_in_the_box(boxed, ip):
     assert with_duals.cost == pytest.approx(cold.cost, rel=1e-7)
 
 
+def test_a_warm_starts_multipliers_start_at_least_at_the_dual_floor(boxed, ip):
+    solution = ip["boxed"]
+    options = InteriorPointOptions(max_iter=0)
+    mu = options.mu_warm
+    start, *_ = _solver(boxed, options, compiled=True).run(solution.xs.copy(), solution.us.copy(), mu,
+                                                            solution.duals)
+    for given, lam, slack in ((solution.duals[1], start.lam_u, start.s_u), (solution.duals[2], start.lam_q, start.s_q)):
+        floor = options.dual_floor * mu / slack
+        lifted = given < floor
+        assert np.all(lam >= floor * (1 - 1e-12))
+        np.testing.assert_array_equal(lam[~lifted], given[~lifted])  # the others as given
+        # the optimum's multipliers of bounds away from contact are about its last barrier
+        # weight (tol / 10) over their slacks: far below the floor
+        assert np.count_nonzero(lifted) > 0.5 * lifted.size
+
+
 def test_warm_start_from_a_neighbouring_drop_on_the_constraint(boots, ip):
     # Pitch +3 deg. (From +5 deg, the warm start reaches another local optimum, cost 89.383
     # against 96.470, which Ipopt also reaches from that guess: a property of the problem.)
@@ -689,6 +705,7 @@ def test_bad_duals_are_refused(easy, ip):
     ({"screen_mu": 0.0}, "the tolerances, the initial barrier weights and screen_mu positive"),
     ({"screen_distance": 0.0}, "screen_distance must be positive or None"),
     ({"screen_distance": float("nan")}, "screen_distance must be positive or None"),
+    ({"dual_floor": -0.1}, "dual_floor must be >= 0"),
     ({"max_iter": -1}, "max_iter must be non-negative"),
     ({"threads": 0}, "threads positive"),
 ])
