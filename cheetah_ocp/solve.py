@@ -9,6 +9,7 @@ file that could not be written after the solve (one line).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import sys
@@ -104,7 +105,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="start from the states and torques of a trajectory file (FILE.npz, as --out writes, "
                              "of the same horizon and dt: a neighbouring drop's solution, a network's prediction); "
                              "its states are shifted by the change of the initial state, and its nodes in deep "
-                             "self-collision move toward the drop's pose (not with --starts or --symmetric)")
+                             "self-collision move toward the drop's pose; the multipliers it holds start the solve "
+                             "too when the file was solved by the same solver (ip, ipopt) on the same problem but "
+                             "for the drop (not with --starts or --symmetric)")
     parser.add_argument("--max-iter", type=int, default=argparse.SUPPRESS,
                         help="iteration cap of each solver stage "
                              "(default: the solver's own: 1000 for ip, 500 for the others)")
@@ -145,23 +148,28 @@ def _options(args: argparse.Namespace) -> SolverOptions:
     return ShootingOptions(backend=args.solver, threads=threads, **cap)
 
 
-def _guess(path: Path, problem: Problem) -> tuple[np.ndarray, np.ndarray]:
-    """A trajectory file's states, shifted to start at the problem's x0 (``guesses.shifted``), and its torques.
+def _guess(path: Path, problem: Problem, solver: str) -> tuple[tuple[np.ndarray, np.ndarray],
+                                                               tuple[np.ndarray, ...] | None]:
+    """A trajectory file's states shifted to the problem's x0 (``guesses.shifted``) and torques; its multipliers.
 
-    A file of another horizon or dt is refused.
+    The multipliers are the file's when ``solver`` (``ip`` or ``ipopt``) found it, on a
+    problem of the same fingerprint (all but x0); None otherwise. A file of another
+    horizon or dt is refused.
     """
     loaded = load_solution(path)
     if not (math.isclose(loaded.problem.dt, problem.dt) and loaded.problem.N == problem.N):
         raise _InputError(f"--guess {path}: its horizon and dt are {loaded.problem.horizon:g} s and "
                           f"{loaded.problem.dt:g} s, the problem's {problem.horizon:g} s and {problem.dt:g} s")
-    return shifted(problem, loaded), loaded.us
+    same = (solver in ("ip", "ipopt") and loaded.solver == solver
+            and loaded.problem.fingerprint() == problem.fingerprint())
+    return (shifted(problem, loaded), loaded.us), loaded.duals if same else None
 
 
 def _solve(problem: Problem, options: SolverOptions, compiled: bool, starts: int, symmetric: bool,
-           guess: tuple[np.ndarray, np.ndarray] | None) -> Solution:
+           guess: tuple[np.ndarray, np.ndarray] | None, duals: tuple[np.ndarray, ...] | None) -> Solution:
     if starts or symmetric:
         return solve_multistart(problem, starts, options=options, compiled=compiled, symmetric=symmetric)
-    return solve(problem, options, guess=guess, compiled=compiled)
+    return solve(problem, options, guess=guess, duals=duals, compiled=compiled)
 
 
 def human_report(solution: Solution) -> str:
@@ -181,6 +189,11 @@ def human_report(solution: Solution) -> str:
         f"checks: constraint violation {r['max_constraint_violation']:.1e}, re-simulation gap "
         f"{r['resimulation_gap_deg']:.1e} deg, angular momentum drift {r['angular_momentum_drift']:.1e} kg m^2/s",
     ]
+    if "guess" in solution.stats:
+        guess = solution.stats["guess"]
+        lines.append(f"started from {guess['file']} ("
+                     + ("states, torques and multipliers)" if guess["multipliers"] else
+                        "states and torques; no multipliers of this solver and problem)"))
     if "starts" in solution.stats:  # a multi-start: every start's optimum, the kept one marked
         lines.append("starts (cost, final pitch; * kept, ! not converged):")
         lines += [f"  {'*' if run['start'] == solution.stats.get('kept_start') else ' '}"
@@ -233,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
             check_symmetric_box(problem)
         if args.guess is not None and (args.starts or args.symmetric):
             raise _InputError("--guess: not with --starts or --symmetric (they choose their own starts)")
-        guess = None if args.guess is None else _guess(args.guess, problem)
+        guess, duals = (None, None) if args.guess is None else _guess(args.guess, problem, args.solver)
         options = _options(args)
     except (_InputError, CheetahOcpError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -241,7 +254,10 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         solution = _solve(problem, options, compiled=not args.no_compile, starts=args.starts,
-                          symmetric=args.symmetric, guess=guess)
+                          symmetric=args.symmetric, guess=guess, duals=duals)
+        if args.guess is not None:
+            solution = dataclasses.replace(solution, stats={
+                **solution.stats, "guess": {"file": str(args.guess), "multipliers": duals is not None}})
     except SolverFailedError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

@@ -29,6 +29,8 @@ FORMAT_VERSION = 1
 
 #: The arrays of a trajectory file, ``meta`` (a JSON string) last.
 _KEYS = ("t", "q", "v", "x", "u", "meta")
+#: The multipliers' arrays are this prefix and their index.
+_DUALS = "duals_"
 
 #: The kinds of value a meta field may be, named for messages; a number may be null (NaN).
 _NUMBER = (int, float, type(None))
@@ -61,8 +63,8 @@ class Solution:
         closest_links: the two links of ``min_link_distance``.
         stats: further solver statistics (JSON-ready).
         duals: multipliers for warm starts of the solver that found it: ``(lam_g, lam_x)``
-            of the shooting NLP (Ipopt), or the interior point's (gaps, torque bounds,
-            joint bounds and margins); None for the others.
+            of the shooting NLP (Ipopt, FATROP), or the interior point's (gaps, torque
+            bounds, joint bounds and margins); None for DDP. Saved with the trajectory.
     """
 
     problem: Problem
@@ -82,7 +84,7 @@ class Solution:
     min_link_distance: float = float("nan")
     closest_links: tuple[str, str] = ("", "")
     stats: dict = field(default_factory=dict)
-    duals: tuple[np.ndarray, np.ndarray] | None = None
+    duals: tuple[np.ndarray, ...] | None = None
 
     @property
     def t(self) -> np.ndarray:
@@ -167,7 +169,7 @@ def evaluate(problem: Problem, xs: np.ndarray, us: np.ndarray, step, **report) -
 
 
 def save_solution(solution: Solution, path: str | Path) -> Path:
-    """Write a solution as ``.npz`` (t, q, v, x, u, meta), atomically (``files.atomic_write``).
+    """Write a solution as ``.npz`` (t, q, v, x, u, meta, and its multipliers), atomically (``files.atomic_write``).
 
     ``meta`` is strict JSON: a non-finite value (the cost or re-simulation gap of a
     failed solve) is written as null.
@@ -192,6 +194,7 @@ def save_solution(solution: Solution, path: str | Path) -> Path:
     }
     arrays = {"t": solution.t, "q": solution.q, "v": solution.v, "x": solution.xs, "u": solution.us,
               "meta": np.array(to_json(meta))}
+    arrays.update({f"{_DUALS}{i}": np.asarray(d, dtype=float) for i, d in enumerate(solution.duals or ())})
     try:
         atomic_write(path, lambda handle: np.savez(handle, **arrays))
     except OSError as exc:
@@ -201,6 +204,9 @@ def save_solution(solution: Solution, path: str | Path) -> Path:
 
 def load_solution(path: str | Path) -> Solution:
     """Read a solution written by ``save_solution``; a null number in ``meta`` reads as NaN.
+
+    The multipliers, when the file holds them (``duals_0``, ``duals_1``, ...), become the
+    solution's ``duals``; their shapes are the solver's to check when they start a solve.
 
     Raises:
         TrajectoryFileError: the file is missing, a directory, unreadable, not an npz
@@ -221,12 +227,13 @@ def load_solution(path: str | Path) -> Solution:
         raise TrajectoryFileError(f"{path}: malformed meta 'problem' ({reason})") from None
     N = problem.N
     expected = {"t": (N + 1,), "q": (N + 1, 7), "v": (N + 1, 7), "x": (N + 1, 10), "u": (N, 4)}
-    for key, shape in expected.items():
+    duals = [key for key in arrays if key.startswith(_DUALS)]  # in their order
+    for key in [*expected, *duals]:
         array = arrays[key]
         if array.dtype.kind != "f":
             raise TrajectoryFileError(f"{path}: '{key}' has dtype {array.dtype}, expected real floating point")
-        if array.shape != shape:
-            raise TrajectoryFileError(f"{path}: '{key}' has shape {array.shape}, expected {shape}")
+        if key in expected and array.shape != expected[key]:
+            raise TrajectoryFileError(f"{path}: '{key}' has shape {array.shape}, expected {expected[key]}")
         if not np.all(np.isfinite(array)):
             raise TrajectoryFileError(f"{path}: '{key}' holds non-finite values")
     solver = _entry(path, meta, "solver", dict)
@@ -248,15 +255,16 @@ def load_solution(path: str | Path) -> Solution:
         min_link_distance=_number(path, solver, "solver.min_link_distance_m", None),
         closest_links=tuple(closest_links),
         stats=_entry(path, solver, "solver.stats", dict, {}),
+        duals=tuple(arrays[key] for key in duals) or None,
     )
 
 
 def _read_arrays(path: Path) -> dict[str, np.ndarray]:
-    """The arrays ``_KEYS`` of the npz file ``path``.
+    """The arrays ``_KEYS`` of the npz file ``path``, and its multipliers ``duals_0``, ``duals_1``, ...
 
     Raises:
         TrajectoryFileError: the file is missing, a directory, unreadable, not an npz
-            (zip) archive, or lacks one of the arrays.
+            (zip) archive, or lacks one of the arrays or of the multipliers (numbered from 0).
     """
     if not path.is_file():
         kind = "is a directory" if path.is_dir() else "not a regular file" if path.exists() else "file not found"
@@ -271,7 +279,12 @@ def _read_arrays(path: Path) -> dict[str, np.ndarray]:
                 if missing:
                     raise TrajectoryFileError(f"{path}: not a cheetah_ocp trajectory file "
                                               f"(lacks {', '.join(missing)})")
-                return {key: np.asarray(data[key]) for key in _KEYS}
+                duals = [key for key in data.files if key.startswith(_DUALS)]
+                numbered = [f"{_DUALS}{i}" for i in range(len(duals))]
+                if sorted(duals) != sorted(numbered):
+                    raise TrajectoryFileError(f"{path}: multipliers {', '.join(sorted(duals))}, expected "
+                                              f"{_DUALS}0 to {_DUALS}{len(duals) - 1}")
+                return {key: np.asarray(data[key]) for key in [*_KEYS, *numbered]}
     except OSError as exc:
         raise TrajectoryFileError(f"{path}: cannot read ({exc.strerror or exc})") from None
     except (ValueError, zipfile.BadZipFile, zlib.error) as exc:

@@ -131,6 +131,12 @@ MALFORMED = {
     "x strings": (lambda p, a, m: _with(p, a, x=a["x"].astype(str)), "expected real floating point"),
     "x complex": (lambda p, a, m: _with(p, a, x=a["x"].astype(complex)),
                   "'x' has dtype complex128, expected real floating point"),
+    "multipliers not finite": (lambda p, a, m: _with(p, a, duals_0=np.full_like(a["duals_0"], np.nan)),
+                               "'duals_0' holds non-finite values"),
+    "multipliers strings": (lambda p, a, m: _with(p, a, duals_1=a["duals_1"].astype(str)),
+                            "'duals_1' has dtype <U32, expected real floating point"),
+    "multipliers from 1": (lambda p, a, m: np.savez(p, **{k: v for k, v in a.items() if k != "duals_0"}),
+                           "multipliers duals_1, expected duals_0 to duals_0"),
 }
 
 

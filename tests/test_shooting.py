@@ -130,8 +130,10 @@ def test_npz_round_trip(solution, tmp_path):
         np.testing.assert_array_equal(getattr(loaded, name), getattr(solution, name))
     assert loaded.converged and loaded.cost == solution.cost
     assert loaded.problem.fingerprint() == solution.problem.fingerprint()
+    for given, read in zip(solution.duals, loaded.duals, strict=True):  # (lam_g, lam_x) for warm starts
+        np.testing.assert_array_equal(read, given)
     with np.load(path) as data:
-        assert set(data.files) == {"t", "q", "v", "x", "u", "meta"}
+        assert set(data.files) == {"t", "q", "v", "x", "u", "meta", "duals_0", "duals_1"}
         assert data["q"].shape == (41, 7) and data["u"].shape == (40, 4)
     assert not list(tmp_path.glob("*.tmp"))
 

@@ -157,3 +157,28 @@ def test_guess_from_a_trajectory_file(tmp_path, capsys):
     assert "its horizon and dt are 0.04 s and 0.001 s, the problem's 0.05 s" in err and err.count("\n") == 1
     assert main(["--pitch", "30", *FAST, "--starts", "1", "--guess", str(neighbour)]) == 2
     assert "--guess: not with --starts or --symmetric" in capsys.readouterr().err
+
+
+def test_guess_file_multipliers_start_the_same_solver(tmp_path, capsys):
+    """``--guess``: a file's multipliers start a solve of the solver that found it on the same problem
+    (but for the drop); another solver, or another problem, takes its states and torques alone."""
+    neighbour, alone = tmp_path / "25.npz", tmp_path / "25_alone.npz"
+    assert main(["--pitch", "25", *FAST, "--solver", "ip", "--out", str(neighbour), "--quiet"]) == 0
+    with np.load(neighbour) as data:
+        assert {"duals_0", "duals_1", "duals_2"} <= set(data.files)
+        np.savez(alone, **{key: data[key] for key in data.files if not key.startswith("duals_")})
+    runs = {}
+    for name, source, solver, box in (("ip", neighbour, "ip", "mechanical"), ("ip alone", alone, "ip", "mechanical"),
+                                      ("ipopt", neighbour, "ipopt", "mechanical"),
+                                      ("ip other box", neighbour, "ip", "paper")):
+        out = tmp_path / f"{name}.npz"
+        assert main(["--pitch", "30", *FAST, "--solver", solver, "--box", box, "--guess", str(source),
+                     "--out", str(out)]) == 0
+        runs[name] = load_solution(out)
+        shown = capsys.readouterr().out
+        assert f"started from {source} (states, torques and multipliers)" in shown if name == "ip" else \
+            f"started from {source} (states and torques; no multipliers of this solver and problem)" in shown
+    assert [runs[name].stats["guess"]["multipliers"] for name in runs] == [True, False, False, False]
+    assert runs["ip"].stats["guess"]["file"] == str(neighbour)
+    assert runs["ip"].cost == pytest.approx(runs["ip alone"].cost, rel=1e-6)
+    assert runs["ip"].iterations <= runs["ip alone"].iterations  # measured 5 and 5 on this 40-interval drop
