@@ -46,13 +46,13 @@ class OcpFunctions:
         collision_jac: ``joints -> (margins, d margins / d joints (nc, 4))``.
         collision_hess: ``(joints, mu) -> h``, upper triangle (column-major) of the
             Hessian of ``mu' margins`` w.r.t. the joints, 10 numbers.
-        collision_hessians: ``joints -> (10, nc)``, the same upper triangle of each
-            margin's Hessian (a column per margin).
         collision_pairs: the pairs of bodies behind the margins.
         pair_margins: for each pair j, ``joints -> margin j`` [m] alone (the pair's own
             terms: 8-26 % of ``collision``'s instructions), for solvers that evaluate
             only the pairs near contact.
         pair_margin_jacs: for each pair j, ``joints -> (margin j, d margin j / d joints (1, 4))``.
+        pair_margin_hessians: for each pair j, ``joints -> h``, the upper triangle (column-major)
+            of the Hessian of margin j w.r.t. the joints, 10 numbers.
     """
 
     dynamics: FallingCatDynamics
@@ -69,10 +69,10 @@ class OcpFunctions:
     collision_graph: ca.Function | None = None
     collision_jac: ca.Function | None = None
     collision_hess: ca.Function | None = None
-    collision_hessians: ca.Function | None = None
     collision_pairs: tuple[tuple[str, str], ...] = ()
     pair_margins: tuple[ca.Function, ...] = ()
     pair_margin_jacs: tuple[ca.Function, ...] = ()
+    pair_margin_hessians: tuple[ca.Function, ...] = ()
 
     @property
     def nx(self) -> int:
@@ -217,7 +217,7 @@ def _collision_functions(problem: Problem, compiled: bool) -> dict:
     # Ipopt's weighted Hessian as the Jacobian of the (forward-mode) Jacobian, common
     # subexpressions merged: 67k instructions against 99k for CasADi's forward-over-reverse
     # Hessian, and 21 against 27 ms compiled for 501 nodes (2026-12-17); the same values to
-    # rounding. The IP's per-margin Hessians stay CasADi's (docs/solver.md, "Eighth session":
+    # rounding. The IP's per-pair Hessians stay CasADi's (docs/solver.md, "Eighth session":
     # in this form a guess of experiments/guess_study.py failed); the IP evaluates few of them.
     hess = ca.densify(ca.jacobian(ca.mtimes(jac.T, mu), joints))
     functions = [
@@ -225,9 +225,6 @@ def _collision_functions(problem: Problem, compiled: bool) -> dict:
         ca.Function("collision_jac", [joints], [margin, jac], ["joints"], ["margin", "jac"]),
         ca.Function("collision_hess", [joints, mu], [upper_entries(hess, problem.nu)],
                     ["joints", "mu"], ["hess_upper"], {"cse": True}),
-        ca.Function("collision_hessians", [joints],
-                    [ca.horzcat(*[upper_entries(ca.densify(ca.hessian(margin[i], joints)[0]), problem.nu)
-                                  for i in range(margin.numel())])], ["joints"], ["hess_upper"]),
     ]
     graph = functions[0]
     # Each pair's margin on its own (CasADi keeps only the expressions it depends on); a library of
@@ -236,10 +233,13 @@ def _collision_functions(problem: Problem, compiled: bool) -> dict:
              for j in range(margin.numel())]
     pairs += [ca.Function(f"collision_pair_jac_{j}", [joints], [margin[j], jac[j, :]], ["joints"], ["margin", "jac"])
               for j in range(margin.numel())]
+    pairs += [ca.Function(f"collision_pair_hess_{j}", [joints],
+                          [upper_entries(ca.densify(ca.hessian(margin[j], joints)[0]), problem.nu)],
+                          ["joints"], ["hess_upper"]) for j in range(margin.numel())]
     if compiled:
         functions = compile_functions(functions, "cheetah_ocp_collision")
         pairs = compile_functions(pairs, "cheetah_ocp_collision_pairs")
     nc = margin.numel()
     return {"collision": functions[0], "collision_graph": graph, "collision_jac": functions[1],
-            "collision_hess": functions[2], "collision_hessians": functions[3], "collision_pairs": bounds.pairs,
-            "pair_margins": tuple(pairs[:nc]), "pair_margin_jacs": tuple(pairs[nc:])}
+            "collision_hess": functions[2], "collision_pairs": bounds.pairs, "pair_margins": tuple(pairs[:nc]),
+            "pair_margin_jacs": tuple(pairs[nc:2 * nc]), "pair_margin_hessians": tuple(pairs[2 * nc:])}
