@@ -50,33 +50,75 @@ def _machine_id() -> str:
     return platform.machine() + "".join(sorted(set(lines)))
 
 
-def compiled_library(source: Path, name: str, flags: tuple[str, ...] = DEFAULT_FLAGS) -> Path:
-    """Compile a generated C file to a shared library in the cache; return its path.
+def compiled_libraries(sources: list[tuple[Path, str]], flags: tuple[str, ...] = DEFAULT_FLAGS) -> list[Path]:
+    """Compile generated C files (path, library name prefix) to shared libraries in the cache; their paths.
 
-    The library is named by the hash of the source, flags and compiler, and is
-    written atomically, so concurrent or interrupted builds never leave a broken file.
+    Each library is named by the hash of its source, flags and compiler, and is written
+    atomically, so concurrent or interrupted builds never leave a broken file. Those not
+    yet built are compiled concurrently, one compiler process each (the margins' two
+    libraries, about two minutes each, take two minutes in all on two cores).
 
     Raises:
         FileNotFoundError: no C compiler is on the PATH.
+        subprocess.CalledProcessError: the compiler failed.
     """
     cc = compiler()
     if cc is None:
         raise FileNotFoundError("no C compiler (gcc or cc) on the PATH")
-    key = "\n".join([source.read_text(), " ".join(flags), cc, _machine_id()])
-    digest = hashlib.sha256(key.encode()).hexdigest()[:16]
-    library = cache_dir() / f"{name}_{digest}.so"
-    if not library.is_file():
+    libraries = []
+    for source, name in sources:
+        key = "\n".join([source.read_text(), " ".join(flags), cc, _machine_id()])
+        libraries.append(cache_dir() / f"{name}_{hashlib.sha256(key.encode()).hexdigest()[:16]}.so")
+    running = []
+    for (source, _), library in zip(sources, libraries, strict=True):
+        if library.is_file() or any(library == other for *_, other in running):
+            continue
         library.parent.mkdir(parents=True, exist_ok=True)
         partial = library.with_suffix(f".{os.getpid()}.tmp")
-        subprocess.run([cc, *flags, "-fPIC", "-shared", str(source), "-o", str(partial)],
-                       check=True, capture_output=True)
+        command = [cc, *flags, "-fPIC", "-shared", str(source), "-o", str(partial)]
+        running.append((subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE), partial, library))
+    for process, partial, library in running:
+        out, err = process.communicate()
+        if process.returncode:
+            raise subprocess.CalledProcessError(process.returncode, process.args, out, err)
         partial.replace(library)
-    return library
+    return libraries
+
+
+def compiled_library(source: Path, name: str, flags: tuple[str, ...] = DEFAULT_FLAGS) -> Path:
+    """``compiled_libraries`` of one generated C file."""
+    return compiled_libraries([(source, name)], flags)[0]
+
+
+def compile_libraries(groups: list[tuple[list[ca.Function], str]],
+                      flags: tuple[str, ...] = DEFAULT_FLAGS) -> list[list[ca.Function]]:
+    """Compile groups of CasADi Functions to C, a library per group (concurrently), or load them from the cache.
+
+    Args:
+        groups: (Functions with distinct names, library name prefix) per library.
+        flags: C compiler flags.
+
+    Returns:
+        Per group, external Functions in the same order, or the inputs when no compiler exists.
+    """
+    if compiler() is None:
+        warnings.warn("no C compiler found: CasADi Functions run in the virtual machine (slower)", stacklevel=2)
+        return [functions for functions, _ in groups]
+    with tempfile.TemporaryDirectory() as tmp:
+        sources = []
+        for functions, name in groups:
+            generator = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+            for function in functions:
+                generator.add(function)
+            sources.append((Path(generator.generate(tmp + os.sep)), name))
+        libraries = compiled_libraries(sources, flags)
+    return [[ca.external(function.name(), str(library)) for function in functions]
+            for (functions, _), library in zip(groups, libraries, strict=True)]
 
 
 def compile_functions(functions: list[ca.Function], name: str,
                       flags: tuple[str, ...] = DEFAULT_FLAGS) -> list[ca.Function]:
-    """Return the Functions compiled to C (loaded from the cache when already built).
+    """``compile_libraries`` of one group: the Functions compiled to C (loaded from the cache when already built).
 
     Args:
         functions: CasADi Functions with distinct names.
@@ -86,12 +128,4 @@ def compile_functions(functions: list[ca.Function], name: str,
     Returns:
         External Functions in the same order, or the inputs when no compiler exists.
     """
-    if compiler() is None:
-        warnings.warn("no C compiler found: CasADi Functions run in the virtual machine (slower)", stacklevel=2)
-        return functions
-    generator = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-    for function in functions:
-        generator.add(function)
-    with tempfile.TemporaryDirectory() as tmp:
-        library = compiled_library(Path(generator.generate(tmp + os.sep)), name, flags)
-    return [ca.external(function.name(), str(library)) for function in functions]
+    return compile_libraries([(functions, name)], flags)[0]

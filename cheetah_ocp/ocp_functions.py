@@ -15,7 +15,7 @@ from typing import TypeVar
 import casadi as ca
 import numpy as np
 
-from cheetah_ocp.codegen import compile_functions
+from cheetah_ocp.codegen import compile_functions, compile_libraries
 from cheetah_ocp.collision_constraints import CollisionConstraints
 from cheetah_ocp.dynamics import RK4_TABLEAU, FallingCatDynamics, explicit_rk_derivatives, falling_cat_dynamics, rk4
 from cheetah_ocp.problem import Problem
@@ -237,8 +237,8 @@ def _collision_functions(problem: Problem, compiled: bool) -> dict:
                           [upper_entries(ca.densify(ca.hessian(margin[j], joints)[0]), problem.nu)],
                           ["joints"], ["hess_upper"]) for j in range(margin.numel())]
     if compiled:
-        functions = compile_functions(functions, "cheetah_ocp_collision")
-        pairs = compile_functions(pairs, "cheetah_ocp_collision_pairs")
+        functions, pairs = compile_libraries([(functions, "cheetah_ocp_collision"),
+                                              (pairs, "cheetah_ocp_collision_pairs")])
     nc = margin.numel()
     return {"collision": functions[0], "collision_graph": graph, "collision_jac": functions[1],
             "collision_hess": functions[2], "collision_pairs": bounds.pairs, "pair_margins": tuple(pairs[:nc]),
