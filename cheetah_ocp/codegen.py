@@ -55,8 +55,9 @@ def compiled_libraries(sources: list[tuple[Path, str]], flags: tuple[str, ...] =
 
     Each library is named by the hash of its source, flags and compiler, and is written
     atomically, so concurrent or interrupted builds never leave a broken file. Those not
-    yet built are compiled concurrently, one compiler process each (the margins' two
-    libraries, about two minutes each, take two minutes in all on two cores).
+    yet built are compiled concurrently, one compiler process each: the default problem's
+    four libraries (``ocp_functions``) took 155 s from an empty cache on two cores, against
+    260 s one after the other (2026-12-18).
 
     Raises:
         FileNotFoundError: no C compiler is on the PATH.

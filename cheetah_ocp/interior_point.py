@@ -87,23 +87,21 @@ class InteriorPointOptions:
             or ``"gauss_newton"``. Measured on the +-90 deg drops (default start, both
             stages): midpoint 129 / 128 iterations in 1.5 / 1.7 s, exact 126 / 126 in
             3.1 / 3.2 s; Gauss-Newton did not converge (500 iterations per stage).
-        curvature_distance: the margins' curvature is evaluated only for the (node, pair)
-            margins that are (or whose slacks are) below this [m]; farther it is dropped.
-            (Until 2026-12-18 every pair's at the nodes where one margin was below it, 40 us a
-            node: the figures below.)
+        curvature_distance: the margins' curvature is evaluated only at the nodes
+            where a margin (or its slack) is below this [m] (40 us a node; farther it
+            is dropped).
             Measured on the +-90 deg drops (default start, both stages): 0.01 m took
             129 / 128 iterations in 1.5 / 1.8 s, 0.005 m 137 / 127 in 1.7 / 1.7 s,
             every node 137 / 125 in 2.1 / 2.3 s; none 190 at +90 and a line-search
             failure at -90.
-        curvature_reuse: a (node, pair) margin's Hessian is evaluated again once the node's
-            joints have moved this far [rad] (infinity norm) since it was, and kept until then,
-            weighed by the current multiplier (the gradients stay exact); 0 evaluates them
-            afresh at every iteration. Measured on 13 drops (-90 to 90 deg every 15 deg,
-            2026-12-17, whole nodes): 0.01 took 1089 / 450 iterations cold / warm in all, in
-            29.0 / 14.0 s, against 1089 / 471 in 30.8 / 16.4 s with 0 (every near node
-            evaluated at each iteration), and 0.05 1098 / 451. Per pair (2026-12-18), warm
-            from the drop 5 deg closer to level: at +90 deg 1396 evaluations against 3197 with
-            0, the same 28 iterations; at -90 deg 1218 against 4789 (52 / 53 iterations).
+        curvature_reuse: a node's margins' Hessians are evaluated again once its joints
+            have moved this far [rad] (infinity norm) since they were, and kept until then,
+            weighed by the current multipliers (the gradients stay exact); 0 evaluates
+            them afresh at every iteration. Measured on 13
+            drops (-90 to 90 deg every 15 deg, 2026-12-17): 0.01 took 1089 / 450 iterations
+            cold / warm in all, in 29.0 / 14.0 s, against 1089 / 471 in 30.8 / 16.4 s with
+            0 (every near node evaluated at each iteration), and 0.05 1098 / 451; at +90 deg
+            warm 840 evaluations against 2675, the same 27 iterations.
         tol: tolerance on the scaled KKT error.
         max_iter: iteration cap of each stage (the collision-free box of a cold start, then
             the problem). Measured on the 24 drops of ``compare_solvers.py --set beyond``
@@ -314,9 +312,9 @@ class _Evaluator:
             # kind -> (Function, the shape of each output at one node)
             self._margin_functions = {
                 "values": (functions.collision, [(nc,)]),
+                "hessians": (functions.collision_hessians, [(nc, nu * (nu + 1) // 2)]),
                 **{("values", j): (g, [()]) for j, g in enumerate(functions.pair_margins)},
-                **{("jacobian", j): (g, [(), (nu,)]) for j, g in enumerate(functions.pair_margin_jacs)},
-                **{("hessians", j): (g, [(nu * (nu + 1) // 2,)]) for j, g in enumerate(functions.pair_margin_hessians)}}
+                **{("jacobian", j): (g, [(), (nu,)]) for j, g in enumerate(functions.pair_margin_jacs)}}
             self._on_nodes: dict[tuple, Buffered] = {}
         self.riccati, self.model = buffered_sweeps(*_sweep_stages(nx, nu, compiled), nx, nu, N)
 
@@ -342,9 +340,9 @@ class _Evaluator:
                 pair: int | None = None) -> list[np.ndarray]:
         """The margins [m] at n <= N nodes' joints (n, nu) [rad], or their derivatives (copies).
 
-        ``"values"``: (n, nc). With ``pair`` j, that margin alone: ``"values"`` (n,),
-        ``"jacobian"`` the values and the gradients (n, nu), ``"hessians"`` the upper triangle
-        of its Hessian (n, nu (nu + 1) / 2).
+        ``"values"``: (n, nc); ``"hessians"``: the upper triangle of each margin's Hessian
+        (n, nc, nu (nu + 1) / 2). With ``pair`` j, that margin alone: ``"values"`` (n,),
+        ``"jacobian"`` the values and the gradients (n, nu).
         Evaluated by a map over the smallest multiple of ``_MARGIN_CHUNK`` nodes that holds
         them (padded), over the threads from ``_THREADED_FROM`` nodes on.
         """
@@ -453,7 +451,7 @@ class _InteriorPoint:
         joint_entries = (rows >= q0) & (rows < JOINT_ANGLES.stop) & (cols >= q0) & (cols < JOINT_ANGLES.stop)
         self.joint_entries = np.flatnonzero(joint_entries)
         self.joint_pairs = (rows[joint_entries] - q0, cols[joint_entries] - q0)
-        self.hess4 = upper_triangle(self.nu)  # the order of pair_margin_hessians's entries
+        self.hess4 = upper_triangle(self.nu)  # the order of collision_hessians's entries
         self.box = np.hstack([np.full((self.N, self.nu), -np.inf), np.full((self.N, self.nu), np.inf)])
         self.screen = _Screen(self.N, self.nu, _margin_lipschitz(functions, self.q_lower, self.q_upper)
                               if self.nc else None)
@@ -461,7 +459,7 @@ class _InteriorPoint:
         # margins and Jacobians (NaN and zero elsewhere; None without Jacobians), the screened entries
         # it found below the screen distance (to admit)
         self.margin_cache: dict | None = None
-        # (joints where each (node, pair) margin's Hessian was evaluated (N, nc, nu), those Hessians (N, nc, 10))
+        # (joints where each node's margins' Hessians were evaluated (N, nu), those Hessians (N, nc, 10))
         self.hessian_cache: tuple[np.ndarray, np.ndarray] | None = None
         # dynamics: steps, Jacobians, curvature; margins: the margins' values, Jacobians and curvature
         # (with the constraint values and cost gradient) at the iterates, the trials' in line_search
@@ -475,7 +473,7 @@ class _InteriorPoint:
         self.margin_cache = None
         if self.nc:
             self.screen.reset()
-        self.hessian_cache = (np.full((self.N, self.nc, self.nu), np.nan),
+        self.hessian_cache = (np.full((self.N, self.nu), np.nan),
                               np.zeros((self.N, self.nc, self.nu * (self.nu + 1) // 2)))
 
     # --- constraint values -------------------------------------------------------------
@@ -543,37 +541,33 @@ class _InteriorPoint:
         return float(max(np.abs(r[1:, :nx]).max(initial=0.0), np.abs(r[:, nx:]).max(), np.abs(r_N).max()))
 
     def margin_curvature(self, p: _Point, lin: dict) -> np.ndarray:
-        """The margins' curvature ``-lam' d2 h`` on nodes 1..N (N, nu, nu), of the margins near contact.
+        """The margins' curvature ``-lam' d2 h`` on nodes 1..N (N, nu, nu), zero far from contact.
 
-        The Hessian of each (node, pair) margin within ``curvature_distance`` of contact is
-        evaluated, and kept for the next iterations while the node's joints stay within
+        Each margin's Hessian is evaluated at the nodes within ``curvature_distance`` of
+        contact, and kept for the next iterations while the node's joints stay within
         ``curvature_reuse`` of where it was evaluated; the current multipliers weigh them.
-        The farther margins' curvature is dropped. (The dynamics' curvature comes with the
-        linearisation, ``lin["dyn_curvature"]``.)
+        (The dynamics' curvature comes with the linearisation, ``lin["dyn_curvature"]``.)
         """
         start = time.perf_counter()
         margins = np.zeros((self.N, self.nu, self.nu))
         if self.nc:
-            near = np.minimum(lin["c_q"][:, 2 * self.nu:], p.s_q[:, 2 * self.nu:]) < self.options.curvature_distance
-            nodes = np.flatnonzero(near.any(axis=1))
-            if len(nodes):
-                q = p.xs[nodes + 1, JOINT_ANGLES]
+            margins_now = np.minimum(lin["c_q"][:, 2 * self.nu:], p.s_q[:, 2 * self.nu:])
+            near = np.flatnonzero(margins_now.min(axis=1) < self.options.curvature_distance)
+            if len(near):
+                q = p.xs[near + 1, JOINT_ANGLES]
                 kept_q, kept = self.hessian_cache
                 with np.errstate(invalid="ignore"):  # NaN: never evaluated
-                    moved = ~(np.abs(q[:, None, :] - kept_q[nodes]).max(axis=2) < self.options.curvature_reuse)
-                fresh = near[nodes] & moved
-                for pair in np.flatnonzero(fresh.any(axis=0)):
-                    at = np.flatnonzero(fresh[:, pair])
-                    kept[nodes[at], pair] = self.ev.margins("hessians", q[at], pair)[0]
-                    kept_q[nodes[at], pair] = q[at]
-                self.counts["margin_hessians"] += int(np.count_nonzero(fresh))
-                weights = np.where(near[nodes], -p.lam_q[nodes, 2 * self.nu:], 0.0)
-                upper = np.einsum("nc,nce->ne", weights, kept[nodes])
+                    fresh = ~(np.abs(q - kept_q[near]).max(axis=1) < self.options.curvature_reuse)
+                if np.any(fresh):
+                    kept[near[fresh]] = self.ev.margins("hessians", q[fresh])[0]
+                    kept_q[near[fresh]] = q[fresh]
+                    self.counts["margin_hessians"] += int(np.count_nonzero(fresh))
+                upper = np.einsum("nc,nce->ne", -p.lam_q[near, 2 * self.nu:], kept[near])
                 rows, cols = self.hess4
-                block = np.zeros((len(nodes), self.nu, self.nu))
+                block = np.zeros((len(near), self.nu, self.nu))
                 block[:, rows, cols] = upper
                 block[:, cols, rows] = upper
-                margins[nodes] = block
+                margins[near] = block
         self.timers["margins"] += time.perf_counter() - start
         return margins
 

@@ -15,7 +15,7 @@ from typing import TypeVar
 import casadi as ca
 import numpy as np
 
-from cheetah_ocp.codegen import compile_functions, compile_libraries
+from cheetah_ocp.codegen import compile_libraries
 from cheetah_ocp.collision_constraints import CollisionConstraints
 from cheetah_ocp.dynamics import RK4_TABLEAU, FallingCatDynamics, explicit_rk_derivatives, falling_cat_dynamics, rk4
 from cheetah_ocp.problem import Problem
@@ -46,13 +46,13 @@ class OcpFunctions:
         collision_jac: ``joints -> (margins, d margins / d joints (nc, 4))``.
         collision_hess: ``(joints, mu) -> h``, upper triangle (column-major) of the
             Hessian of ``mu' margins`` w.r.t. the joints, 10 numbers.
+        collision_hessians: ``joints -> (10, nc)``, the same upper triangle of each
+            margin's Hessian (a column per margin).
         collision_pairs: the pairs of bodies behind the margins.
         pair_margins: for each pair j, ``joints -> margin j`` [m] alone (the pair's own
             terms: 8-26 % of ``collision``'s instructions), for solvers that evaluate
             only the pairs near contact.
         pair_margin_jacs: for each pair j, ``joints -> (margin j, d margin j / d joints (1, 4))``.
-        pair_margin_hessians: for each pair j, ``joints -> h``, the upper triangle (column-major)
-            of the Hessian of margin j w.r.t. the joints, 10 numbers.
     """
 
     dynamics: FallingCatDynamics
@@ -69,10 +69,10 @@ class OcpFunctions:
     collision_graph: ca.Function | None = None
     collision_jac: ca.Function | None = None
     collision_hess: ca.Function | None = None
+    collision_hessians: ca.Function | None = None
     collision_pairs: tuple[tuple[str, str], ...] = ()
     pair_margins: tuple[ca.Function, ...] = ()
     pair_margin_jacs: tuple[ca.Function, ...] = ()
-    pair_margin_hessians: tuple[ca.Function, ...] = ()
 
     @property
     def nx(self) -> int:
@@ -124,7 +124,8 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
 
     The dynamics' and the self-collision margins' functions are built once per process
     and model, dt or clearance (``Problem.model_fingerprint``): problems that differ in their joint box,
-    weights or horizon share them (a cold start solves two such problems).
+    weights or horizon share them (a cold start solves two such problems). Their libraries
+    are compiled side by side (``codegen.compile_libraries``).
 
     Args:
         problem: its model, dt, weights and x_des are used; x0 is not.
@@ -134,10 +135,11 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
         The ``OcpFunctions``.
     """
     nx, nu = problem.nx, problem.nu
-    dynamics, step, step_graph, step_jac, step_hess = _shared(
-        ("steps", problem.model_fingerprint(), problem.dt, compiled), lambda: _step_functions(problem, compiled))
-    collision = _shared(("collision", problem.model_fingerprint(), problem.limits.self_collision_clearance, compiled),
-                        lambda: _collision_functions(problem, compiled))
+    steps_key = ("steps", problem.model_fingerprint(), problem.dt, compiled)
+    collision_key = ("collision", problem.model_fingerprint(), problem.limits.self_collision_clearance, compiled)
+    _build_parts(problem, {steps_key: _step_functions, collision_key: _collision_functions}, compiled)
+    dynamics, step, step_graph, step_jac, step_hess = _PARTS[steps_key]
+    collision = _PARTS[collision_key]
     x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
     dx = x - ca.DM(problem.x_des)
     w = problem.weights
@@ -159,7 +161,20 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
     )
 
 
-def _step_functions(problem: Problem, compiled: bool) -> tuple:
+#: A part's libraries to compile (Functions, library name prefix), and how to make the part of them.
+Pending = tuple[list[tuple[list[ca.Function], str]], Callable[[list[list[ca.Function]]], object]]
+
+
+def _build_parts(problem: Problem, builders: dict[tuple, Callable[[Problem], Pending]], compiled: bool) -> None:
+    """Build the parts not built yet in this process, their libraries compiled together (concurrently)."""
+    pending = {key: build(problem) for key, build in builders.items() if key not in _PARTS}
+    groups = [group for libraries, _ in pending.values() for group in libraries]
+    made = compile_libraries(groups) if compiled and groups else [functions for functions, _ in groups]
+    for key, (libraries, assemble) in pending.items():
+        _PARTS[key], made = assemble(made[:len(libraries)]), made[len(libraries):]
+
+
+def _step_functions(problem: Problem) -> Pending:
     """The dynamics of the problem's model, and its RK4 step of dt with the step's derivatives."""
     dynamics = falling_cat_dynamics(problem.model)
     nx, nu = problem.nx, problem.nu
@@ -176,9 +191,8 @@ def _step_functions(problem: Problem, compiled: bool) -> tuple:
     # An MX graph of four calls of f, for symbolic use (the shooting NLP's constraints).
     xm, um = ca.MX.sym("x", nx), ca.MX.sym("u", nu)
     step_graph = ca.Function("cat_step_graph", [xm, um], [rk4(dynamics.f, xm, um, problem.dt)], ["x", "u"], ["x_next"])
-    if compiled:
-        step, step_jac, step_hess = compile_functions([step, step_jac, step_hess], "cheetah_ocp_stage")
-    return dynamics, step, step_graph, step_jac, step_hess
+    return ([([step, step_jac, step_hess], "cheetah_ocp_stage")],
+            lambda made: (dynamics, made[0][0], step_graph, made[0][1], made[0][2]))
 
 
 _PARTS: dict[tuple, object] = {}
@@ -200,15 +214,15 @@ def ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions:
     return _shared(("ocp", problem.fingerprint(), compiled), lambda: build_ocp_functions(problem, compiled=compiled))
 
 
-def _collision_functions(problem: Problem, compiled: bool) -> dict:
+def _collision_functions(problem: Problem) -> Pending:
     """The self-collision margins of the problem's clearance and their derivatives (or nothing).
 
-    Compiled into a library of their own, so that the dynamics library is shared by
+    Compiled into libraries of their own, so that the dynamics library is shared by
     problems with and without the constraint.
     """
     clearance = problem.limits.self_collision_clearance
     if clearance is None:
-        return {}
+        return [], lambda made: {}
     bounds = CollisionConstraints(problem.model.urdf, clearance=clearance)
     joints = ca.SX.sym("joints", problem.nu)
     mu = ca.SX.sym("mu", bounds.distance.size1_out(0))
@@ -217,7 +231,7 @@ def _collision_functions(problem: Problem, compiled: bool) -> dict:
     # Ipopt's weighted Hessian as the Jacobian of the (forward-mode) Jacobian, common
     # subexpressions merged: 67k instructions against 99k for CasADi's forward-over-reverse
     # Hessian, and 21 against 27 ms compiled for 501 nodes (2026-12-17); the same values to
-    # rounding. The IP's per-pair Hessians stay CasADi's (docs/solver.md, "Eighth session":
+    # rounding. The IP's per-margin Hessians stay CasADi's (docs/solver.md, "Eighth session":
     # in this form a guess of experiments/guess_study.py failed); the IP evaluates few of them.
     hess = ca.densify(ca.jacobian(ca.mtimes(jac.T, mu), joints))
     functions = [
@@ -225,6 +239,9 @@ def _collision_functions(problem: Problem, compiled: bool) -> dict:
         ca.Function("collision_jac", [joints], [margin, jac], ["joints"], ["margin", "jac"]),
         ca.Function("collision_hess", [joints, mu], [upper_entries(hess, problem.nu)],
                     ["joints", "mu"], ["hess_upper"], {"cse": True}),
+        ca.Function("collision_hessians", [joints],
+                    [ca.horzcat(*[upper_entries(ca.densify(ca.hessian(margin[i], joints)[0]), problem.nu)
+                                  for i in range(margin.numel())])], ["joints"], ["hess_upper"]),
     ]
     graph = functions[0]
     # Each pair's margin on its own (CasADi keeps only the expressions it depends on); a library of
@@ -233,13 +250,14 @@ def _collision_functions(problem: Problem, compiled: bool) -> dict:
              for j in range(margin.numel())]
     pairs += [ca.Function(f"collision_pair_jac_{j}", [joints], [margin[j], jac[j, :]], ["joints"], ["margin", "jac"])
               for j in range(margin.numel())]
-    pairs += [ca.Function(f"collision_pair_hess_{j}", [joints],
-                          [upper_entries(ca.densify(ca.hessian(margin[j], joints)[0]), problem.nu)],
-                          ["joints"], ["hess_upper"]) for j in range(margin.numel())]
-    if compiled:
-        functions, pairs = compile_libraries([(functions, "cheetah_ocp_collision"),
-                                              (pairs, "cheetah_ocp_collision_pairs")])
     nc = margin.numel()
-    return {"collision": functions[0], "collision_graph": graph, "collision_jac": functions[1],
-            "collision_hess": functions[2], "collision_pairs": bounds.pairs, "pair_margins": tuple(pairs[:nc]),
-            "pair_margin_jacs": tuple(pairs[nc:2 * nc]), "pair_margin_hessians": tuple(pairs[2 * nc:])}
+
+    def assemble(made: list[list[ca.Function]]) -> dict:
+        (margins, jacobian, weighted), (each,), pairs = made
+        return {"collision": margins, "collision_graph": graph, "collision_jac": jacobian,
+                "collision_hess": weighted, "collision_hessians": each, "collision_pairs": bounds.pairs,
+                "pair_margins": tuple(pairs[:nc]), "pair_margin_jacs": tuple(pairs[nc:])}
+
+    # three libraries of about 113k, 99k and 47k instructions, so that they compile side by side
+    return [(functions[:3], "cheetah_ocp_collision"), (functions[3:], "cheetah_ocp_collision_hessians"),
+            (pairs, "cheetah_ocp_collision_pairs")], assemble

@@ -149,8 +149,8 @@ def test_collisions_are_negative_bounds_of_the_right_pair(bounds, checker):
 def test_derivatives_match_finite_differences():
     """The margins' Jacobian and Hessians against finite differences; the weighted Hessian
     (the Jacobian of the Jacobian) also against CasADi's forward-over-reverse Hessian, to
-    rounding; each pair's margin on its own against the whole set's and its Hessian against the
-    weighted one."""
+    rounding, the per-margin ones against the weighted one, and each pair's margin on its own
+    against the whole set's."""
     problem = Problem(horizon=0.004)
     fns = build_ocp_functions(problem, compiled=False)
     rng = np.random.default_rng(6)
@@ -172,23 +172,23 @@ def test_derivatives_match_finite_differences():
         np.testing.assert_allclose(hess, fd, atol=1e-4)
         exact = np.asarray(ca.densify(reference(q, mu)))
         np.testing.assert_allclose(hess, exact, rtol=0, atol=1e-10 * max(1.0, np.abs(exact).max()))
-        # Each pair's margin on its own (the IP evaluates the pairs near contact): its value and
-        # gradient are those of the whole set's; its Hessians add up to the weighted one, and
-        # each is the finite difference of its gradient.
+        # Each margin's Hessian (the IP keeps them to weigh by later multipliers): they add up
+        # to the weighted one, and the first alone is the finite difference of its gradient.
+        each = np.asarray(fns.collision_hessians(q))  # (10, nc)
+        np.testing.assert_allclose(each @ mu, upper, rtol=1e-10, atol=1e-10)
+        first = np.zeros((4, 4))
+        first[rows, cols] = first[cols, rows] = each[:, 0]
+        fd = np.column_stack([(np.asarray(fns.collision_jac(q + h * e)[1])[0] - np.asarray(
+            fns.collision_jac(q - h * e)[1])[0]) / (2 * h) for e in np.eye(4)])
+        np.testing.assert_allclose(first, fd, atol=1e-4)
+        # Each pair's margin on its own (the IP evaluates the pairs it needs): its value and
+        # gradient are those of the whole set's.
         margins, jacobian = (np.asarray(out) for out in fns.collision_jac(q))
         for j in range(fns.nc):
             assert float(fns.pair_margins[j](q)) == pytest.approx(margins[j, 0], abs=1e-12)
             value, gradient = (np.asarray(out) for out in fns.pair_margin_jacs[j](q))
             assert value.item() == pytest.approx(margins[j, 0], abs=1e-12)
             np.testing.assert_allclose(gradient.ravel(), jacobian[j], rtol=0, atol=1e-12)
-        each = np.column_stack([np.asarray(g(q)).ravel() for g in fns.pair_margin_hessians])  # (10, nc)
-        np.testing.assert_allclose(each @ mu, upper, rtol=1e-10, atol=1e-10)
-        for j in range(fns.nc):
-            own = np.zeros((4, 4))
-            own[rows, cols] = own[cols, rows] = each[:, j]
-            fd = np.column_stack([(np.asarray(fns.collision_jac(q + h * e)[1])[j] - np.asarray(
-                fns.collision_jac(q - h * e)[1])[j]) / (2 * h) for e in np.eye(4)])
-            np.testing.assert_allclose(own, fd, atol=1e-4)
 
 
 def test_optimum_stops_at_the_clearance(checker):

@@ -392,55 +392,48 @@ def test_the_adjoint_correction_makes_rk4s_optimum_the_fixed_point(easy):
 
 
 def test_margin_curvature_weighs_each_margins_hessian_where_it_was_evaluated(boots, ip, functions):
-    """At the nodes near contact the curvature is -lam' d2h over the margins near contact, from
-    Hessians evaluated at the nodes' joints, or, for (node, pair) entries whose node moved less
-    than curvature_reuse since, at the joints where they were evaluated (the uncompiled weighted
-    Hessian as reference); zero elsewhere."""
+    """At the nodes near contact the curvature is -lam' d2h, from Hessians evaluated at the
+    nodes' joints, or, for nodes moved less than curvature_reuse since, at the joints where they
+    were evaluated (the uncompiled weighted Hessian as reference); zero elsewhere."""
     fns = functions["boots"]
     solver = _solver(boots, InteriorPointOptions(), compiled=True)
     solver.reset_caches()
     p = _point_at(solver, ip["boots"])
     nu_ = boots.nu
 
-    def near_entries(point, lin):
+    def near_nodes(point, lin):
         margins = np.minimum(lin["c_q"][:, 2 * nu_:], point.s_q[:, 2 * nu_:])
-        return margins < solver.options.curvature_distance  # (N, nc)
+        return np.flatnonzero(margins.min(axis=1) < solver.options.curvature_distance)
 
-    def expected(joints, weights):
-        upper = np.asarray(fns.collision_hess(joints, weights)).ravel()
+    def expected(joints, lam):
+        upper = np.asarray(fns.collision_hess(joints, -lam)).ravel()
         rows, cols = upper_triangle(nu_)
         block = np.zeros((nu_, nu_))
         block[rows, cols] = block[cols, rows] = upper
         return block
 
     lin = solver.linearise(p)
-    near = near_entries(p, lin)
-    nodes = np.flatnonzero(near.any(axis=1))
-    assert 4 <= len(nodes) < boots.N
-    assert np.count_nonzero(near) < near.size // 10  # the pairs near contact only, not whole nodes
+    near = near_nodes(p, lin)
+    assert 4 <= len(near) < boots.N
     curvature = solver.margin_curvature(p, lin)
     for k in range(boots.N):
-        reference = expected(p.xs[k + 1, JOINT_ANGLES], np.where(near[k], -p.lam_q[k, 2 * nu_:], 0.0))
+        reference = expected(p.xs[k + 1, JOINT_ANGLES], p.lam_q[k, 2 * nu_:]) if k in near else 0.0
         np.testing.assert_allclose(curvature[k], reference, rtol=1e-9, atol=1e-12)
     # Move half of the near nodes by 5 mrad (kept) and the other half by 20 mrad (evaluated
     # again), and change every multiplier: the kept Hessians are weighed by the new multipliers.
     evaluated = solver.counts["margin_hessians"]
     moved = dataclasses.replace(p, xs=p.xs.copy(), lam_q=1.5 * p.lam_q)
-    little, far = nodes[::2], nodes[1::2]
+    little, far = near[::2], near[1::2]
     moved.xs[little + 1, JOINT_ANGLES] += 0.005
     moved.xs[far + 1, JOINT_ANGLES] += 0.02
     lin = solver.linearise(moved)
-    now_near = near_entries(moved, lin)
-    kept = now_near & near & np.isin(np.arange(boots.N), little)[:, None]
-    fresh = now_near & ~kept
+    now_near = near_nodes(moved, lin)
     curvature = solver.margin_curvature(moved, lin)
-    for k in np.flatnonzero(now_near.any(axis=1)):
-        lam = moved.lam_q[k, 2 * nu_:]
-        reference = (expected(p.xs[k + 1, JOINT_ANGLES], np.where(kept[k], -lam, 0.0))
-                     + expected(moved.xs[k + 1, JOINT_ANGLES], np.where(fresh[k], -lam, 0.0)))
-        np.testing.assert_allclose(curvature[k], reference, rtol=1e-9, atol=1e-12)
-    assert np.any(kept) and np.any(fresh)
-    assert solver.counts["margin_hessians"] - evaluated == np.count_nonzero(fresh)
+    for k in np.intersect1d(now_near, near):
+        where = p if k in little else moved
+        np.testing.assert_allclose(curvature[k], expected(where.xs[k + 1, JOINT_ANGLES], moved.lam_q[k, 2 * nu_:]),
+                                   rtol=1e-9, atol=1e-12)
+    assert solver.counts["margin_hessians"] - evaluated == len(np.setdiff1d(now_near, np.intersect1d(now_near, little)))
 
 
 def test_margins_curvature_reuse_reaches_the_same_optimum_with_fewer_evaluations(boots, ip):

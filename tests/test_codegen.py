@@ -1,0 +1,51 @@
+"""The compile cache: libraries built concurrently, named by their content, loaded when built."""
+
+from __future__ import annotations
+
+import subprocess
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from cheetah_ocp import codegen
+
+
+def _groups() -> list[tuple[list[ca.Function], str]]:
+    x = ca.SX.sym("x", 3)
+    square = ca.Function("square", [x], [x * x])
+    norm = ca.Function("norm", [x], [ca.norm_2(x)])
+    twice = ca.Function("twice", [x], [2 * x])
+    return [([square, norm], "test_first"), ([twice], "test_second")]
+
+
+@pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
+def test_libraries_compile_together_and_load_from_the_cache(tmp_path, monkeypatch):
+    """Two groups build two libraries in one call; the compiled Functions give the SX values;
+    a second call loads the same files without compiling them again."""
+    monkeypatch.setenv("CHEETAH_OCP_CACHE", str(tmp_path))
+    groups = _groups()
+    made = codegen.compile_libraries(groups)
+    x = np.array([1.0, -2.0, 3.0])
+    for (functions, _), compiled in zip(groups, made, strict=True):
+        assert [f.name() for f in compiled] == [f.name() for f in functions]
+        for original, external in zip(functions, compiled, strict=True):
+            np.testing.assert_allclose(np.asarray(external(x)), np.asarray(original(x)), rtol=1e-15)
+    libraries = sorted(tmp_path.glob("*.so"))
+    assert [path.name.split("_")[1] for path in libraries] == ["first", "second"]
+    assert not list(tmp_path.glob("*.tmp"))  # written atomically
+    stamps = [path.stat().st_mtime_ns for path in libraries]
+    codegen.compile_libraries(_groups())
+    assert sorted(tmp_path.glob("*.so")) == libraries
+    assert [path.stat().st_mtime_ns for path in libraries] == stamps
+
+
+@pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
+def test_a_failing_compile_raises(tmp_path, monkeypatch):
+    """A source the compiler refuses raises, and leaves no library."""
+    monkeypatch.setenv("CHEETAH_OCP_CACHE", str(tmp_path / "cache"))
+    broken = tmp_path / "broken.c"
+    broken.write_text("this is not C\n")
+    with pytest.raises(subprocess.CalledProcessError):
+        codegen.compiled_libraries([(broken, "test_broken")])
+    assert not list((tmp_path / "cache").glob("*.so"))
