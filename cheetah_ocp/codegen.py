@@ -78,11 +78,16 @@ def compiled_libraries(sources: list[tuple[Path, str]], flags: tuple[str, ...] =
         partial = library.with_suffix(f".{os.getpid()}.tmp")
         command = [cc, *flags, "-fPIC", "-shared", str(source), "-o", str(partial)]
         running.append((subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE), partial, library))
-    for process, partial, library in running:
+    failures = []
+    for process, partial, library in running:  # every compiler is waited for, then the first failure raised
         out, err = process.communicate()
         if process.returncode:
-            raise subprocess.CalledProcessError(process.returncode, process.args, out, err)
-        partial.replace(library)
+            failures.append(subprocess.CalledProcessError(process.returncode, process.args, out, err))
+            partial.unlink(missing_ok=True)
+        else:
+            partial.replace(library)
+    if failures:
+        raise failures[0]
     return libraries
 
 

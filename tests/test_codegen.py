@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 
 import casadi as ca
@@ -42,10 +43,12 @@ def test_libraries_compile_together_and_load_from_the_cache(tmp_path, monkeypatc
 
 @pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
 def test_a_failing_compile_raises(tmp_path, monkeypatch):
-    """A source the compiler refuses raises, and leaves no library."""
+    """A source the compiler refuses raises once the others are built, and leaves no file of its own."""
     monkeypatch.setenv("CHEETAH_OCP_CACHE", str(tmp_path / "cache"))
-    broken = tmp_path / "broken.c"
+    broken, fine = tmp_path / "broken.c", tmp_path / "fine.c"
     broken.write_text("this is not C\n")
+    fine.write_text("int answer(void) { return 42; }\n")
     with pytest.raises(subprocess.CalledProcessError):
-        codegen.compiled_libraries([(broken, "test_broken")])
-    assert not list((tmp_path / "cache").glob("*.so"))
+        codegen.compiled_libraries([(broken, "test_broken"), (fine, "test_fine")])
+    files = [path.name for path in (tmp_path / "cache").iterdir()]
+    assert len(files) == 1 and re.fullmatch(r"test_fine_[0-9a-f]{16}\.so", files[0]), files
