@@ -10,12 +10,14 @@ downloaded. Without a C compiler the Functions are used as they are.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import platform
 import shutil
 import subprocess
 import tempfile
+import time
 import warnings
 from pathlib import Path
 
@@ -70,25 +72,42 @@ def compiled_libraries(sources: list[tuple[Path, str]], flags: tuple[str, ...] =
     for source, name in sources:
         key = "\n".join([source.read_text(), " ".join(flags), cc, _machine_id()])
         libraries.append(cache_dir() / f"{name}_{hashlib.sha256(key.encode()).hexdigest()[:16]}.so")
-    running = []
-    for (source, _), library in zip(sources, libraries, strict=True):
-        if library.is_file() or any(library == other for *_, other in running):
-            continue
-        library.parent.mkdir(parents=True, exist_ok=True)
-        partial = library.with_suffix(f".{os.getpid()}.tmp")
-        command = [cc, *flags, "-fPIC", "-shared", str(source), "-o", str(partial)]
-        running.append((subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE), partial, library))
     failures = []
-    for process, partial, library in running:  # every compiler is waited for, then the first failure raised
-        out, err = process.communicate()
-        if process.returncode:
-            failures.append(subprocess.CalledProcessError(process.returncode, process.args, out, err))
-            partial.unlink(missing_ok=True)
-        else:
-            partial.replace(library)
+    with contextlib.ExitStack() as stack:
+        running: list = []
+        stack.callback(_stop, running)  # an interrupted build stops its compilers and leaves no partial file
+        for (source, _), library in zip(sources, libraries, strict=True):
+            if library.is_file() or any(library == other for *_, other in running):
+                continue
+            library.parent.mkdir(parents=True, exist_ok=True)
+            partial = library.with_suffix(f".{os.getpid()}.tmp")
+            command = [cc, *flags, "-fPIC", "-shared", str(source), "-o", str(partial)]
+            log = stack.enter_context(tempfile.TemporaryFile())  # not a pipe, which long output would fill
+            running.append((subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT), log, partial, library))
+        while running:  # each library moved into place once built; the first failure raised at the end
+            done = [entry for entry in running if entry[0].poll() is not None]
+            for entry in done:
+                process, log, partial, library = entry
+                if process.returncode:
+                    log.seek(0)
+                    failures.append(subprocess.CalledProcessError(process.returncode, process.args, log.read()))
+                    partial.unlink(missing_ok=True)
+                else:
+                    partial.replace(library)
+                running.remove(entry)
+            if not done:
+                time.sleep(0.05)
     if failures:
         raise failures[0]
     return libraries
+
+
+def _stop(running: list) -> None:
+    """Kill the compilers still running (process, log, partial file, library) and remove their partial files."""
+    for process, _, partial, _ in running:
+        process.kill()
+        process.wait()
+        partial.unlink(missing_ok=True)
 
 
 def compiled_library(source: Path, name: str, flags: tuple[str, ...] = DEFAULT_FLAGS) -> Path:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import signal
 import subprocess
 
 import casadi as ca
@@ -52,3 +53,29 @@ def test_a_failing_compile_raises(tmp_path, monkeypatch):
         codegen.compiled_libraries([(broken, "test_broken"), (fine, "test_fine")])
     files = [path.name for path in (tmp_path / "cache").iterdir()]
     assert len(files) == 1 and re.fullmatch(r"test_fine_[0-9a-f]{16}\.so", files[0]), files
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGALRM"), reason="needs SIGALRM")
+def test_an_interrupted_build_stops_its_compilers_and_leaves_no_file(tmp_path, monkeypatch):
+    """A build interrupted while its compiler runs (a stand-in that writes its output, then
+    hangs) kills that compiler and removes its partial file."""
+    slow = tmp_path / "slow-cc"
+    slow.write_text('#!/bin/sh\nfor last; do :; done\necho partial > "$last"\nexec sleep 60\n')
+    slow.chmod(0o755)
+    monkeypatch.setenv("CC", str(slow))
+    monkeypatch.setenv("CHEETAH_OCP_CACHE", str(tmp_path / "cache"))
+    source = tmp_path / "any.c"
+    source.write_text("int answer(void) { return 42; }\n")
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGALRM, interrupt)
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 0.5)
+        with pytest.raises(KeyboardInterrupt):
+            codegen.compiled_libraries([(source, "test_slow")])
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+    assert list((tmp_path / "cache").iterdir()) == []
