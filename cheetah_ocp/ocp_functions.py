@@ -162,10 +162,10 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
 
 
 #: A part's libraries to compile (Functions, library name prefix), and how to make the part of them.
-Pending = tuple[list[tuple[list[ca.Function], str]], Callable[[list[list[ca.Function]]], object]]
+_Pending = tuple[list[tuple[list[ca.Function], str]], Callable[[list[list[ca.Function]]], object]]
 
 
-def _build_parts(problem: Problem, builders: dict[tuple, Callable[[Problem], Pending]], compiled: bool) -> None:
+def _build_parts(problem: Problem, builders: dict[tuple, Callable[[Problem], _Pending]], compiled: bool) -> None:
     """Build the parts not built yet in this process, their libraries compiled together (concurrently)."""
     pending = {key: build(problem) for key, build in builders.items() if key not in _PARTS}
     groups = [group for libraries, _ in pending.values() for group in libraries]
@@ -174,7 +174,7 @@ def _build_parts(problem: Problem, builders: dict[tuple, Callable[[Problem], Pen
         _PARTS[key], made = assemble(made[:len(libraries)]), made[len(libraries):]
 
 
-def _step_functions(problem: Problem) -> Pending:
+def _step_functions(problem: Problem) -> _Pending:
     """The dynamics of the problem's model, and its RK4 step of dt with the step's derivatives."""
     dynamics = falling_cat_dynamics(problem.model)
     nx, nu = problem.nx, problem.nu
@@ -214,7 +214,7 @@ def ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions:
     return _shared(("ocp", problem.fingerprint(), compiled), lambda: build_ocp_functions(problem, compiled=compiled))
 
 
-def _collision_functions(problem: Problem) -> Pending:
+def _collision_functions(problem: Problem) -> _Pending:
     """The self-collision margins of the problem's clearance and their derivatives (or nothing).
 
     Compiled into libraries of their own, so that the dynamics library is shared by
