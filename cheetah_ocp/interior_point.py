@@ -279,11 +279,12 @@ def _midpoint_derivatives(problem: Problem, functions: OcpFunctions, compiled: b
 #: size is built once (about 0.1 ms).
 _MARGIN_CHUNK = 4
 #: ... and over the threads from this many nodes on, serially below: a threaded map costs
-#: about 50 us a call more. Measured (2026-12-18, a pair's margin, serial / threaded):
-#: values at 62 nodes 0.16 / 0.18 ms, at 124 0.28 / 0.21 ms; with the gradient at 31 nodes
-#: 0.12 / 0.12 ms, at 62 0.23 / 0.19 ms; the Hessian at 8 nodes 0.06 / 0.10 ms, at 62 0.44 /
-#: 0.34 ms.
-_THREADED_FROM = 64
+#: about 50 us a call more, which one pair's margin does not repay on few nodes, and all
+#: six margins' Hessians (about 38 us a node) do. Measured (2026-12-18, serial / threaded):
+#: a pair's values at 62 nodes 0.16 / 0.18 ms, at 124 0.28 / 0.21 ms; with its gradient at
+#: 31 nodes 0.12 / 0.12 ms, at 62 0.23 / 0.19 ms; all margins' Hessians at 8 nodes 0.31 /
+#: 0.30 ms, at 32 1.20 / 0.72 ms, at 64 2.41 / 1.42 ms.
+_THREADED_FROM = {"pair": 64, "all": 8}
 
 
 class _Evaluator:
@@ -309,12 +310,13 @@ class _Evaluator:
             self.step_hess = Buffered(mapped(functions.step_hess), shapes, [(N, self.n_upper)])
         self.mapped = mapped
         if nc:
-            # kind -> (Function, the shape of each output at one node)
+            # kind -> (Function, the shape of each output at one node, threaded from this many nodes)
+            every, pair = _THREADED_FROM["all"], _THREADED_FROM["pair"]
             self._margin_functions = {
-                "values": (functions.collision, [(nc,)]),
-                "hessians": (functions.collision_hessians, [(nc, nu * (nu + 1) // 2)]),
-                **{("values", j): (g, [()]) for j, g in enumerate(functions.pair_margins)},
-                **{("jacobian", j): (g, [(), (nu,)]) for j, g in enumerate(functions.pair_margin_jacs)}}
+                "values": (functions.collision, [(nc,)], every),
+                "hessians": (functions.collision_hessians, [(nc, nu * (nu + 1) // 2)], every),
+                **{("values", j): (g, [()], pair) for j, g in enumerate(functions.pair_margins)},
+                **{("jacobian", j): (g, [(), (nu,)], pair) for j, g in enumerate(functions.pair_margin_jacs)}}
             self._on_nodes: dict[tuple, Buffered] = {}
         self.riccati, self.model = buffered_sweeps(*_sweep_stages(nx, nu, compiled), nx, nu, N)
 
@@ -344,17 +346,17 @@ class _Evaluator:
         (n, nc, nu (nu + 1) / 2). With ``pair`` j, that margin alone: ``"values"`` (n,),
         ``"jacobian"`` the values and the gradients (n, nu).
         Evaluated by a map over the smallest multiple of ``_MARGIN_CHUNK`` nodes that holds
-        them (padded), over the threads from ``_THREADED_FROM`` nodes on.
+        them (padded), over the threads from ``_THREADED_FROM`` nodes on (a pair's, or all).
         """
         n, nu = joints.shape
         if pair is not None:
             kind = (kind, pair)
-        function, outputs = self._margin_functions[kind]
+        function, outputs, threaded_from = self._margin_functions[kind]
         if n == 0:
             return [np.zeros((0, *shape)) for shape in outputs]
         size = min(self.N, _MARGIN_CHUNK * -(-n // _MARGIN_CHUNK))
         if (kind, size) not in self._on_nodes:
-            self._on_nodes[kind, size] = Buffered(self.mapped(function, size) if size >= _THREADED_FROM
+            self._on_nodes[kind, size] = Buffered(self.mapped(function, size) if size >= threaded_from
                                                   else function.map(size), [(size, nu)],
                                                   [(size, *shape) for shape in outputs])
         padded = np.repeat(joints[:1], size, axis=0)
