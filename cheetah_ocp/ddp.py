@@ -33,8 +33,8 @@ paper's solver (Li et al.'s multiple-shooting DDP with a relaxed barrier):
 Where the time goes: the dynamics Jacobians (and curvatures) of all stages come
 from one mapped CasADi call per iteration; the Riccati sweep, the nonlinear
 rollout and the LQ model's rollout are each one ``mapaccum`` of an SX stage
-Function, compiled to C with the stage functions (``compiled=True``), so no
-Python runs per stage. ``stats`` reports the split.
+Function, compiled to C as a whole (``compiled=True``; ``codegen.compiled_mapaccums``),
+so neither Python nor CasADi's virtual machine runs per stage. ``stats`` reports the split.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from cheetah_ocp.codegen import compile_functions
+from cheetah_ocp.codegen import compiled_mapaccums
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.guesses import REPAIR_MARGIN, check_repair_depth, checked_guess, repaired
 from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_triangle
@@ -258,13 +258,13 @@ class _Policy:
 _STAGES: dict[tuple, list[ca.Function]] = {}
 
 
-def _sweep_stages(problem: Problem, functions: OcpFunctions, box_iter: int, compiled: bool) -> list[ca.Function]:
-    """The riccati, rollout and model stages of a problem's structure, built (and compiled) once per process."""
+def _sweeps(problem: Problem, functions: OcpFunctions, box_iter: int, compiled: bool) -> list[ca.Function]:
+    """The Riccati sweep, the rollout and the model's rollout over the horizon, built (and compiled) once."""
     key = (problem.fingerprint(), box_iter, compiled)
     if key not in _STAGES:
         stages = [riccati_stage(problem.nx, problem.nu, box_iter), rollout_stage(problem, functions),
                   model_stage(problem.nx, problem.nu)]
-        _STAGES[key] = compile_functions(stages, "cheetah_ocp_ddp") if compiled else stages
+        _STAGES[key] = compiled_mapaccums(stages, problem.N, "cheetah_ocp_ddp" if compiled else None)
     return _STAGES[key]
 
 
@@ -284,9 +284,9 @@ class _DDPSolver:
         self._jac = Buffered(mapped(functions.step_jac), [(N, nx), (N, nu)], [(N, nx), (N, nz, nx)])
         self._hess = (Buffered(mapped(functions.step_hess), [(N, nx), (N, nu), (N, nx)], [(N, n_upper)])
                       if options.hessian == "exact" else None)
-        riccati, rollout, model = _sweep_stages(problem, functions, options.box_qp_iter, compiled)
+        riccati, rollout, model = _sweeps(problem, functions, options.box_qp_iter, compiled)
         self._riccati, self._model = buffered_sweeps(riccati, model, nx, nu, N)
-        self._rollout = Buffered(rollout.mapaccum(N), [(nx,), (N, nx), (N, nu), (N, nu), (N, nx, nu), (N, nx)],
+        self._rollout = Buffered(rollout, [(nx,), (N, nx), (N, nu), (N, nu), (N, nx, nu), (N, nx)],
                                  [(N, nx), (N, nu)])
         self._zero_curvature = np.zeros((N, n_upper))
         self._joints = np.arange(nx)[JOINT_ANGLES]

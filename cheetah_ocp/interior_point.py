@@ -62,7 +62,7 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from cheetah_ocp.codegen import compile_functions
+from cheetah_ocp.codegen import compile_functions, compiled_mapaccums
 from cheetah_ocp.dynamics import MIDPOINT_TABLEAU, explicit_rk_derivatives, rk4
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.guesses import check_repair_depth, repaired_guess
@@ -236,12 +236,12 @@ class _Point:
 _STAGES: dict[tuple, list[ca.Function]] = {}
 
 
-def _sweep_stages(nx: int, nu: int, compiled: bool) -> list[ca.Function]:
-    """The Riccati and linear-rollout stages (no box on the inputs), built (and compiled) once per process."""
-    key = (nx, nu, compiled)
+def _sweeps(nx: int, nu: int, N: int, compiled: bool) -> list[ca.Function]:
+    """The Riccati sweep and the linear rollout (no box on the inputs) over N stages, built (and compiled) once."""
+    key = (nx, nu, N, compiled)
     if key not in _STAGES:
-        stages = [riccati_stage(nx, nu, box_iter=None), model_stage(nx, nu)]
-        _STAGES[key] = compile_functions(stages, "cheetah_ocp_ip") if compiled else stages
+        _STAGES[key] = compiled_mapaccums([riccati_stage(nx, nu, box_iter=None), model_stage(nx, nu)], N,
+                                          "cheetah_ocp_ip" if compiled else None)
     return _STAGES[key]
 
 
@@ -318,7 +318,7 @@ class _Evaluator:
                 **{("values", j): (g, [()], pair) for j, g in enumerate(functions.pair_margins)},
                 **{("jacobian", j): (g, [(), (nu,)], pair) for j, g in enumerate(functions.pair_margin_jacs)}}
             self._on_nodes: dict[tuple, Buffered] = {}
-        self.riccati, self.model = buffered_sweeps(*_sweep_stages(nx, nu, compiled), nx, nu, N)
+        self.riccati, self.model = buffered_sweeps(*_sweeps(nx, nu, N, compiled), nx, nu, N)
 
     def dynamics(self, xs: np.ndarray, us: np.ndarray, nu: np.ndarray,
                  rk4_jacobian: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

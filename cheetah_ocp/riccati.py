@@ -7,8 +7,9 @@ its barrier problem). For the linear-quadratic problem of one iteration,
 ``dz_k = [dx_k; du_k]`` and ``dx_{k+1} = F_k dz_k + f_k`` (``f_k`` the gap), a
 backward sweep (``riccati_stage``) gives the value function ``V_k`` and the policy
 ``du_k = k_k + K_k dx_k``; a forward sweep (``model_stage``) rolls the policy out.
-Each is one ``mapaccum`` of an SX stage, compiled to C by the solvers, so no Python
-runs per stage; ``Buffered`` evaluates such Functions in place on numpy arrays.
+Each is one ``mapaccum`` of an SX stage, compiled to C as a whole by the solvers
+(``codegen.compiled_mapaccums``), so neither Python nor CasADi's virtual machine runs per
+stage; ``Buffered`` evaluates such Functions in place on numpy arrays.
 """
 
 from __future__ import annotations
@@ -209,12 +210,13 @@ class Buffered:
         return self.outputs
 
 
-def buffered_sweeps(riccati: ca.Function, model: ca.Function, nx: int, nu: int,
+def buffered_sweeps(sweep: ca.Function, rollout: ca.Function, nx: int, nu: int,
                     N: int) -> tuple[Buffered, Buffered]:
     """The backward sweep and the linear rollout over N stages, evaluated in place.
 
     Args:
-        riccati, model: a ``riccati_stage`` and a ``model_stage`` (compiled or not).
+        sweep, rollout: the mapaccums over N stages of a ``riccati_stage`` and a
+            ``model_stage`` (``codegen.compiled_mapaccums``, compiled or not).
         nx, nu: state and input dimensions; N: number of stages.
 
     Returns:
@@ -225,7 +227,6 @@ def buffered_sweeps(riccati: ca.Function, model: ca.Function, nx: int, nu: int,
     """
     nz = nx + nu
     n_upper = nz * (nz + 1) // 2
-    sweep = Buffered(riccati.mapaccum(N), [(nx + nx * nx,), (N, nz, nx), (N, nx), (N, nz), (N, nz), (N, n_upper),
-                                           (N, 2 * nu), (N,)], [(N, nx + nx * nx), (N, nu), (N, nx, nu), (N, 2)])
-    rollout = Buffered(model.mapaccum(N), [(nx,), (N, nz, nx), (N, nu), (N, nx, nu), (N, nx)], [(N, nx), (N, nu)])
-    return sweep, rollout
+    return (Buffered(sweep, [(nx + nx * nx,), (N, nz, nx), (N, nx), (N, nz), (N, nz), (N, n_upper), (N, 2 * nu), (N,)],
+                     [(N, nx + nx * nx), (N, nu), (N, nx, nu), (N, 2)]),
+            Buffered(rollout, [(nx,), (N, nz, nx), (N, nu), (N, nx, nu), (N, nx)], [(N, nx), (N, nu)]))

@@ -79,3 +79,25 @@ def test_an_interrupted_build_stops_its_compilers_and_leaves_no_file(tmp_path, m
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
     assert list((tmp_path / "cache").iterdir()) == []
+
+
+@pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
+def test_compiled_mapaccums_equal_the_virtual_machines(tmp_path, monkeypatch):
+    """The Riccati sweep and the linear rollout compiled as C loops give the mapaccums' values
+    in the virtual machine (to rounding: the compiler may fuse operations across the inlined
+    stages), one library per horizon length."""
+    from cheetah_ocp.riccati import model_stage, riccati_stage
+
+    monkeypatch.setenv("CHEETAH_OCP_CACHE", str(tmp_path))
+    nx, nu, N = 3, 2, 7
+    stages = [riccati_stage(nx, nu, None), model_stage(nx, nu)]
+    rng = np.random.default_rng(0)
+    for compiled, plain in zip(codegen.compiled_mapaccums(stages, N, "test_sweeps"),
+                               codegen.compiled_mapaccums(stages, N, None), strict=True):
+        assert isinstance(plain, ca.Function) and plain.name().startswith("mapaccum")
+        inputs = [rng.standard_normal(plain.size_in(i)) for i in range(plain.n_in())]
+        if plain.name() == "mapaccum_riccati_stage":
+            inputs[4] = inputs[4] + 5.0  # a definite diagonal of the Hessian
+        for ours, theirs in zip(compiled(*inputs), plain(*inputs), strict=True):
+            np.testing.assert_allclose(np.asarray(ours), np.asarray(theirs), rtol=1e-12, atol=1e-12)
+    assert [path.name.split("_n")[1].split("_")[0] for path in tmp_path.glob("test_sweeps*.so")] == [str(N)]
