@@ -7,8 +7,8 @@ bounds, self-collision margins) gets a slack ``s > 0`` and a multiplier ``lam > 
 the primal-dual Newton system of the barrier problem is condensed stage by stage
 (``Sigma = lam / s``) into a linear-quadratic optimal control problem, solved by one
 Riccati sweep. That sweep and the linear rollout are ``mapaccum``s of SX stage
-Functions compiled to C (shared with ``ddp``); the derivatives of all stages are one
-mapped call of the compiled stage functions. Nothing runs in Python per stage.
+Functions (shared with ``ddp``) compiled to C as whole loops; the derivatives of all
+stages are one mapped call of the compiled stage functions. Nothing runs in Python per stage.
 
 - Hessian: the cost's (constant), the barrier's ``J' Sigma J``, the margins'
   curvature ``-lam' d2 h`` at the nodes within ``curvature_distance`` of contact, and
