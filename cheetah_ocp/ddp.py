@@ -255,17 +255,17 @@ class _Policy:
     box_residual: float  # largest free gradient left by the box QPs
 
 
-_STAGES: dict[tuple, list[ca.Function]] = {}
+_SWEEPS: dict[tuple, list[ca.Function]] = {}
 
 
 def _sweeps(problem: Problem, functions: OcpFunctions, box_iter: int, compiled: bool) -> list[ca.Function]:
     """The Riccati sweep, the rollout and the model's rollout over the horizon, built (and compiled) once."""
     key = (problem.fingerprint(), box_iter, compiled)
-    if key not in _STAGES:
+    if key not in _SWEEPS:
         stages = [riccati_stage(problem.nx, problem.nu, box_iter), rollout_stage(problem, functions),
                   model_stage(problem.nx, problem.nu)]
-        _STAGES[key] = compiled_mapaccums(stages, problem.N, "cheetah_ocp_ddp" if compiled else None)
-    return _STAGES[key]
+        _SWEEPS[key] = compiled_mapaccums(stages, problem.N, "cheetah_ocp_ddp" if compiled else None)
+    return _SWEEPS[key]
 
 
 class _DDPSolver:

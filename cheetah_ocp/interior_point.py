@@ -233,16 +233,16 @@ class _Point:
     nu_dyn: np.ndarray  # (N, nx): multipliers of the gaps into nodes 1..N
 
 
-_STAGES: dict[tuple, list[ca.Function]] = {}
+_SWEEPS: dict[tuple, list[ca.Function]] = {}
 
 
 def _sweeps(nx: int, nu: int, N: int, compiled: bool) -> list[ca.Function]:
     """The Riccati sweep and the linear rollout (no box on the inputs) over N stages, built (and compiled) once."""
     key = (nx, nu, N, compiled)
-    if key not in _STAGES:
-        _STAGES[key] = compiled_mapaccums([riccati_stage(nx, nu, box_iter=None), model_stage(nx, nu)], N,
+    if key not in _SWEEPS:
+        _SWEEPS[key] = compiled_mapaccums([riccati_stage(nx, nu, box_iter=None), model_stage(nx, nu)], N,
                                           "cheetah_ocp_ip" if compiled else None)
-    return _STAGES[key]
+    return _SWEEPS[key]
 
 
 _MIDPOINT: dict[tuple[str, float, bool], ca.Function] = {}
