@@ -32,6 +32,7 @@ from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.problem import Limits, Problem
 from cheetah_ocp.shooting import ShootingOptions, shooting_nlp
 from cheetah_ocp.solvers import SolverOptions, solve
+from cheetah_ocp.trajectory import Solution
 
 #: name -> (backend, joint box, start of the cold solve)
 CONFIGS = {
@@ -64,6 +65,13 @@ def _timings(stats: dict) -> dict[str, float]:
     return total
 
 
+def _timed(problem: Problem, options: SolverOptions, **kwargs) -> tuple[Solution, float]:
+    """A solve and the wall time of the whole call [s] (the solver's time and the Solution's checks)."""
+    start = time.perf_counter()
+    solution = solve(problem, options, **kwargs)
+    return solution, time.perf_counter() - start
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pitches", type=float, nargs="+", default=[90.0, -90.0], help="drops [deg]")
@@ -86,25 +94,28 @@ def main() -> None:
             problem = base.with_initial_pitch(np.deg2rad(pitch))
             neighbour = base.with_initial_pitch(np.deg2rad(pitch - np.sign(pitch or 1) * 5.0))
             reference = solve(neighbour, options)  # first: a process's first solve also builds the solver
-            colds = [solve(problem, options) for _ in range(args.repeats)]
+            colds = [_timed(problem, options) for _ in range(args.repeats)]
             guess = (shifted(problem, reference), reference.us)
-            kinds = [("cold", colds), ("warm", [solve(problem, options, guess=guess) for _ in range(args.repeats)])]
+            kinds = [("cold", colds), ("warm", [_timed(problem, options, guess=guess) for _ in range(args.repeats)])]
             if backend in ("ipopt", "ip"):  # these also take the neighbour's multipliers
-                kinds.append(("warm+duals", [solve(problem, options, guess=guess, duals=reference.duals)
+                kinds.append(("warm+duals", [_timed(problem, options, guess=guess, duals=reference.duals)
                                              for _ in range(args.repeats)]))
             for kind, runs in kinds:
-                last = runs[-1]
-                t = statistics.median(r.solve_time for r in runs)
-                rows.append((name, pitch, kind, last.converged, last.iterations, t,
+                last = runs[-1][0]
+                t = statistics.median(r.solve_time for r, _ in runs)
+                call = statistics.median(seconds for _, seconds in runs)
+                rows.append((name, pitch, kind, last.converged, last.iterations, t, call,
                              t / max(last.iterations, 1), last.cost, np.rad2deg(last.final_pitch),
                              1e3 * last.min_link_distance, _timings(last.stats)))
-    header = (f"{'config':<16}{'pitch':>7}{'start':>11}{'conv':>6}{'iter':>6}{'time s':>9}"
+    header = (f"{'config':<16}{'pitch':>7}{'start':>11}{'conv':>6}{'iter':>6}{'time s':>9}{'call s':>8}"
               f"{'ms/iter':>9}{'cost':>11}{'final deg':>10}{'min dist mm':>12}")
     print(header)
     print("-" * len(header))
-    for name, pitch, kind, conv, iters, t, per, cost, final, dist, _ in rows:
-        print(f"{name:<16}{pitch:>7.0f}{kind:>11}{conv!s:>6}{iters:>6}{t:>9.2f}{per * 1e3:>9.1f}"
+    for name, pitch, kind, conv, iters, t, call, per, cost, final, dist, _ in rows:
+        print(f"{name:<16}{pitch:>7.0f}{kind:>11}{conv!s:>6}{iters:>6}{t:>9.2f}{call:>8.2f}{per * 1e3:>9.1f}"
               f"{cost:>11.3f}{final:>10.2f}{dist:>12.1f}")
+    print("time s: the solver's (Solution.solve_time); call s: the whole solve() call, with the Solution's "
+          "checks (re-simulation with Pinocchio, angular momentum, coal's distances at every node)")
     print("\nwhere the time goes (last run of each row, both stages of a cold start) [s]:")
     for config, pitch, kind, *_, timings in rows:
         parts = ", ".join(f"{name} {value:.2f}" for name, value in sorted(timings.items(), key=lambda kv: -kv[1]))

@@ -235,17 +235,21 @@ class SelfCollisionChecker:
         Args:
             joints: sagittal joint angles [rad], shape (n_joints,).
         """
-        return float(np.min(self.distances(joints)))
+        return self.closest_pair(joints)[1]
 
     def closest_pair(self, joints: np.ndarray) -> tuple[LinkPair, float]:
-        """Return the closest pair of links and its distance [m].
+        """Return the closest pair of links and its distance [m] (the first of equals, as ``np.argmin``).
+
+        Reads only that pair's result: Pinocchio returns its index, and reading all of
+        ``distances`` takes longer than computing them.
 
         Args:
             joints: sagittal joint angles [rad], shape (n_joints,).
         """
-        d = self.distances(joints)
-        k = int(np.argmin(d))
-        return self._pairs[k], float(d[k])
+        k = pin.computeDistances(self._model, self._data, self._geom, self._geom_data, self.configuration(joints))
+        if k == len(self._pairs):  # no distance below infinity (NaN): as np.argmin does
+            k = int(np.argmin([r.min_distance for r in self._geom_data.distanceResults]))
+        return self._pairs[k], float(self._geom_data.distanceResults[k].min_distance)
 
     def colliding_pairs(self, joints: np.ndarray, margin: float = 0.0) -> list[LinkPair]:
         """Return the pairs of links that touch or overlap, or come closer than ``margin``.

@@ -83,17 +83,22 @@ def rollout(model: PlanarModel, q0: np.ndarray, v0: np.ndarray, us: np.ndarray,
     return qs, vs
 
 
+def total_angular_momentum(model: PlanarModel, qs: np.ndarray, vs: np.ndarray) -> np.ndarray:
+    """Angular momentum about the COM (y component) [kg m^2/s] of the whole robot, (K,): Pinocchio's centroidal."""
+    m, data = model.model, model.model.createData()
+    return np.array([pin.computeCentroidalMomentum(m, data, q, v).angular[1] for q, v in zip(qs, vs, strict=True)])
+
+
 def angular_momentum(model: PlanarModel, qs: np.ndarray, vs: np.ndarray) -> dict[str, np.ndarray]:
     """Angular momentum about the COM (y component) [kg m^2/s] of trunk, legs, and in all.
 
     Returns:
-        ``{"trunk", "legs", "total"}``, each of shape (K,); ``total`` is Pinocchio's
-        centroidal momentum and equals trunk + legs.
+        ``{"trunk", "legs", "total"}``, each of shape (K,); ``total`` is
+        ``total_angular_momentum`` and equals trunk + legs.
     """
     m, data = model.model, model.model.createData()
-    trunk, total = np.empty(len(qs)), np.empty(len(qs))
+    trunk, total = np.empty(len(qs)), total_angular_momentum(model, qs, vs)
     for k, (q, v) in enumerate(zip(qs, vs, strict=True)):
-        total[k] = pin.computeCentroidalMomentum(m, data, q, v).angular[1]
         pin.forwardKinematics(m, data, q, v)
         com = pin.centerOfMass(m, data, q, v)
         h = data.oMi[1].act(m.inertias[1] * data.v[1])

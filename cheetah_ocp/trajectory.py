@@ -23,7 +23,7 @@ from cheetah_ocp.exceptions import CheetahOcpError, TrajectoryFileError
 from cheetah_ocp.files import atomic_write, to_json
 from cheetah_ocp.model import COORDINATES
 from cheetah_ocp.problem import JOINT_ANGLES, Problem, problem_from_dict
-from cheetah_ocp.simulation import angular_momentum, full_trajectory, rollout
+from cheetah_ocp.simulation import full_trajectory, rollout, total_angular_momentum
 
 FORMAT_VERSION = 1
 
@@ -154,7 +154,7 @@ def evaluate(problem: Problem, xs: np.ndarray, us: np.ndarray, step, **report) -
     q, v = full_trajectory(problem.model, xs, problem.times)
     q_sim, _ = rollout(problem.model, q[0], v[0], us, problem.dt)
     gap = np.rad2deg(np.abs(q_sim[:, 2:] - q[:, 2:]).max())
-    momentum = angular_momentum(problem.model, q, v)["total"]
+    momentum = total_angular_momentum(problem.model, q, v)
     checker = collision_checker(problem.model.urdf)
     closest = min((checker.closest_pair(x[JOINT_ANGLES]) for x in xs), key=lambda pair: pair[1])
     return Solution(

@@ -151,6 +151,19 @@ def test_margin_counts_close_pairs(checker):
         checker.colliding_pairs(STAND, margin=-0.01)
 
 
+def test_closest_pair_is_the_smallest_of_all_distances(checker):
+    rng = np.random.default_rng(3)
+    for q in [STAND, *rng.uniform(-2.6, 2.6, size=(200, 4))]:
+        distances = checker.distances(q)
+        pair, distance = checker.closest_pair(q)
+        # coal's distance of one configuration differs by up to about 1 um from call to call
+        # (measured), and mirrored legs tie: the pair returned is one within that of the smallest
+        of_pair = min(d for p, d in zip(checker.pairs, distances, strict=True) if p == pair)
+        assert distance == pytest.approx(distances.min(), abs=1e-5)
+        assert of_pair == pytest.approx(distances.min(), abs=1e-5)
+        assert checker.min_distance(q) == pytest.approx(distances.min(), abs=1e-5)
+
+
 def test_left_and_right_legs_are_mirror_images(checker):
     q = np.array([0.3, -1.2, 1.4, -0.7])
     d: dict[tuple[str, str], float] = {}  # per pair of links, the closest of their shapes
