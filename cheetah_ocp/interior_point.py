@@ -745,19 +745,30 @@ class _InteriorPoint:
         where a screened margin has come within a fifth of the screen distance: a margin
         joins the working ones only at an iterate, so its slack must start positive.
         """
-        margin = self.margins(xs[1:, JOINT_ANGLES], jacobian)[0]
-        joining = self.margin_cache["joining"]
-        if np.any(joining) and self.margin_cache["values"][joining].min() < 0.2 * self.options.screen_distance:
+        cache = self.evaluated_margins(xs[1:, JOINT_ANGLES], jacobian)
+        joining = cache["joining"]
+        if np.any(joining) and cache["values"][joining].min() < 0.2 * self.options.screen_distance:
             return np.inf
+        margin = np.where(self.screen.working, cache["values"], _SCREENED)
         return float(np.abs(margin - s_q[:, 2 * self.nu:]).sum())
 
     # --- the screened margins --------------------------------------------------------------
     def margins(self, q: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
         """The margins (N, nc) [m] at joints q (N, nu) [rad], and with ``jacobian`` their Jacobians transposed.
 
-        ``_SCREENED`` and zero Jacobians at the screened entries. Evaluated, pair by pair, at
-        the working entries and at the screened ones whose bound no longer holds (``_Screen``),
-        or taken from the last evaluation where it was at q and holds what is asked.
+        ``_SCREENED`` and zero Jacobians at the screened entries (``evaluated_margins``).
+        """
+        cache, working = self.evaluated_margins(q, jacobian), self.screen.working
+        margins = np.where(working, cache["values"], _SCREENED)
+        return margins, None if not jacobian else np.where(working[:, None, :], cache["jac_t"], 0.0)
+
+    def evaluated_margins(self, q: np.ndarray, jacobian: bool) -> dict:
+        """The evaluation of the margins at joints q (N, nu) [rad] (``margin_cache``), made if not at hand.
+
+        Evaluated, pair by pair, at the working entries and at the screened ones whose bound
+        no longer holds (``_Screen``), or taken from the last evaluation where it was at q and
+        holds what is asked (with ``jacobian``, the Jacobians). NaN and zero Jacobians at the
+        entries not evaluated.
         """
         cache, working = self.margin_cache, self.screen.working
         if not (cache is not None and np.array_equal(cache["q"], q) and (cache["jac_t"] is not None or not jacobian)
@@ -775,8 +786,7 @@ class _InteriorPoint:
             self.counts["margin_evaluations"] += int(np.count_nonzero(evaluated))
             cache = self.margin_cache = {"q": q.copy(), "evaluated": evaluated, "values": values, "jac_t": jac_t,
                                          "joining": self.screen.record(evaluated, q, values, distance)}
-        margins = np.where(working, cache["values"], _SCREENED)
-        return margins, None if not jacobian else np.where(working[:, None, :], cache["jac_t"], 0.0)
+        return cache
 
     def screen_out(self, p: _Point, c_q: np.ndarray, lin: dict | None = None) -> None:
         """Screen out the margins at p (from the constraint values c_q) above the screen distance.
@@ -805,8 +815,7 @@ class _InteriorPoint:
         """
         if not self.nc:
             return False
-        self.margins(p.xs[1:, JOINT_ANGLES], jacobian=True)
-        joining = self.margin_cache["joining"]
+        joining = self.evaluated_margins(p.xs[1:, JOINT_ANGLES], jacobian=True)["joining"]
         if not np.any(joining):
             return False
         self.screen.working |= joining
