@@ -124,7 +124,7 @@ class InteriorPointOptions:
             box solved to ``tol`` in 18 (17) in 144 s, while 0.03 converged in 14 (12) and
             1e-4 missed 3 of the 5 hardest: the iterations to the constrained optimum from a
             loose start scatter. Re-measured on 2026-12-17 (the code of the eighth session,
-            ``max_iter`` 500; see ``docs/solver.md``, "Ninth session"): 1e-3 / 3e-3 / 1e-2
+            ``max_iter`` 500; see ``docs/solver_history.md``, "Ninth session"): 1e-3 / 3e-3 / 1e-2
             converged in 16 / 15 / 14 of the 24 (hardware 16 / 15 / 14 of 18); 13 drops
             1083 / 989 / 934 iterations (+-90 deg: 115 / 97, 99 / 103, 91 / 92).
         mu_factor: linear factor of the barrier decrease.

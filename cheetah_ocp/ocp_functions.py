@@ -231,7 +231,7 @@ def _collision_functions(problem: Problem) -> _Pending:
     # Ipopt's weighted Hessian as the Jacobian of the (forward-mode) Jacobian, common
     # subexpressions merged: 67k instructions against 99k for CasADi's forward-over-reverse
     # Hessian, and 21 against 27 ms compiled for 501 nodes (2026-12-17); the same values to
-    # rounding. The IP's per-margin Hessians stay CasADi's (docs/solver.md, "Eighth session":
+    # rounding. The IP's per-margin Hessians stay CasADi's (docs/solver_history.md, "Eighth session":
     # in this form a guess of experiments/guess_study.py failed); the IP evaluates few of them.
     hess = ca.densify(ca.jacobian(ca.mtimes(jac.T, mu), joints))
     functions = [
