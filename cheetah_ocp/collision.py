@@ -247,8 +247,6 @@ class SelfCollisionChecker:
             joints: sagittal joint angles [rad], shape (n_joints,).
         """
         k = pin.computeDistances(self._model, self._data, self._geom, self._geom_data, self.configuration(joints))
-        if k == len(self._pairs):  # no distance below infinity (NaN): as np.argmin does
-            k = int(np.argmin([r.min_distance for r in self._geom_data.distanceResults]))
         return self._pairs[k], float(self._geom_data.distanceResults[k].min_distance)
 
     def colliding_pairs(self, joints: np.ndarray, margin: float = 0.0) -> list[LinkPair]:
@@ -295,11 +293,15 @@ class SelfCollisionChecker:
             The verdict, with the closest configuration seen.
 
         Raises:
-            ValueError: the bounds are malformed.
+            ValueError: the bounds are malformed, ``clearance`` is not a finite number >= 0,
+                ``min_half_width`` not positive or ``max_cells`` below 1.
         """
         lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
         if lower.shape != upper.shape or np.any(upper < lower):
             raise ValueError(f"need lower <= upper of equal shapes, got {lower!r} and {upper!r}")
+        if not (0.0 <= clearance < np.inf and min_half_width > 0 and max_cells >= 1):
+            raise ValueError(f"need a finite clearance >= 0 m, min_half_width > 0 rad and max_cells >= 1, got "
+                             f"{clearance!r}, {min_half_width!r} and {max_cells!r}")
         stack = [(lower, upper)]
         closest: tuple[float, LinkPair, np.ndarray] = (np.inf, ("", ""), lower)
         bound, cells, unsettled = np.inf, 0, False

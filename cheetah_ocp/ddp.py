@@ -46,15 +46,20 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
+from cheetah_ocp.checks import check_count, check_positive
 from cheetah_ocp.codegen import compiled_mapaccums
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.guesses import REPAIR_MARGIN, check_repair_depth, checked_guess, repaired
-from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_triangle
+from cheetah_ocp.guesses import REPAIR_MARGIN, check_clear_start, check_repair_depth, checked_guess, repaired
+from cheetah_ocp.ocp_functions import OcpFunctions, horizon_map, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
 from cheetah_ocp.trajectory import Solution, evaluate
 
 Hessian = Literal["gauss_newton", "exact"]
+
+#: A guess's nodes with self-collision margins below zero (but not deep) are moved toward x0
+#: until their margins are at least this [m]: the log barrier needs them positive.
+SHALLOW_REPAIR_MARGIN = 1e-5
 
 
 @dataclass(frozen=True)
@@ -104,8 +109,9 @@ class DDPOptions:
             ``-repair_depth`` [m] are moved toward x0 until their margins are at least
             ``guesses.REPAIR_MARGIN``, as the other solvers do (``guesses.repaired``);
             the others whose margins are below zero (the optimum of another solver may
-            have active margins a little below zero) only until they are ``bound_push``
-            [m]: DDP keeps every iterate collision-free (its margins are a log barrier).
+            have active margins a little below zero) only until they are
+            ``SHALLOW_REPAIR_MARGIN`` [m]: DDP keeps every iterate collision-free (its
+            margins are a log barrier).
             With None, a colliding guess is refused.
     """
 
@@ -136,12 +142,24 @@ class DDPOptions:
         check_repair_depth(self.repair_depth)
         if self.hessian not in ("gauss_newton", "exact"):
             raise SolverError(f"unknown hessian '{self.hessian}' (expected gauss_newton or exact)")
-        if not 0 < self.mu_final <= min(self.mu_init, self.mu_warm):
+        check_positive(tol=self.tol, defect_tol=self.defect_tol, mu_init=self.mu_init, mu_warm=self.mu_warm,
+                       mu_final=self.mu_final, barrier_delta=self.barrier_delta, bound_push=self.bound_push,
+                       reg_init=self.reg_init, reg_min=self.reg_min, reg_max=self.reg_max, alpha_min=self.alpha_min,
+                       armijo=self.armijo, accept_increase=self.accept_increase)
+        if self.mu_kappa is not None:
+            check_positive(mu_kappa=self.mu_kappa)
+        if not (self.mu_final <= self.mu_init and self.mu_final <= self.mu_warm):
             raise SolverError("barrier weights must satisfy 0 < mu_final <= mu_init, mu_warm")
         if not 0 < self.mu_factor < 1:
             raise SolverError(f"mu_factor must be in (0, 1), got {self.mu_factor}")
-        if self.max_iter < 0 or self.threads < 1:
-            raise SolverError("max_iter must be non-negative and threads positive")
+        if not (self.reg_min <= self.reg_max and self.reg_factor > 1 and self.alpha_min <= 1 and self.armijo < 1):
+            # each failed backward pass multiplies the regularisation until it passes reg_max; the
+            # line search halves its step until it is below alpha_min
+            raise SolverError("regularisation and line search must satisfy reg_min <= reg_max, reg_factor > 1, "
+                              "alpha_min <= 1 and armijo < 1")
+        check_count("max_iter", self.max_iter)
+        check_count("threads", self.threads, 1)
+        check_count("box_qp_iter", self.box_qp_iter)
 
 
 def relaxed_log_barrier(d: np.ndarray, delta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -191,23 +209,6 @@ def joint_barrier(problem: Problem, xs: np.ndarray, mu: float, delta: float) -> 
     scale = np.full((len(xs), 1), mu * problem.dt)
     scale[-1] = mu
     return float(np.sum(scale * (b_lo + b_hi))), scale * (g_lo - g_hi), scale * (h_lo + h_hi)
-
-
-def task_cost(problem: Problem, xs: np.ndarray, us: np.ndarray) -> float:
-    """The problem's cost (barrier excluded) of a trajectory.
-
-    Args:
-        problem: the problem (weights, x_des, dt).
-        xs: states (N+1, 10) [rad, rad/s].
-        us: pair torques (N, 4) [N m].
-
-    Returns:
-        ``dt * sum(|x_k - x_des|^2_Q + |u_k|^2_R) + |x_N - x_des|^2_Qf``.
-    """
-    w = problem.weights
-    dx = xs - problem.x_des
-    running = np.sum(dx[:-1] ** 2 @ w.Q) + np.sum(us**2 @ w.R)
-    return float(problem.dt * running + dx[-1] ** 2 @ w.Qf)
 
 
 def rollout_stage(problem: Problem, functions: OcpFunctions) -> ca.Function:
@@ -278,12 +279,10 @@ class _DDPSolver:
         self.nz = nz = nx + nu
         n_upper = nz * (nz + 1) // 2
 
-        def mapped(function: ca.Function) -> ca.Function:
-            return function.map(N, "thread", options.threads) if options.threads > 1 else function.map(N)
-
-        self._jac = Buffered(mapped(functions.step_jac), [(N, nx), (N, nu)], [(N, nx), (N, nz, nx)])
-        self._hess = (Buffered(mapped(functions.step_hess), [(N, nx), (N, nu), (N, nx)], [(N, n_upper)])
-                      if options.hessian == "exact" else None)
+        self._jac = Buffered(horizon_map(functions.step_jac, N, options.threads), [(N, nx), (N, nu)],
+                             [(N, nx), (N, nz, nx)])
+        self._hess = (Buffered(horizon_map(functions.step_hess, N, options.threads), [(N, nx), (N, nu), (N, nx)],
+                               [(N, n_upper)]) if options.hessian == "exact" else None)
         riccati, rollout, model = _sweeps(problem, functions, options.box_qp_iter, compiled)
         self._riccati, self._model = buffered_sweeps(riccati, model, nx, nu, N)
         self._rollout = Buffered(rollout, [(nx,), (N, nx), (N, nu), (N, nu), (N, nx, nu), (N, nx)],
@@ -310,7 +309,7 @@ class _DDPSolver:
         """Gaps and dynamics Jacobians of all stages in one mapped call; the curvature of ``lam' F`` if given."""
         start = time.perf_counter()
         x_next, jac_t = self._jac(xs[:-1], us)
-        it = _Iterate(xs=xs, us=us, gaps=x_next - xs[1:], jac_t=jac_t.copy(), task=task_cost(self.problem, xs, us))
+        it = _Iterate(xs=xs, us=us, gaps=x_next - xs[1:], jac_t=jac_t.copy(), task=self.functions.cost(xs, us))
         if self._hess is not None and lam is not None:
             it.hess = self._hess(xs[:-1], us, lam)[0].copy()
         self.timers["derivatives"] += time.perf_counter() - start
@@ -454,8 +453,9 @@ def solve_ddp(
             first state is replaced by x0, joint angles are pushed inside their
             bounds by ``options.bound_push``, torques are clipped to their box and nodes
             in self-collision are moved toward x0 (``options.repair_depth``).
-        functions: the stage functions; ``ocp_functions(problem)`` (built and compiled once
-            per process) when None.
+        functions: the stage functions of this problem (``ocp_functions(problem)`` or
+            ``build_ocp_functions(problem, ...)``; built and compiled once per process when
+            None).
         compiled: compile to C (cached on disk) the DDP's own sweeps and, when they
             are built here, the stage functions.
 
@@ -465,7 +465,9 @@ def solve_ddp(
         the final barrier weight. ``stats`` holds the time breakdown [s] and counters.
 
     Raises:
-        SolverError: the guess has the wrong shape or non-finite values.
+        SolverError: the guess has the wrong shape or non-finite values, x0 violates the
+            self-collision constraint (its margins must be positive), or the guess does
+            with ``repair_depth=None``.
     """
     if functions is None:
         functions = ocp_functions(problem, compiled)
@@ -483,13 +485,11 @@ def solve_ddp(
 
     solver = _DDPSolver(problem, functions, options, compiled)
     start = time.perf_counter()
-    if functions.nc and np.asarray(functions.collision(problem.x0[JOINT_ANGLES])).min() <= 0:
-        raise SolverError("the initial joint angles violate the self-collision constraint "
-                          f"(links closer than {problem.limits.self_collision_clearance} m)")
+    check_clear_start(problem, functions, strict=True)
     repaired_nodes = None
     if guess is not None and options.repair_depth is not None:
         xs, deep = repaired(problem, xs, problem.x0, options.repair_depth, REPAIR_MARGIN, compiled=compiled)
-        xs, shallow = repaired(problem, xs, problem.x0, 0.0, options.bound_push, compiled=compiled)
+        xs, shallow = repaired(problem, xs, problem.x0, 0.0, SHALLOW_REPAIR_MARGIN, compiled=compiled)
         repaired_nodes = deep + shallow
     if solver.collides(xs):
         raise SolverError("the guess violates the self-collision constraint: DDP keeps its iterates "
@@ -541,7 +541,7 @@ def solve_ddp(
             predicted = alpha * g1 + 0.5 * alpha * alpha * g2
             xs_try, us_try = solver.rollout(it, policy, alpha)
             with np.errstate(over="ignore", invalid="ignore"):  # a diverging rollout is rejected, not reported
-                merit_try = solver.merit(xs_try, task_cost(problem, xs_try, us_try), mu)
+                merit_try = solver.merit(xs_try, functions.cost(xs_try, us_try), mu)
             change = merit_try - merit
             accepted = bool(np.isfinite(merit_try)) and (
                 (predicted < 0 and change <= options.armijo * predicted)

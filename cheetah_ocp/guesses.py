@@ -13,15 +13,19 @@ refuse in collision) or a solution's.
 from __future__ import annotations
 
 import time
+from typing import Literal
 
 import numpy as np
 
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.ocp_functions import ocp_functions
+from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.trajectory import Solution
 
 Guess = tuple[np.ndarray, np.ndarray]
+#: How a solve without a guess starts when the problem has the self-collision constraint:
+#: from the optimum of ``Problem.in_collision_free_box``, or from ``Problem.cold_start_guess``.
+Start = Literal["collision_free_box", "rest"]
 
 #: How far the solvers move a guess's node in deep self-collision toward x0: until its
 #: margins are at least this [m] (``repaired``'s ``to_margin``). Measured with the interior
@@ -58,6 +62,26 @@ def shifted(problem: Problem, other: Solution) -> np.ndarray:
     first interval then carries the whole change of x0).
     """
     return other.xs + (problem.x0 - other.problem.x0)
+
+
+def check_start(start: str) -> None:
+    """Refuse a solver option ``start`` that is not a ``Start`` (a SolverError)."""
+    if start not in ("collision_free_box", "rest"):
+        raise SolverError(f"unknown start '{start}' (expected collision_free_box or rest)")
+
+
+def check_clear_start(problem: Problem, functions: OcpFunctions, strict: bool = False) -> None:
+    """Refuse a drop whose initial joint angles violate the self-collision constraint (a SolverError).
+
+    The constraint's margins (``functions.collision``, [m] beyond the clearance) at x0 must
+    be >= 0, or > 0 with ``strict`` (a log barrier needs them positive).
+    """
+    if not functions.nc:
+        return
+    margin = np.asarray(functions.collision(problem.x0[JOINT_ANGLES])).min()
+    if margin < 0 or (strict and margin <= 0):
+        raise SolverError("the initial joint angles violate the self-collision constraint "
+                          f"(links closer than {problem.limits.self_collision_clearance} m)")
 
 
 def check_repair_depth(depth: float | None) -> None:

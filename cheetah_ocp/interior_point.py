@@ -62,17 +62,17 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
+from cheetah_ocp.checks import check_count, check_positive
 from cheetah_ocp.codegen import compile_functions, compiled_mapaccums
 from cheetah_ocp.dynamics import MIDPOINT_TABLEAU, explicit_rk_derivatives, rk4
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.guesses import check_repair_depth, repaired_guess
-from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_entries, upper_triangle
+from cheetah_ocp.guesses import Start, check_clear_start, check_repair_depth, check_start, repaired_guess
+from cheetah_ocp.ocp_functions import OcpFunctions, horizon_map, ocp_functions, upper_entries, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
 from cheetah_ocp.trajectory import Solution, evaluate
 
 Hessian = Literal["midpoint", "exact", "gauss_newton"]
-Start = Literal["collision_free_box", "rest"]
 
 
 @dataclass(frozen=True)
@@ -202,17 +202,15 @@ class InteriorPointOptions:
             raise SolverError(f"curvature_distance must be >= 0, got {self.curvature_distance}")
         if not self.curvature_reuse >= 0:
             raise SolverError(f"curvature_reuse must be >= 0, got {self.curvature_reuse}")
-        if self.start not in ("collision_free_box", "rest"):
-            raise SolverError(f"unknown start '{self.start}' (expected collision_free_box or rest)")
-        if not (0 < self.mu_factor < 1 and self.mu_superlinear > 1
-                and min(self.mu_init, self.mu_warm, self.mu_box_start, self.tol, self.box_start_tol,
-                        self.screen_mu) > 0):
-            raise SolverError("mu_factor must be in (0, 1) and mu_superlinear > 1; the tolerances, the initial "
-                              "barrier weights and screen_mu positive")
-        if self.max_iter < 0 or self.threads < 1:
-            raise SolverError("max_iter must be non-negative and threads positive")
-        if not (self.bound_push > 0 and self.cost_scale > 0):
-            raise SolverError("bound_push and cost_scale must be positive")
+        check_start(self.start)
+        check_positive(mu_init=self.mu_init, mu_warm=self.mu_warm, mu_box_start=self.mu_box_start, tol=self.tol,
+                       box_start_tol=self.box_start_tol, screen_mu=self.screen_mu, bound_push=self.bound_push,
+                       cost_scale=self.cost_scale)
+        if not (0 < self.mu_factor < 1 and self.mu_superlinear > 1):
+            raise SolverError(f"mu_factor must be in (0, 1) and mu_superlinear > 1, got {self.mu_factor} and "
+                              f"{self.mu_superlinear}")
+        check_count("max_iter", self.max_iter)
+        check_count("threads", self.threads, 1)
         if not self.dual_floor >= 0:
             raise SolverError(f"dual_floor must be >= 0, got {self.dual_floor}")
         check_repair_depth(self.repair_depth)
@@ -297,7 +295,7 @@ class _Evaluator:
         self.N, self.n_upper = N, nz * (nz + 1) // 2
 
         def mapped(function: ca.Function, n: int = N) -> ca.Function:
-            return function.map(n, "thread", options.threads) if options.threads > 1 else function.map(n)
+            return horizon_map(function, n, options.threads)
 
         self.step = Buffered(mapped(functions.step), [(N, nx), (N, nu)], [(N, nx)])
         self.hessian = options.hessian
@@ -749,8 +747,7 @@ class _InteriorPoint:
         joining = cache["joining"]
         if np.any(joining) and cache["values"][joining].min() < 0.2 * self.options.screen_distance:
             return np.inf
-        margin = np.where(self.screen.working, cache["values"], _SCREENED)
-        return float(np.abs(margin - s_q[:, 2 * self.nu:]).sum())
+        return float(np.abs(self._working_values(cache) - s_q[:, 2 * self.nu:]).sum())
 
     # --- the screened margins --------------------------------------------------------------
     def margins(self, q: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
@@ -758,9 +755,13 @@ class _InteriorPoint:
 
         ``_SCREENED`` and zero Jacobians at the screened entries (``evaluated_margins``).
         """
-        cache, working = self.evaluated_margins(q, jacobian), self.screen.working
-        margins = np.where(working, cache["values"], _SCREENED)
-        return margins, None if not jacobian else np.where(working[:, None, :], cache["jac_t"], 0.0)
+        cache = self.evaluated_margins(q, jacobian)
+        jac_t = np.where(self.screen.working[:, None, :], cache["jac_t"], 0.0) if jacobian else None
+        return self._working_values(cache), jac_t
+
+    def _working_values(self, cache: dict) -> np.ndarray:
+        """The margins of an evaluation (N, nc) [m], ``_SCREENED`` at the screened entries."""
+        return np.where(self.screen.working, cache["values"], _SCREENED)
 
     def evaluated_margins(self, q: np.ndarray, jacobian: bool) -> dict:
         """The evaluation of the margins at joints q (N, nu) [rad] (``margin_cache``), made if not at hand.
@@ -771,10 +772,12 @@ class _InteriorPoint:
         entries not evaluated.
         """
         cache, working = self.margin_cache, self.screen.working
-        if not (cache is not None and np.array_equal(cache["q"], q) and (cache["jac_t"] is not None or not jacobian)
-                and np.all(cache["evaluated"][working])):
+        same_q = cache is not None and np.array_equal(cache["q"], q)
+        if not (same_q and (cache["jac_t"] is not None or not jacobian) and np.all(cache["evaluated"][working])):
             distance = self.options.screen_distance
             evaluated = self.screen.to_evaluate(q, distance)
+            if same_q:  # again at q, for Jacobians: the screened margins found there to join are
+                evaluated |= cache["joining"]  # evaluated again (their bounds, now from q, would skip them)
             values = np.full((self.N, self.nc), np.nan)
             jac_t = np.zeros((self.N, self.nu, self.nc)) if jacobian else None
             for pair in range(self.nc):
@@ -914,7 +917,6 @@ class _InteriorPoint:
             if step is None:
                 status = "regularisation_limit"
                 break
-            iterations += 1
             tau = max(0.99, 1 - mu)
             alpha_max = min(_fraction_to_boundary(p.s_u, step["ds_u"], tau),
                             _fraction_to_boundary(p.s_q, step["ds_q"], tau))
@@ -924,7 +926,8 @@ class _InteriorPoint:
                 # infeasibility: from here on the Newton system takes RK4's Jacobian.
                 rk4_jacobian = True
                 self.counts["midpoint_line_search_failures"] += 1
-                continue
+                continue  # the same iteration again
+            iterations += 1
             if found is None:
                 rescue = self.feasibility_step(p, lin, mu, margin_curvature, tau)
                 if rescue is not None:
@@ -1043,8 +1046,10 @@ def solve_interior_point(
         duals: ``Solution.duals`` of an earlier interior-point solve (a neighbouring
             drop's): the multipliers of the gaps (N, 10), of the torque bounds (N, 8) and
             of the joint bounds and margins (N, 8 + nc), all but the first positive; raised
-            to ``options.dual_floor`` times ``mu_warm`` over their slacks where below, used
-            also when nodes of the guess are repaired.
+            to ``options.dual_floor`` times the start's barrier weight over their slacks where
+            below (``mu_warm`` with a guess; without one, that of the stage they start:
+            ``mu_box_start`` after the collision-free box, ``mu_init`` from rest), used also
+            when nodes of the guess are repaired.
             Measured from the drop 5 deg closer to level (its states shifted by the
             change of x0, 2026-12-18): 22 / 43 iterations at +-90 deg against 28 / 51
             without; over 13 drops (-90 to 90 deg every 15 deg) 421 against 469.
@@ -1079,9 +1084,7 @@ def solve_interior_point(
                               f"interior-point solve), got {[np.shape(d) for d in duals]}")
         if not all(np.all(np.isfinite(d)) for d in duals) or not (np.all(duals[1] > 0) and np.all(duals[2] > 0)):
             raise SolverError("duals must be finite, and the bounds' multipliers positive")
-    if functions.nc and np.asarray(functions.collision(problem.x0[JOINT_ANGLES])).min() < 0:
-        raise SolverError("the initial joint angles violate the self-collision constraint "
-                          f"(links closer than {problem.limits.self_collision_clearance} m)")
+    check_clear_start(problem, functions)
     if guess is None:
         xs, us = (np.array(a, dtype=float) for a in problem.cold_start_guess())
         mu = options.mu_init

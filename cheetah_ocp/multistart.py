@@ -21,6 +21,7 @@ import dataclasses
 
 import numpy as np
 
+from cheetah_ocp.checks import check_count
 from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.guesses import Guess, repaired
@@ -159,9 +160,14 @@ def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float 
         ``count`` pairs of states (N+1, 10) [rad, rad/s] and pair torques (N, 4) [N m].
 
     Raises:
-        SolverError: fewer than ``count`` acceptable rollouts in ``max_draws``, or a
+        SolverError: fewer than ``count`` acceptable rollouts in ``max_draws``, a negative
+            ``count`` or ``max_draws``, a ``clearance`` not in [0, 0.1) m, or a
             ``torque_fraction`` outside (0, 1/3].
     """
+    check_count("count", count)
+    check_count("max_draws", max_draws)
+    if not 0.0 <= clearance < 0.1:
+        raise SolverError(f"clearance must be in [0, 0.1) m, got {clearance!r}")
     if not 0.0 < torque_fraction <= 1.0 / 3.0:
         raise SolverError(f"torque_fraction must be in (0, 1/3] (three sinusoids stay within the bounds), "
                           f"got {torque_fraction}")
@@ -224,9 +230,11 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
         were solved.
 
     Raises:
-        SolverError: ``symmetric`` with a joint box the reflection does not map onto
-            itself (``check_symmetric_box``), or as ``random_starts`` and ``solve`` raise.
+        SolverError: a negative ``starts``, ``symmetric`` with a joint box the reflection
+            does not map onto itself (``check_symmetric_box``), or as ``random_starts`` and
+            ``solve`` raise.
     """
+    check_count("starts", starts)
     options = options if options is not None else ShootingOptions()
     if symmetric:
         check_symmetric_box(problem)

@@ -1,9 +1,10 @@
-"""The stage functions every optimiser shares: RK4 step, cost, and their derivatives.
+"""The stage functions every optimiser shares: RK4 step, cost, self-collision margins, derivatives.
 
-Built once per problem structure from ``dynamics.falling_cat_dynamics`` and the
-problem's weights, as SX Functions of one stage, optionally compiled to C
-(``codegen``). Solvers evaluate them for all stages at once with ``map``:
-Ipopt/FATROP through an MX graph of one stage, DDP numerically.
+Built once per problem structure from ``dynamics.falling_cat_dynamics``, the problem's
+weights and its self-collision clearance, as SX Functions of one stage, optionally
+compiled to C (``codegen``). Solvers evaluate them for all stages at once with ``map``
+(``horizon_map``): Ipopt/FATROP through an MX graph of one stage, the interior point and
+DDP numerically.
 """
 
 from __future__ import annotations
@@ -104,6 +105,11 @@ class OcpFunctions:
         return self.terminal_hess @ (x - self.x_des)
 
 
+def horizon_map(function: ca.Function, n: int, threads: int) -> ca.Function:
+    """``function`` mapped over n stages, over ``threads`` threads when more than one."""
+    return function.map(n, "thread", threads) if threads > 1 else function.map(n)
+
+
 def upper_triangle(n: int) -> tuple[np.ndarray, np.ndarray]:
     """Rows and columns of the upper triangle of an n x n matrix, column by column.
 
@@ -128,7 +134,8 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
     are compiled side by side (``codegen.compile_libraries``).
 
     Args:
-        problem: its model, dt, weights and x_des are used; x0 is not.
+        problem: its model, dt, weights, x_des and self-collision clearance are used; x0
+            is not.
         compiled: generate C and compile it (cached on disk) for speed.
 
     Returns:

@@ -22,15 +22,15 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
+from cheetah_ocp.checks import check_count, check_positive
 from cheetah_ocp.codegen import compiled_library, compiler
 from cheetah_ocp.exceptions import SolverError, SolverFailedError
-from cheetah_ocp.guesses import check_repair_depth, checked_guess, repaired_guess
-from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions, upper_triangle
+from cheetah_ocp.guesses import Start, check_clear_start, check_repair_depth, check_start, checked_guess, repaired_guess
+from cheetah_ocp.ocp_functions import OcpFunctions, horizon_map, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.trajectory import Solution, evaluate
 
 Backend = Literal["ipopt", "fatrop"]
-Start = Literal["collision_free_box", "rest"]
 
 
 @dataclass(frozen=True)
@@ -71,6 +71,14 @@ class ShootingOptions:
 
     def __post_init__(self) -> None:
         check_repair_depth(self.repair_depth)
+        if self.backend not in ("ipopt", "fatrop"):
+            raise SolverError(f"unknown backend '{self.backend}' (expected ipopt or fatrop)")
+        check_start(self.start)
+        check_positive(tol=self.tol)
+        check_count("max_iter", self.max_iter)
+        check_count("threads", self.threads, 1)
+        if not isinstance(self.extra, dict):
+            raise SolverError(f"extra must be a dict of solver options, got {type(self.extra).__name__}")
 
 
 @dataclass(frozen=True)
@@ -131,7 +139,7 @@ class ShootingNLP:
                  compiled: bool = False) -> None:
         self.problem = problem
         self._compiled = compiled
-        self.functions = functions if functions is not None else ocp_functions(problem)
+        self.functions = functions if functions is not None else ocp_functions(problem, compiled)
         fns = self.functions
         nx, nu, N = problem.nx, problem.nu, problem.N
         nz, nc = nx + nu, fns.nc
@@ -156,7 +164,7 @@ class ShootingNLP:
         U = Z[nx:, :]
 
         def mapped(function: ca.Function, n: int = N) -> ca.Function:
-            return function.map(n, "thread", threads) if threads > 1 else function.map(n)
+            return horizon_map(function, n, threads)
 
         joints = X[JOINT_ANGLES, :]
 
@@ -287,25 +295,23 @@ class ShootingNLP:
             }
             opts.update({f"ipopt.{k}": v for k, v in options.extra.items()})
             return ca.nlpsol("falling_cat_ipopt", "ipopt", self._ipopt_nlp, opts)
-        if options.backend == "fatrop":
-            opts = {
-                "structure_detection": "auto",
-                "equality": self._equality.tolist(),
-                "fatrop.tol": options.tol,
-                "fatrop.max_iter": options.max_iter,
-                "fatrop.print_level": 10 if options.verbose else 0,
-                "print_time": options.verbose,
-            }
-            opts.update({f"fatrop.{k}": v for k, v in options.extra.items()})
-            solver = ca.nlpsol("falling_cat_fatrop", "fatrop", self.nlp, opts)
-            if not self._compiled or compiler() is None:
-                return solver
-            # FATROP derives its own derivatives from the NLP graph: compile them all.
-            with tempfile.TemporaryDirectory() as tmp, contextlib.chdir(tmp):
-                solver.generate_dependencies("falling_cat_fatrop.c")  # a bare name: CasADi writes to cwd
-                library = compiled_library(Path(tmp) / "falling_cat_fatrop.c", "cheetah_ocp_fatrop_nlp")
-            return ca.nlpsol("falling_cat_fatrop", "fatrop", str(library), opts)
-        raise SolverError(f"unknown backend '{options.backend}' (expected ipopt or fatrop)")
+        opts = {  # FATROP (ShootingOptions knows no other backend)
+            "structure_detection": "auto",
+            "equality": self._equality.tolist(),
+            "fatrop.tol": options.tol,
+            "fatrop.max_iter": options.max_iter,
+            "fatrop.print_level": 10 if options.verbose else 0,
+            "print_time": options.verbose,
+        }
+        opts.update({f"fatrop.{k}": v for k, v in options.extra.items()})
+        solver = ca.nlpsol("falling_cat_fatrop", "fatrop", self.nlp, opts)
+        if not self._compiled or compiler() is None:
+            return solver
+        # FATROP derives its own derivatives from the NLP graph: compile them all.
+        with tempfile.TemporaryDirectory() as tmp, contextlib.chdir(tmp):
+            solver.generate_dependencies("falling_cat_fatrop.c")  # a bare name: CasADi writes to cwd
+            library = compiled_library(Path(tmp) / "falling_cat_fatrop.c", "cheetah_ocp_fatrop_nlp")
+        return ca.nlpsol("falling_cat_fatrop", "fatrop", str(library), opts)
 
     def solve(
         self,
@@ -324,19 +330,27 @@ class ShootingNLP:
             duals: (lam_g, lam_x) of an earlier solve, for an Ipopt warm start.
 
         Returns:
-            The raw result; ``converged`` is the backend's success flag.
+            The raw result; ``converged`` is True only when the backend met ``tol``: Ipopt's
+            ``Solve_Succeeded`` (not ``Solved_To_Acceptable_Level``, which CasADi also counts as
+            a success: met to Ipopt's looser ``acceptable_tol``), FATROP's success flag.
 
         Raises:
+            SolverError: x0, the guess or the duals have the wrong shape or values, or x0
+                violates the self-collision constraint.
             SolverFailedError: the backend raised an error (no result).
         """
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (self.problem.nx,) or not np.all(np.isfinite(x0)):
+            raise SolverError(f"x0 must be {self.problem.nx} finite numbers, got shape {x0.shape}")
         xs, us = checked_guess(self.problem, guess if guess is not None
                                else self.problem.with_initial_state(x0).cold_start_guess())
-        if duals is not None and (np.shape(duals[0]) != (self._ng,) or np.shape(duals[1]) != (self._nw,)):
+        if duals is not None and (len(duals) != 2 or np.shape(duals[0]) != (self._ng,)
+                                  or np.shape(duals[1]) != (self._nw,)):
             raise SolverError(f"duals must be lam_g ({self._ng},) and lam_x ({self._nw},), "
-                              f"got {np.shape(duals[0])} and {np.shape(duals[1])}")
-        if self.functions.nc and np.asarray(self.functions.collision(np.asarray(x0)[JOINT_ANGLES])).min() < 0:
-            raise SolverError("the initial joint angles violate the self-collision constraint "
-                              f"(links closer than {self.problem.limits.self_collision_clearance} m)")
+                              f"got {[np.shape(d) for d in duals]}")
+        if duals is not None and not all(np.all(np.isfinite(d)) for d in duals):
+            raise SolverError("duals must be finite")
+        check_clear_start(self.problem.with_initial_state(x0), self.functions)
         w0 = np.clip(self.pack(np.asarray(xs, float), np.asarray(us, float)), self.lbw, self.ubw)
         args = {"x0": w0, "p": x0, "lbx": self.lbw, "ubx": self.ubw, "lbg": self.lbg, "ubg": self.ubg}
         solver_options = options
@@ -364,7 +378,7 @@ class ShootingNLP:
             us=us_opt,
             cost=float(out["f"]),
             status=f"return flag {status}" if isinstance(status, int) else str(status),
-            converged=bool(stats.get("success", False)),
+            converged=bool(stats.get("success", False)) and (options.backend != "ipopt" or status == "Solve_Succeeded"),
             iterations=int(stats.get("iter_count", -1)),
             solve_time=elapsed,
             lam_g=np.asarray(out["lam_g"]).ravel(),

@@ -38,7 +38,8 @@ def solve(problem: Problem, options: SolverOptions, guess: tuple[np.ndarray, np.
         The solver's ``Solution``, its options in ``stats["options"]``.
 
     Raises:
-        SolverError: a bad guess or duals (or duals for DDP), options the backend refuses.
+        SolverError: options of another type, a bad guess or duals (or duals for DDP), options
+            the backend refuses.
         SolverFailedError: Ipopt or FATROP raised an error and returned no solution.
     """
     if isinstance(options, InteriorPointOptions):
@@ -47,6 +48,9 @@ def solve(problem: Problem, options: SolverOptions, guess: tuple[np.ndarray, np.
         if duals is not None:
             raise SolverError("DDP takes no multipliers (duals)")
         solution = solve_ddp(problem, options, guess=guess, compiled=compiled)
-    else:
+    elif isinstance(options, ShootingOptions):
         solution = solve_shooting(problem, options, guess=guess, duals=duals, compiled=compiled)
+    else:
+        raise SolverError(f"options must be ShootingOptions, InteriorPointOptions or DDPOptions, "
+                          f"got {type(options).__name__}")
     return dataclasses.replace(solution, stats={**solution.stats, "options": dataclasses.asdict(options)})

@@ -35,3 +35,16 @@ def small_functions(small_problem):
     from cheetah_ocp.ocp_functions import build_ocp_functions
 
     return build_ocp_functions(small_problem, compiled=False)
+
+
+@pytest.fixture(scope="session")
+def task_cost():
+    """The cost of ``Problem``'s docstring, written out again (a reference for the solvers' costs)."""
+    import numpy as np
+
+    def cost(problem, xs, us) -> float:
+        w, dx = problem.weights, xs - problem.x_des
+        running = problem.dt * (np.sum(w.Q * dx[:-1] ** 2) + np.sum(w.R * us**2))
+        return float(running + np.sum(w.Qf * dx[-1] ** 2))
+
+    return cost

@@ -195,6 +195,10 @@ def test_malformed_input_is_refused(checker, tmp_path):
         checker.min_distance(np.zeros(3))
     with pytest.raises(ValueError, match="4 finite angles"):
         checker.colliding_pairs(np.array([0.0, np.nan, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="finite clearance"):
+        checker.certify_box(LOWER, UPPER, clearance=float("nan"))
+    with pytest.raises(ValueError, match="min_half_width > 0"):
+        checker.certify_box(LOWER, UPPER, min_half_width=0.0)
     with pytest.raises(ValueError, match="lower <= upper"):
         checker.certify_box(UPPER, LOWER)
     with pytest.raises(ModelError, match="not found"):

@@ -13,7 +13,6 @@ from cheetah_ocp.ddp import (
     joint_barrier,
     relaxed_log_barrier,
     solve_ddp,
-    task_cost,
 )
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.ocp_functions import build_ocp_functions
@@ -65,7 +64,7 @@ def _stopping_rule_met(solution):
 
 
 @pytest.mark.parametrize("hessian", ["gauss_newton", "exact"])
-def test_ddp_agrees_with_ipopt(problem, functions, ipopt, hessian):
+def test_ddp_agrees_with_ipopt(problem, functions, ipopt, hessian, task_cost):
     assert ipopt.converged
     solution = solve_ddp(problem, DDPOptions(hessian=hessian), functions=functions, compiled=False)
     assert solution.converged and solution.status == "converged" and solution.solver == "ddp"
@@ -190,7 +189,7 @@ def test_lq_model_predicts_the_rollout(problem, functions, hessian):
     slopes = []
     for alpha in (1e-3, 1e-4):
         xs_try, us_try = solver.rollout(it, policy, alpha)
-        slopes.append((solver.merit(xs_try, task_cost(problem, xs_try, us_try), mu) - merit) / alpha)
+        slopes.append((solver.merit(xs_try, functions.cost(xs_try, us_try), mu) - merit) / alpha)
     assert abs(slopes[1] - g1) <= 1e-3 * abs(g1)
     assert abs(slopes[1] - g1) < abs(slopes[0] - g1)  # the error shrinks with alpha
 
@@ -268,10 +267,26 @@ def test_warm_starts(problem, functions, ipopt, ddp):
     assert warm.iterations < ddp.iterations
 
 
-def test_bad_options_and_guesses(problem, functions):
-    with pytest.raises(SolverError):
-        DDPOptions(hessian="newton")
-    with pytest.raises(SolverError):
-        DDPOptions(mu_final=1.0)
+@pytest.mark.parametrize(("options", "message"), [
+    ({"hessian": "newton"}, "unknown hessian"),
+    ({"mu_final": 1.0}, "mu_final <= mu_init"),
+    ({"mu_warm": float("nan")}, "mu_warm must be a positive finite number"),
+    ({"reg_init": float("nan")}, "reg_init must be a positive finite number"),  # it looped forever
+    ({"reg_init": 0.0}, "reg_init must be a positive finite number"),
+    ({"reg_factor": 1.0}, "reg_factor > 1"),
+    ({"reg_min": 1e7}, "reg_min <= reg_max"),
+    ({"alpha_min": 0.0}, "alpha_min must be a positive finite number"),
+    ({"tol": float("nan")}, "tol must be a positive finite number"),
+    ({"mu_kappa": -1.0}, "mu_kappa must be a positive finite number"),
+    ({"max_iter": float("nan")}, "max_iter must be an integer >= 0"),
+    ({"box_qp_iter": -1}, "box_qp_iter must be an integer >= 0"),
+    ({"threads": 0}, "threads must be an integer >= 1"),
+])
+def test_bad_options_are_refused(options, message):
+    with pytest.raises(SolverError, match=message):
+        DDPOptions(**options)
+
+
+def test_bad_guesses_are_refused(problem, functions):
     with pytest.raises(SolverError):
         solve_ddp(problem, guess=(np.zeros((3, 10)), np.zeros((2, 4))), functions=functions, compiled=False)

@@ -87,13 +87,6 @@ def functions(problems):
     return {name: build_ocp_functions(problem, compiled=False) for name, problem in problems.items()}
 
 
-def _task_cost(problem: Problem, xs: np.ndarray, us: np.ndarray) -> float:
-    """The cost of the problem's docstring, written out again."""
-    w, dx = problem.weights, xs - problem.x_des
-    running = problem.dt * (np.sum(w.Q * dx[:-1] ** 2) + np.sum(w.R * us**2))
-    return float(running + np.sum(w.Qf * dx[-1] ** 2))
-
-
 def _rollout(fns, x0: np.ndarray, us: np.ndarray) -> np.ndarray:
     xs = [np.asarray(x0, float)]
     for u in us:
@@ -179,7 +172,7 @@ def test_agrees_with_ipopt_where_the_self_collision_constraint_is_active(boots, 
 # --- 2. first-order optimality -------------------------------------------------------------------
 
 @pytest.mark.parametrize("name", ["boxed", "easy", "boots"])
-def test_reported_kkt_errors_and_an_independent_check(name, problems, ip, functions):
+def test_reported_kkt_errors_and_an_independent_check(name, problems, ip, functions, task_cost):
     problem, solution, fns = problems[name], ip[name], functions[name]
     assert solution.converged
     stats = solution.stats
@@ -193,13 +186,13 @@ def test_reported_kkt_errors_and_an_independent_check(name, problems, ip, functi
     assert np.abs(x_next - solution.xs[1:]).max() < 1e-8  # measured <= 6.9e-9
     np.testing.assert_array_equal(solution.xs[0], problem.x0)
     assert solution.max_constraint_violation < 1e-6
-    assert solution.cost == pytest.approx(_task_cost(problem, solution.xs, solution.us), rel=1e-12)
+    assert solution.cost == pytest.approx(task_cost(problem, solution.xs, solution.us), rel=1e-12)
     assert solution.resimulation_gap_deg < 1e-6  # numeric Pinocchio, measured <= 5.5e-8 deg
     if problem.limits.self_collision_clearance is not None:
         assert _margins(fns, solution.xs).min() >= -1e-8
 
 
-def test_reduced_gradient_vanishes_where_no_bound_is_active(easy, ip, functions):
+def test_reduced_gradient_vanishes_where_no_bound_is_active(easy, ip, functions, task_cost):
     """At +30 deg nothing is active: the torques must zero the gradient of the rolled-out cost."""
     solution, fns = ip["easy"], functions["easy"]
     lim = easy.limits
@@ -212,10 +205,10 @@ def test_reduced_gradient_vanishes_where_no_bound_is_active(easy, ip, functions)
     assert np.abs(grad).max() < 2e-6
     # And it is a minimum: perturbed torques, rolled out (feasible by construction), cost more.
     rng = np.random.default_rng(0)
-    base = _task_cost(easy, _rollout(fns, easy.x0, solution.us), solution.us)
+    base = task_cost(easy, _rollout(fns, easy.x0, solution.us), solution.us)
     for _ in range(5):
         us = solution.us + 0.05 * rng.standard_normal(solution.us.shape)
-        assert _task_cost(easy, _rollout(fns, easy.x0, us), us) > base
+        assert task_cost(easy, _rollout(fns, easy.x0, us), us) > base
 
 
 # --- 3. the other Hessians ------------------------------------------------------------------
@@ -612,6 +605,26 @@ def test_the_margins_lipschitz_bound_holds_between_random_configurations(boots, 
     np.testing.assert_array_equal(lipschitz[trunk_front, 2:], 0.0)  # the hind joints do not move it
 
 
+def test_a_margin_found_to_join_still_joins_when_its_jacobian_is_asked_at_the_same_point(boots):
+    """A screened margin evaluated at a trial (values only) and found below the screen distance
+    joins at the next iterate; evaluating the margins again there for their Jacobians must keep
+    it joining (its bound, now from that point, would skip it) and give its Jacobian."""
+    solver = _solver(boots, InteriorPointOptions(), compiled=True)
+    solver.reset_caches()
+    d = solver.options.screen_distance
+    q = np.repeat(boots.x0[None, 2:6], boots.N, axis=0)  # the joint angles
+    values = solver.evaluated_margins(q, False)["values"]
+    near = (values >= d / 2) & (values < d)  # measured: one pair at every node, 97 mm
+    assert near.any()
+    solver.screen.screen_out(near, q + 0.1, np.zeros_like(values))  # references that bound nothing at q
+    solver.margin_cache = None
+    found = solver.evaluated_margins(q, False)["joining"]
+    np.testing.assert_array_equal(found, near)
+    again = solver.evaluated_margins(q, True)
+    np.testing.assert_array_equal(again["joining"], near)
+    assert np.all(np.abs(again["jac_t"]).sum(axis=1)[near] > 0)
+
+
 def test_screened_margins_reach_the_optimum_of_every_margin(boots, ip, every_margin):
     """Margins farther than ``screen_distance`` from contact leave the iteration and join it again as
     they approach (screened from the start of the constrained stage, mu = 1e-3, to make it so): the
@@ -620,7 +633,7 @@ def test_screened_margins_reach_the_optimum_of_every_margin(boots, ip, every_mar
     assert every_margin.converged and screened.converged and ip["boots"].converged
     assert screened.stats["admitted_margins"] > 0  # margins came within 3 cm during the iteration
     assert screened.stats["screen_failures"] == 0
-    # Measured: 949 and 3120 (the default, 10 cm once mu <= 1e-4) against 4320 margin evaluations.
+    # Measured: 922 and 3120 (the default, 10 cm once mu <= 1e-4) against 4320 margin evaluations.
     assert screened.stats["margin_evaluations"] < 0.6 * every_margin.stats["margin_evaluations"]
     for solution in (screened, ip["boots"]):  # measured: rel 2e-10, 2e-8 rad
         assert solution.cost == pytest.approx(every_margin.cost, rel=1e-8)
@@ -699,15 +712,20 @@ def test_bad_duals_are_refused(easy, ip):
     ({"mu_factor": 1.5}, r"mu_factor must be in \(0, 1\)"),
     ({"mu_factor": 0.0}, r"mu_factor must be in \(0, 1\)"),
     ({"mu_superlinear": 1.0}, "mu_superlinear > 1"),
-    ({"tol": 0.0}, "the tolerances, the initial barrier weights and screen_mu positive"),
-    ({"mu_init": -1.0}, "the tolerances, the initial barrier weights and screen_mu positive"),
-    ({"box_start_tol": 0.0}, "the tolerances, the initial barrier weights and screen_mu positive"),
-    ({"screen_mu": 0.0}, "the tolerances, the initial barrier weights and screen_mu positive"),
+    ({"tol": 0.0}, "tol must be a positive finite number"),
+    ({"tol": float("nan")}, "tol must be a positive finite number"),
+    ({"mu_init": -1.0}, "mu_init must be a positive finite number"),
+    ({"mu_warm": float("nan")}, "mu_warm must be a positive finite number"),
+    ({"mu_box_start": float("inf")}, "mu_box_start must be a positive finite number"),
+    ({"box_start_tol": 0.0}, "box_start_tol must be a positive finite number"),
+    ({"screen_mu": float("nan")}, "screen_mu must be a positive finite number"),
+    ({"bound_push": 0.0}, "bound_push must be a positive finite number"),
     ({"screen_distance": 0.0}, "screen_distance must be positive or None"),
     ({"screen_distance": float("nan")}, "screen_distance must be positive or None"),
     ({"dual_floor": -0.1}, "dual_floor must be >= 0"),
-    ({"max_iter": -1}, "max_iter must be non-negative"),
-    ({"threads": 0}, "threads positive"),
+    ({"max_iter": -1}, "max_iter must be an integer >= 0"),
+    ({"max_iter": float("nan")}, "max_iter must be an integer >= 0"),
+    ({"threads": 0}, "threads must be an integer >= 1"),
 ])
 def test_bad_options_are_refused(options, message):
     with pytest.raises(SolverError, match=message):

@@ -7,6 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from cheetah_ocp import multistart
 from cheetah_ocp.collision import SelfCollisionChecker
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.model import load_planar_model
@@ -55,7 +56,38 @@ def test_torque_fraction_is_validated(drop):
 
 def test_impossible_starts_are_refused(drop):
     with pytest.raises(SolverError, match="random starts"):
-        random_starts(drop, 2, clearance=0.5, max_draws=5, compiled=False)
+        random_starts(drop, 2, clearance=0.099, max_draws=5, compiled=False)  # the standing pose: 96 mm
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"count": -1}, "count must be an integer >= 0"),
+    ({"count": 1, "max_draws": -1}, "max_draws must be an integer >= 0"),
+    ({"count": 1, "clearance": float("nan")}, r"clearance must be in \[0, 0.1\) m"),
+    ({"count": 1, "clearance": 0.5}, r"clearance must be in \[0, 0.1\) m"),
+])
+def test_bad_counts_and_clearances_are_refused(drop, kwargs, message):
+    with pytest.raises(SolverError, match=message):
+        random_starts(drop, compiled=False, **kwargs)
+
+
+def test_a_negative_start_count_is_refused_before_any_solve(drop, monkeypatch):
+    monkeypatch.setattr(multistart, "solve", lambda *args, **kwargs: pytest.fail("solved"))
+    with pytest.raises(SolverError, match="starts must be an integer >= 0"):
+        solve_multistart(drop, starts=-1, compiled=False)
+
+
+def test_a_cheaper_start_that_did_not_converge_is_not_kept(drop, monkeypatch):
+    """The kept optimum is the cheapest converged one, even when a failed start ends lower."""
+    real = solve_multistart(drop, starts=0, compiled=False)
+    outcomes = iter([real, dataclasses.replace(real, cost=real.cost / 2, converged=False, status="max_iter"),
+                     dataclasses.replace(real, cost=real.cost * 2)])
+    monkeypatch.setattr(multistart, "solve", lambda *args, **kwargs: next(outcomes))
+    monkeypatch.setattr(multistart, "random_starts",
+                        lambda problem, count, *args, **kwargs: [(real.xs, real.us)] * count)
+    best = solve_multistart(drop, starts=2, compiled=False)
+    assert best.converged and best.cost == real.cost
+    assert best.stats["kept_start"] == "default"
+    assert [r["converged"] for r in best.stats["starts"]] == [True, False, True]
 
 
 def test_reflection_is_the_mirror_image_of_the_kinematics():
@@ -120,11 +152,8 @@ def test_the_opposite_drop_turns_the_other_way():
 def _unrepaired(default, opposite):
     """The three symmetric starts as built before any repair (expected values, written out)."""
     xs_r, us_r = -opposite.xs[:, [0, 1, 4, 5, 2, 3, 8, 9, 6, 7]], -opposite.us[:, [2, 3, 0, 1]]
-    front, hind = [2, 3, 6, 7], [4, 5, 8, 9]
     a = np.hstack([default.xs[:, :2], default.xs[:, 2:4], xs_r[:, 4:6], default.xs[:, 6:8], xs_r[:, 8:]])
     b = np.hstack([default.xs[:, :2], xs_r[:, 2:4], default.xs[:, 4:6], xs_r[:, 6:8], default.xs[:, 8:]])
-    np.testing.assert_array_equal(a[:, front], default.xs[:, front])
-    np.testing.assert_array_equal(b[:, hind], default.xs[:, hind])
     return {"reflected": (xs_r, us_r),
             "front + reflected hind": (a, np.hstack([default.us[:, :2], us_r[:, 2:]])),
             "reflected front + hind": (b, np.hstack([us_r[:, :2], default.us[:, 2:]]))}

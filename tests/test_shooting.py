@@ -6,7 +6,8 @@ import pytest
 
 from cheetah_ocp.exceptions import SolverError, SolverFailedError, TrajectoryFileError
 from cheetah_ocp.problem import Limits, Problem, standing_state
-from cheetah_ocp.shooting import ShootingNLP, ShootingOptions, solve_shooting
+from cheetah_ocp.shooting import ShootingNLP, ShootingOptions, shooting_nlp, solve_shooting
+from cheetah_ocp.solvers import solve
 from cheetah_ocp.trajectory import load_solution, save_solution
 
 
@@ -120,7 +121,43 @@ def test_bad_warm_start_and_backend(small_problem):
     with pytest.raises(SolverError, match=r"duals must be lam_g \(656,\)"):
         solve_shooting(small_problem, duals=(np.zeros(3), np.zeros(3)), compiled=False)
     with pytest.raises(SolverError, match="unknown backend 'snopt'"):
-        solve_shooting(small_problem, ShootingOptions(backend="snopt"), compiled=False)
+        ShootingOptions(backend="snopt")
+    with pytest.raises(SolverError, match="duals must be finite"):
+        solve_shooting(small_problem, duals=(np.full(656, np.nan), np.zeros(570)), compiled=False)
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    ({"start": "bogus"}, "unknown start 'bogus'"),
+    ({"tol": float("nan")}, "tol must be a positive finite number"),
+    ({"max_iter": -5}, "max_iter must be an integer >= 0"),
+    ({"threads": 0}, "threads must be an integer >= 1"),
+    ({"extra": ["tol"]}, "extra must be a dict"),
+])
+def test_bad_options_are_refused(options, message):
+    with pytest.raises(SolverError, match=message):
+        ShootingOptions(**options)
+
+
+def test_bad_initial_states_are_refused(small_problem):
+    nlp = shooting_nlp(small_problem, compiled=False)
+    guess = small_problem.cold_start_guess()
+    for x0 in (np.zeros(9), np.full(10, np.nan), np.zeros((10, 2))):
+        with pytest.raises(SolverError, match="x0 must be 10 finite numbers"):
+            nlp.solve(x0, guess=guess)
+
+
+def test_options_of_no_solver_are_refused(small_problem):
+    with pytest.raises(SolverError, match="options must be ShootingOptions, InteriorPointOptions or DDPOptions"):
+        solve(small_problem, {"backend": "ipopt"})
+
+
+def test_an_acceptable_level_is_not_convergence(small_problem):
+    """Ipopt stopping at its looser acceptable tolerances (CasADi calls it a success) is not converged."""
+    loose = {"acceptable_iter": 1, "acceptable_tol": 1e6, "acceptable_constr_viol_tol": 1e6,
+             "acceptable_dual_inf_tol": 1e10, "acceptable_compl_inf_tol": 1e6, "acceptable_obj_change_tol": 1e20}
+    solution = solve_shooting(small_problem, ShootingOptions(start="rest", extra=loose), compiled=False)
+    assert solution.status == "Solved_To_Acceptable_Level"
+    assert not solution.converged
 
 
 def test_npz_round_trip(solution, tmp_path):

@@ -1,0 +1,25 @@
+"""Checks of the numeric settings of solvers and searches: a one-line error naming the setting.
+
+NaN fails every check (a comparison with NaN is false), so ``min(a, b) > 0`` style tests,
+which skip a NaN that is not first, are not used.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+from cheetah_ocp.exceptions import CheetahOcpError, SolverError
+
+
+def check_positive(error: type[CheetahOcpError] = SolverError, **values: float) -> None:
+    """Raise ``error`` unless every value is a finite number > 0 (named by its keyword)."""
+    for name, value in values.items():
+        if not (isinstance(value, numbers.Real) and math.isfinite(value) and value > 0):
+            raise error(f"{name} must be a positive finite number, got {value!r}")
+
+
+def check_count(name: str, value: int, minimum: int = 0, error: type[CheetahOcpError] = SolverError) -> None:
+    """Raise ``error`` unless value is an integer >= minimum."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+        raise error(f"{name} must be an integer >= {minimum}, got {value!r}")
