@@ -19,7 +19,10 @@ def check_positive(error: type[CheetahOcpError] = SolverError, **values: float) 
             raise error(f"{name} must be a positive finite number, got {value!r}")
 
 
-def check_count(name: str, value: int, minimum: int = 0, error: type[CheetahOcpError] = SolverError) -> None:
-    """Raise ``error`` unless value is an integer >= minimum."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise error(f"{name} must be an integer >= {minimum}, got {value!r}")
+def check_count(name: str, value: int, minimum: int = 0, error: type[CheetahOcpError] = SolverError,
+                maximum: int | None = None) -> None:
+    """Raise ``error`` unless value is an integer >= minimum (and <= maximum when given)."""
+    if (isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum
+            or (maximum is not None and value > maximum)):
+        bounds = f">= {minimum}" if maximum is None else f"from {minimum} to {maximum}"
+        raise error(f"{name} must be an integer {bounds}, got {value!r}")

@@ -22,10 +22,16 @@ def atomic_write(path: Path, write: Callable[[BinaryIO], None]) -> Path:
     """Write ``path`` through ``write(handle)``, atomically, and return it.
 
     The bytes go to a temporary file with a short name (``.cheetah_ocp-<random>.tmp``)
-    in the same directory, which is synced and then renamed over ``path``, so an
-    interrupted write leaves ``path`` as it was and no temporary file behind, and any
-    legal file name can be written. A new file gets the mode any new file gets
-    (``0o666`` less the umask); a file replaced keeps its mode.
+    in the same directory, which is synced and then renamed over ``path``: any legal
+    file name can be written, and ``path`` is never partial, whatever interrupts the
+    write; it is the previous file or the new one, whole (after a power loss possibly
+    the previous one: the directory is not synced). The temporary file is removed
+    when ``write`` raises or an exception interrupts the write: KeyboardInterrupt
+    (SIGINT), or SystemExit, which the CLI (``cheetah_ocp.solve``) raises on SIGTERM
+    and SIGHUP while it writes its files. An end that runs no more Python code (SIGKILL,
+    a signal left to its default action, a crash, a power loss) may leave the temporary
+    file behind. A new file gets the mode any new file gets (``0o666`` less the umask);
+    a file replaced keeps its mode.
 
     Raises:
         OSError: as the file system raises it (missing directory, no permission,

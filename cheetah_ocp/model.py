@@ -99,10 +99,12 @@ COORDINATES: tuple[str, ...] = ("x", "z", "pitch", *SAGITTAL_JOINTS)
 
 
 def _read_urdf(path: Path) -> ET.Element:
-    if not path.is_file():
-        raise ModelError(f"{path}: URDF file not found")
     try:
+        if not path.is_file():
+            raise ModelError(f"{path}: URDF file not found")
         root = ET.parse(path).getroot()
+    except OSError as exc:  # a name too long, no permission...: ``is_file`` raises some
+        raise ModelError(f"{path}: cannot read the URDF ({exc.strerror or exc})") from None
     except ET.ParseError as exc:
         raise ModelError(f"{path}: malformed URDF ({exc})") from None
     if root.tag != "robot":
@@ -172,7 +174,7 @@ def load_robot_model(
         The Pinocchio model; masses in [kg], lengths in [m].
 
     Raises:
-        ModelError: the file is missing, is not XML, is a URDF that Pinocchio (urdfdom)
+        ModelError: the file is missing or cannot be read, is not XML, is a URDF that Pinocchio (urdfdom)
             rejects or that lacks the spec's boot links, or the variant is unknown.
             The message names the file and urdfdom's reason, in one line.
     """
@@ -454,7 +456,7 @@ def load_planar_model(
         The sagittal ``PlanarModel``.
 
     Raises:
-        ModelError: missing or malformed URDF, unknown variant, impossible reduction.
+        ModelError: missing, unreadable or malformed URDF, unknown variant, impossible reduction.
     """
     full = load_robot_model(urdf, variant, spec)
     path = Path(urdf) if urdf is not None else DEFAULT_URDF

@@ -189,7 +189,7 @@ class Problem:
         horizon: duration T [s].
         dt: RK4 step [s]; must divide the horizon, in at most ``MAX_INTERVALS`` steps.
         x0: initial state (10,) [rad, rad/s]; pitch within [-pi, pi], joints in the box.
-        x_des: desired state (10,).
+        x_des: desired state (10,) [rad, rad/s], the state order of ``STATE_NAMES``.
         weights: cost weights.
         limits: joint and torque bounds.
     """
@@ -354,6 +354,13 @@ def _numbers(values: object, key: str) -> np.ndarray:
     return np.array(values, dtype=float)
 
 
+def _object(spec: dict, key: str) -> dict:
+    """An object field of a problem description."""
+    if not isinstance(spec[key], dict):
+        raise ProblemError(f"problem description: {key} must be an object, got {type(spec[key]).__name__}")
+    return spec[key]
+
+
 def problem_from_dict(spec: dict, model: PlanarModel | None = None) -> Problem:
     """Rebuild a problem from ``Problem.to_dict()`` output.
 
@@ -362,17 +369,21 @@ def problem_from_dict(spec: dict, model: PlanarModel | None = None) -> Problem:
         model: the model to use; loaded from the dict's variant and URDF when None.
 
     Raises:
-        ProblemError: a field is missing or invalid.
+        ProblemError: a field is missing or invalid: every field it reads is required,
+            ``limits.self_collision_clearance_m`` (null: no constraint) and ``model.urdf``
+            (a file name) too.
     """
     try:
         if model is None:
-            m = spec["model"]
+            m = _object(spec, "model")
             if not isinstance(m["armature"], bool):
                 raise ProblemError(f"problem description: model.armature must be true or false, got {m['armature']!r}")
+            if not isinstance(m["urdf"], str):
+                raise ProblemError(f"problem description: model.urdf must be a file name, got {m['urdf']!r}")
             model = load_planar_model(m["variant"], m["urdf"], armature=m["armature"])
-        limits = spec["limits"]
-        weights = spec["weights"]
-        clearance = limits.get("self_collision_clearance_m")
+        limits = _object(spec, "limits")
+        weights = _object(spec, "weights")
+        clearance = limits["self_collision_clearance_m"]  # null: no self-collision constraint; required
         return Problem(
             model=model,
             horizon=_real(spec, "horizon_s"),

@@ -75,7 +75,7 @@ class ShootingOptions:
             raise SolverError(f"unknown backend '{self.backend}' (expected ipopt or fatrop)")
         check_start(self.start)
         check_positive(tol=self.tol)
-        check_count("max_iter", self.max_iter)
+        check_count("max_iter", self.max_iter, maximum=2**31 - 1)  # the backends take a 32-bit integer
         check_count("threads", self.threads, 1)
         if not isinstance(self.extra, dict):
             raise SolverError(f"extra must be a dict of solver options, got {type(self.extra).__name__}")

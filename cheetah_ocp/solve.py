@@ -1,9 +1,12 @@
 """Solve one drop: ``python -m cheetah_ocp.solve --pitch DEG``.
 
 Angles on the command line are in degrees; the package's API uses radians.
-Exit codes: 0 converged, 1 not converged (a written file says so; also a solver that
-raised, with one line), 2 bad input (one line, nothing solved or written) or an output
-file that could not be written after the solve (one line).
+Exit codes: 0 converged, 1 not converged (a written file says so; a file not written, such
+as a diverged solve's, whose states are not finite, one line says why; also a solver that
+raised, with one line), 2 bad input (one line, nothing solved or written) or a converged
+solve's output file that could not be written (one line), 128 + the signal's number on
+SIGTERM (143) or SIGHUP (129) while the output files are written, which leave no temporary
+file behind (during the solve, before anything is written, they end the process at once).
 """
 
 from __future__ import annotations
@@ -12,8 +15,12 @@ import argparse
 import dataclasses
 import math
 import os
+import signal
 import sys
 import tempfile
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -33,10 +40,14 @@ from cheetah_ocp.trajectory import Solution, load_solution, save_solution
 SOLVERS = ("ipopt", "fatrop", "ddp", "ip")
 #: Largest initial pitch rate the command line takes [deg/s]: ten turns a second.
 MAX_PITCH_RATE_DEG_S = 3600.0
+#: Largest iteration cap the command line takes (CasADi passes Ipopt's as a 32-bit integer: 2**32 wraps to 0).
+MAX_ITER = 100_000
 #: Options that take a number, which may be negative ("--pitch -1e2").
 _NUMERIC = ("--pitch", "--pitch-rate", "--horizon", "--dt", "--starts", "--max-iter")
+#: Signals that end the command line through ``SystemExit``, which cleans up (SIGHUP is not on Windows).
+_TERMINATING = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name))
 _EXIT_CODES = ("exit codes: 0 converged, 1 not converged (a file written says so) or the solver raised, "
-               "2 bad input or an output file that cannot be written")
+               "2 bad input or an output file that cannot be written, 128 + N on signal N (SIGTERM, SIGHUP)")
 
 
 class _InputError(Exception):
@@ -80,7 +91,7 @@ def _attach_negative_values(argv: list[str]) -> list[str]:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line parser (degrees and seconds)."""
-    parser = _Parser(prog="python -m cheetah_ocp.solve", epilog=_EXIT_CODES,
+    parser = _Parser(prog="python -m cheetah_ocp.solve", epilog=_EXIT_CODES, allow_abbrev=False,
                      formatter_class=argparse.ArgumentDefaultsHelpFormatter,
                      description="Solve the falling-cat problem for one drop (angles in degrees).")
     parser.add_argument("--pitch", type=_finite, required=True,
@@ -109,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "too when the file was solved by the same solver (ip, ipopt) on the same problem but "
                              "for the drop (not with --starts or --symmetric)")
     parser.add_argument("--max-iter", type=int, default=argparse.SUPPRESS,
-                        help="iteration cap of each solver stage "
+                        help=f"iteration cap of each solver stage, at most {MAX_ITER} "
                              "(default: the solver's own: 1000 for ip, 500 for the others)")
     parser.add_argument("--horizon", type=_finite, default=0.5, help="horizon [s]")
     parser.add_argument("--dt", type=_finite, default=1e-3, help="RK4 step [s]")
@@ -128,9 +139,9 @@ def _check_writable(path: Path | None, flag: str, suffix: str) -> None:
         return
     if path.suffix != suffix:
         raise _InputError(f"{flag} {path}: the file name must end in {suffix}")
-    if path.is_dir():
-        raise _InputError(f"{flag} {path}: is a directory")
     try:
+        if path.is_dir():  # raises OSError for a name too long
+            raise _InputError(f"{flag} {path}: is a directory")
         with tempfile.TemporaryFile(dir=path.parent):
             pass
     except OSError as exc:
@@ -211,8 +222,35 @@ def _collision_text(solution: Solution) -> str:
             f"{1e3 * solution.min_link_distance:.2f} mm (coal; constraint: {constraint})")
 
 
+@contextmanager
+def _exit_on_termination() -> Iterator[None]:
+    """Within the block, SIGTERM and SIGHUP (where the system has them) raise ``SystemExit(128 + signal)``.
+
+    Python's default for them ends the process at once, leaving the temporary file of an
+    ``atomic_write`` under way; ``SystemExit`` removes it. Only the main thread may set
+    signal handlers: in another, the block runs as it is.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {signum: signal.signal(signum, _exit) for signum in _TERMINATING}
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def _exit(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line; returns the exit code (0 converged, 1 not or the solver raised, 2 bad input or output)."""
+    """Run the command line; returns the exit code (0 converged, 1 not or the solver raised, 2 bad input or output).
+
+    While the output files are written, SIGTERM and SIGHUP raise ``SystemExit(128 + signal
+    number)``, which leaves no temporary file behind.
+    """
     try:
         args = build_parser().parse_args(_attach_negative_values(sys.argv[1:] if argv is None else argv))
         if not -180.0 <= args.pitch <= 180.0:
@@ -228,8 +266,8 @@ def main(argv: list[str] | None = None) -> int:
             raise _InputError(f"--starts {args.starts}: must be >= 0, and 0 with --solver ddp")
         if args.symmetric and args.solver == "ddp":
             raise _InputError("--symmetric: not with --solver ddp (it takes no multi-start)")
-        if getattr(args, "max_iter", 0) < 0:
-            raise _InputError(f"--max-iter {args.max_iter}: must be >= 0")
+        if not 0 <= getattr(args, "max_iter", 0) <= MAX_ITER:
+            raise _InputError(f"--max-iter {args.max_iter}: must be from 0 to {MAX_ITER}")
         if args.box not in JOINT_BOXES:
             raise _InputError(f"unknown --box '{args.box}' (expected one of: {', '.join(JOINT_BOXES)})")
         _check_writable(args.out, "--out", ".npz")
@@ -265,13 +303,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     try:
-        if args.out is not None:
-            save_solution(solution, args.out)
-        if args.plot is not None:
-            from cheetah_ocp.plotting import plot_solution
+        # Not during the solve: CasADi catches an exception raised in a signal handler while
+        # Ipopt runs, and goes on (a SIGTERM was ignored for 80 s); no output is being written then.
+        with _exit_on_termination():
+            if args.out is not None:
+                save_solution(solution, args.out)
+            if args.plot is not None:
+                from cheetah_ocp.plotting import plot_solution
 
-            plot_solution(solution, args.plot)
-    except CheetahOcpError as exc:
+                plot_solution(solution, args.plot)
+    except CheetahOcpError as exc:  # a diverged solve's trajectory, not finite, is refused too
+        if not solution.converged:
+            print(f"error: {exc} (the solve did not converge: {solution.status})", file=sys.stderr)
+            return 1
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if args.json:

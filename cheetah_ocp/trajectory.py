@@ -10,14 +10,18 @@ drift of the centroidal angular momentum. The file format is documented in
 from __future__ import annotations
 
 import json
+import math
 import zipfile
 import zlib
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from cheetah_ocp.checks import check_count
 from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import CheetahOcpError, TrajectoryFileError
 from cheetah_ocp.files import atomic_write, to_json
@@ -25,12 +29,18 @@ from cheetah_ocp.model import COORDINATES
 from cheetah_ocp.problem import JOINT_ANGLES, Problem, problem_from_dict
 from cheetah_ocp.simulation import full_trajectory, rollout, total_angular_momentum
 
+if TYPE_CHECKING:
+    import casadi as ca
+
 FORMAT_VERSION = 1
 
 #: The arrays of a trajectory file, ``meta`` (a JSON string) last.
 _KEYS = ("t", "q", "v", "x", "u", "meta")
 #: The multipliers' arrays are this prefix and their index.
 _DUALS = "duals_"
+#: Most numbers a file's multiplier array may hold per node (its header is refused beyond): the largest,
+#: the shooting NLP's ``lam_g``, holds 10 dynamics gaps and at most 10 self-collision margins a node.
+_MOST_DUALS_PER_NODE = 100
 
 #: The kinds of value a meta field may be, named for messages; a number may be null (NaN).
 _NUMBER = (int, float, type(None))
@@ -108,7 +118,12 @@ class Solution:
         return float(min((joints - lim.joint_lower).min(), (lim.joint_upper - joints).min()))
 
     def report(self) -> dict:
-        """The summary as JSON-ready values (angles in degrees, torques per motor)."""
+        """The summary as JSON-ready values, each key naming its unit.
+
+        Pitch angles and the re-simulation gap in degrees (``_deg``), the joint-limit
+        margin in radians (``joint_limit_margin_rad``), torques per motor [N m], the
+        solve time [s] and the link distance [m].
+        """
         limits = self.problem.limits
         return {
             "status": self.status,
@@ -130,13 +145,14 @@ class Solution:
         }
 
 
-def evaluate(problem: Problem, xs: np.ndarray, us: np.ndarray, step, **report) -> Solution:
+def evaluate(problem: Problem, xs: np.ndarray, us: np.ndarray, step: ca.Function, **report) -> Solution:
     """Check a trajectory against the problem and Pinocchio, and wrap it as a ``Solution``.
 
     Args:
         problem: the problem.
-        xs, us: states (N+1, 10) and pair torques (N, 4).
-        step: the discrete dynamics ``(x, u) -> x_next`` used by the solver (CasADi).
+        xs, us: states (N+1, 10) [rad, rad/s] and pair torques (N, 4) [N m].
+        step: the discrete dynamics ``(x, u) -> x_next`` used by the solver, one RK4 step
+            of ``problem.dt`` [s] (a CasADi Function).
         **report: the solver's fields: cost, status, converged, iterations,
             solve_time, solver, stats.
 
@@ -172,14 +188,26 @@ def save_solution(solution: Solution, path: str | Path) -> Path:
     """Write a solution as ``.npz`` (t, q, v, x, u, meta, and its multipliers), atomically (``files.atomic_write``).
 
     ``meta`` is strict JSON: a non-finite value (the cost or re-simulation gap of a
-    failed solve) is written as null.
+    failed solve) is written as null. Nothing is written that ``load_solution`` would
+    refuse: the arrays must be real floating point, finite (a diverged solve's states
+    are not) and of the problem's shapes, the report's fields of their types
+    (``converged`` True or False...) and ``stats`` JSON-ready.
 
     Raises:
-        TrajectoryFileError: the path cannot be written.
+        TrajectoryFileError: the solution is not one a file can hold (nothing is
+            written), or the path cannot be written.
     """
     from cheetah_ocp import __version__
 
     path = Path(path)
+    refused = f"{path}: not written"
+    arrays = {"t": solution.t, "q": np.asarray(solution.q), "v": np.asarray(solution.v),
+              "x": np.asarray(solution.xs), "u": np.asarray(solution.us)}
+    arrays.update({f"{_DUALS}{i}": np.asarray(d, dtype=float) for i, d in enumerate(solution.duals or ())})
+    shapes = _shapes(solution.problem.N)
+    for key, array in arrays.items():
+        _check_array(refused, key, array.dtype, array.shape, shapes.get(key))
+        _check_finite(refused, key, array)
     report = solution.report()
     meta = {
         "format_version": FORMAT_VERSION,
@@ -192,9 +220,13 @@ def save_solution(solution: Solution, path: str | Path) -> Path:
         "solver": {**report, "stats": solution.stats},
         "optimal": bool(solution.converged),
     }
-    arrays = {"t": solution.t, "q": solution.q, "v": solution.v, "x": solution.xs, "u": solution.us,
-              "meta": np.array(to_json(meta))}
-    arrays.update({f"{_DUALS}{i}": np.asarray(d, dtype=float) for i, d in enumerate(solution.duals or ())})
+    try:
+        text = to_json(meta)
+    except (TypeError, ValueError, RecursionError) as exc:  # an object JSON lacks; a circular or too deep stats
+        raise TrajectoryFileError(f"{refused}: its report or stats are not JSON ({type(exc).__name__}: "
+                                  f"{' '.join(str(exc).split())})") from None
+    _report_fields(refused, json.loads(text))  # what load_solution will check
+    arrays["meta"] = np.array(text)
     try:
         atomic_write(path, lambda handle: np.savez(handle, **arrays))
     except OSError as exc:
@@ -207,101 +239,192 @@ def load_solution(path: str | Path) -> Solution:
 
     The multipliers, when the file holds them (``duals_0``, ``duals_1``, ...), become the
     solution's ``duals``; their shapes are the solver's to check when they start a solve.
+    Each array's ``.npy`` header is checked before its data are read, so that a corrupt
+    header announcing a huge array is refused without allocating it.
 
     Raises:
         TrajectoryFileError: the file is missing, a directory, unreadable, not an npz
-            of this format, or inconsistent (array shapes, arrays not real floating
-            point or not finite, meta fields missing or of the wrong type).
+            of this format, or inconsistent (array shapes or node times other than the
+            problem's, arrays not real floating point or not finite, meta fields missing
+            or of the wrong type, ``optimal`` other than ``solver.converged``), or its
+            problem no longer the one saved (``fingerprint``: its URDF was edited since).
     """
     path = Path(path)
-    arrays = _read_arrays(path)
-    meta = _read_meta(path, arrays["meta"])
-    version = _entry(path, meta, "format_version", int)
-    if version != FORMAT_VERSION:
-        raise TrajectoryFileError(f"{path}: format version {version}, this package reads {FORMAT_VERSION}")
-    spec = _entry(path, meta, "problem", dict)
-    try:
-        problem = problem_from_dict(spec)
-    except CheetahOcpError as exc:
-        reason = " ".join(str(exc).split())  # on one line, though it may quote an array
-        raise TrajectoryFileError(f"{path}: malformed meta 'problem' ({reason})") from None
-    N = problem.N
-    expected = {"t": (N + 1,), "q": (N + 1, 7), "v": (N + 1, 7), "x": (N + 1, 10), "u": (N, 4)}
-    duals = [key for key in arrays if key.startswith(_DUALS)]  # in their order
-    for key in [*expected, *duals]:
-        array = arrays[key]
-        if array.dtype.kind != "f":
-            raise TrajectoryFileError(f"{path}: '{key}' has dtype {array.dtype}, expected real floating point")
-        if key in expected and array.shape != expected[key]:
-            raise TrajectoryFileError(f"{path}: '{key}' has shape {array.shape}, expected {expected[key]}")
-        if not np.all(np.isfinite(array)):
-            raise TrajectoryFileError(f"{path}: '{key}' holds non-finite values")
-    solver = _entry(path, meta, "solver", dict)
-    closest_links = _entry(path, solver, "solver.closest_links", list, ["", ""])
-    if len(closest_links) != 2 or not all(isinstance(link, str) for link in closest_links):
-        raise TrajectoryFileError(f"{path}: meta 'solver.closest_links' is {_shown(closest_links)}, "
-                                  "expected two link names")
+    with _archive(path) as (archive, duals):
+        meta = _read_meta(path, archive)
+        version = _entry(path, meta, "format_version", int)
+        if version != FORMAT_VERSION:
+            raise TrajectoryFileError(f"{path}: format version {version}, this package reads {FORMAT_VERSION}")
+        spec = _entry(path, meta, "problem", dict)
+        fingerprint = _entry(path, meta, "fingerprint", str)
+        try:
+            problem = problem_from_dict(spec)
+        except CheetahOcpError as exc:
+            reason = " ".join(str(exc).split())  # on one line, though it may quote an array
+            raise TrajectoryFileError(f"{path}: malformed meta 'problem' ({reason})") from None
+        if problem.fingerprint() != fingerprint:
+            raise TrajectoryFileError(
+                f"{path}: the file's problem no longer matches the one it was saved with (fingerprint "
+                f"{problem.fingerprint()}, saved {_shown(fingerprint)}): its URDF {problem.model.urdf} changed "
+                "since it was saved, or meta 'problem' was edited")
+        shapes = _shapes(problem.N)
+        most = _MOST_DUALS_PER_NODE * (problem.N + 1)
+        for key in [*shapes, *duals]:
+            dtype, shape = _header(path, archive, key)
+            _check_array(path, key, dtype, shape, shapes.get(key))
+            if key in duals and math.prod(shape) > most:
+                raise TrajectoryFileError(f"{path}: '{key}' has shape {shape}, more than {most} multipliers "
+                                          f"({_MOST_DUALS_PER_NODE} a node)")
+        arrays = {key: _read(path, archive, key) for key in [*shapes, *duals]}
+    for key, array in arrays.items():
+        _check_finite(path, key, array)
+    if np.abs(arrays["t"] - problem.times).max() > 1e-9:
+        raise TrajectoryFileError(f"{path}: 't' is not the problem's node times (0 to {problem.horizon:g} s "
+                                  f"in steps of {problem.dt:g} s)")
     return Solution(
         problem=problem, xs=arrays["x"], us=arrays["u"], q=arrays["q"], v=arrays["v"],
-        cost=_number(path, solver, "solver.cost"),
-        status=_entry(path, solver, "solver.status", str),
-        converged=_entry(path, meta, "optimal", bool),
-        iterations=_entry(path, solver, "solver.iterations", int),
-        solve_time=_number(path, solver, "solver.solve_time_s"),
-        solver=_entry(path, solver, "solver.solver", str),
-        max_constraint_violation=_number(path, solver, "solver.max_constraint_violation"),
-        resimulation_gap_deg=_number(path, solver, "solver.resimulation_gap_deg"),
-        angular_momentum_drift=_number(path, solver, "solver.angular_momentum_drift"),
-        min_link_distance=_number(path, solver, "solver.min_link_distance_m", None),
-        closest_links=tuple(closest_links),
-        stats=_entry(path, solver, "solver.stats", dict, {}),
+        **_report_fields(path, meta),
         duals=tuple(arrays[key] for key in duals) or None,
     )
 
 
-def _read_arrays(path: Path) -> dict[str, np.ndarray]:
-    """The arrays ``_KEYS`` of the npz file ``path``, and its multipliers ``duals_0``, ``duals_1``, ...
+def _shapes(N: int) -> dict[str, tuple[int, ...]]:
+    """The shapes of a file's trajectory arrays, for a problem of N intervals."""
+    return {"t": (N + 1,), "q": (N + 1, 7), "v": (N + 1, 7), "x": (N + 1, 10), "u": (N, 4)}
+
+
+def _check_array(where: str | Path, key: str, dtype: np.dtype, shape: tuple[int, ...],
+                 expected: tuple[int, ...] | None) -> None:
+    """Refuse an array ``key`` that is not real floating point, or not of the ``expected`` shape (None: any).
+
+    ``where`` starts the message: the file, and for ``save_solution`` that it was not written.
+    """
+    if dtype.kind != "f":
+        raise TrajectoryFileError(f"{where}: '{key}' has dtype {dtype}, expected real floating point")
+    if expected is not None and shape != expected:
+        raise TrajectoryFileError(f"{where}: '{key}' has shape {shape}, expected {expected}")
+
+
+def _check_finite(where: str | Path, key: str, array: np.ndarray) -> None:
+    """Refuse an array ``key`` that holds NaN or an infinity (``where`` as in ``_check_array``)."""
+    if not np.all(np.isfinite(array)):
+        raise TrajectoryFileError(f"{where}: '{key}' holds non-finite values")
+
+
+def _report_fields(path: str | Path, meta: dict) -> dict[str, Any]:
+    """The solver's report in meta as ``Solution`` fields (cost, status, converged, ..., stats).
 
     Raises:
-        TrajectoryFileError: the file is missing, a directory, unreadable, not an npz
-            (zip) archive, or lacks one of the arrays or of the multipliers (numbered from 0).
+        TrajectoryFileError: a field is missing or of the wrong type, ``optimal`` is not
+            ``solver.converged``, or ``solver.iterations`` is negative.
     """
-    if not path.is_file():
-        kind = "is a directory" if path.is_dir() else "not a regular file" if path.exists() else "file not found"
-        raise TrajectoryFileError(f"{path}: {kind}")
+    solver = _entry(path, meta, "solver", dict)
+    converged = _entry(path, solver, "solver.converged", bool)
+    optimal = _entry(path, meta, "optimal", bool)
+    if optimal != converged:
+        raise TrajectoryFileError(f"{path}: meta 'optimal' is {_shown(optimal)}, but 'solver.converged' "
+                                  f"{_shown(converged)}")
+    iterations = _entry(path, solver, "solver.iterations", int)
+    check_count(f"{path}: meta 'solver.iterations'", iterations, error=TrajectoryFileError)
+    closest_links = _entry(path, solver, "solver.closest_links", list, ["", ""])
+    if len(closest_links) != 2 or not all(isinstance(link, str) for link in closest_links):
+        raise TrajectoryFileError(f"{path}: meta 'solver.closest_links' is {_shown(closest_links)}, "
+                                  "expected two link names")
+    return {
+        "cost": _number(path, solver, "solver.cost"),
+        "status": _entry(path, solver, "solver.status", str),
+        "converged": converged,
+        "iterations": iterations,
+        "solve_time": _number(path, solver, "solver.solve_time_s"),
+        "solver": _entry(path, solver, "solver.solver", str),
+        "max_constraint_violation": _number(path, solver, "solver.max_constraint_violation"),
+        "resimulation_gap_deg": _number(path, solver, "solver.resimulation_gap_deg"),
+        "angular_momentum_drift": _number(path, solver, "solver.angular_momentum_drift"),
+        "min_link_distance": _number(path, solver, "solver.min_link_distance_m", None),
+        "closest_links": tuple(closest_links),
+        "stats": _entry(path, solver, "solver.stats", dict, {}),
+    }
+
+
+@contextmanager
+def _reading(path: Path) -> Iterator[None]:
+    """Turn the errors of reading the archive ``path`` into one-line ``TrajectoryFileError``."""
     try:
-        with open(path, "rb") as handle:
-            if not zipfile.is_zipfile(handle):
-                raise TrajectoryFileError(f"{path}: not a cheetah_ocp trajectory file (not an npz/zip archive)")
-            handle.seek(0)
-            with np.load(handle, allow_pickle=False) as data:
-                missing = [key for key in _KEYS if key not in data.files]
-                if missing:
-                    raise TrajectoryFileError(f"{path}: not a cheetah_ocp trajectory file "
-                                              f"(lacks {', '.join(missing)})")
-                duals = [key for key in data.files if key.startswith(_DUALS)]
-                numbered = [f"{_DUALS}{i}" for i in range(len(duals))]
-                if sorted(duals) != sorted(numbered):
-                    raise TrajectoryFileError(f"{path}: multipliers {', '.join(sorted(duals))}, expected "
-                                              f"{_DUALS}0 to {_DUALS}{len(duals) - 1}")
-                return {key: np.asarray(data[key]) for key in [*_KEYS, *numbered]}
+        yield
     except OSError as exc:
         raise TrajectoryFileError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    except (ValueError, zipfile.BadZipFile, zlib.error) as exc:
+    except (ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
         raise TrajectoryFileError(f"{path}: not a cheetah_ocp trajectory file ({exc})") from None
 
 
-def _read_meta(path: Path, meta: np.ndarray) -> dict:
+@contextmanager
+def _archive(path: Path) -> Iterator[tuple[zipfile.ZipFile, list[str]]]:
+    """The npz (zip) archive ``path``, open, and the keys of its multipliers ``duals_0``, ``duals_1``, ...
+
+    Raises:
+        TrajectoryFileError: the file is missing, a directory, unreadable, not an npz
+            (zip) archive, or lacks one of the arrays ``_KEYS`` or of the multipliers
+            (numbered from 0).
+    """
+    with _reading(path):
+        if not path.is_file():  # raises OSError for a name too long
+            kind = "is a directory" if path.is_dir() else "not a regular file" if path.exists() else "file not found"
+            raise TrajectoryFileError(f"{path}: {kind}")
+        try:
+            archive = zipfile.ZipFile(path)
+        except zipfile.BadZipFile:
+            raise TrajectoryFileError(f"{path}: not a cheetah_ocp trajectory file (not an npz/zip archive)") from None
+    with archive:
+        keys = [name.removesuffix(".npy") for name in archive.namelist() if name.endswith(".npy")]
+        missing = [key for key in _KEYS if key not in keys]
+        if missing:
+            raise TrajectoryFileError(f"{path}: not a cheetah_ocp trajectory file (lacks {', '.join(missing)})")
+        duals = [key for key in keys if key.startswith(_DUALS)]
+        numbered = [f"{_DUALS}{i}" for i in range(len(duals))]
+        if sorted(duals) != sorted(numbered):
+            raise TrajectoryFileError(f"{path}: multipliers {', '.join(sorted(duals))}, expected "
+                                      f"{_DUALS}0 to {_DUALS}{len(duals) - 1}")
+        yield archive, numbered
+
+
+def _header(path: Path, archive: zipfile.ZipFile, key: str) -> tuple[np.dtype, tuple[int, ...]]:
+    """The dtype and shape of the array ``key`` of ``archive``, from its ``.npy`` header alone.
+
+    Raises:
+        TrajectoryFileError: the header is malformed, or announces more data than its member holds.
+    """
+    name = f"{key}.npy"
+    with _reading(path), archive.open(name) as member:
+        version = np.lib.format.read_magic(member)
+        read = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}
+        if version not in read:
+            raise TrajectoryFileError(f"{path}: '{key}' is of .npy format version {version}, expected (1, 0) or (2, 0)")
+        shape, _, dtype = read[version](member)
+        held = archive.getinfo(name).file_size - member.tell()
+    announced = math.prod(shape) * dtype.itemsize
+    if announced > held:
+        raise TrajectoryFileError(f"{path}: not a cheetah_ocp trajectory file ('{key}' announces {announced} bytes, "
+                                  f"its member holds {held})")
+    return dtype, shape
+
+
+def _read(path: Path, archive: zipfile.ZipFile, key: str) -> np.ndarray:
+    """The array ``key`` of ``archive`` (its header checked by ``_header``)."""
+    with _reading(path), archive.open(f"{key}.npy") as member:
+        return np.lib.format.read_array(member, allow_pickle=False)
+
+
+def _read_meta(path: Path, archive: zipfile.ZipFile) -> dict:
     """The JSON object held by the ``meta`` array of ``path``.
 
     Raises:
         TrajectoryFileError: ``meta`` is not a string, not JSON, or not a JSON object.
     """
-    if meta.dtype.kind != "U" or meta.shape != ():
-        raise TrajectoryFileError(f"{path}: 'meta' has dtype {meta.dtype} and shape {meta.shape}, "
-                                  "expected a JSON string")
+    dtype, shape = _header(path, archive, "meta")
+    if dtype.kind != "U" or shape != ():
+        raise TrajectoryFileError(f"{path}: 'meta' has dtype {dtype} and shape {shape}, expected a JSON string")
     try:
-        value = json.loads(str(meta))
+        value = json.loads(str(_read(path, archive, "meta")))
     except (ValueError, RecursionError) as exc:  # JSONDecodeError; an integer of over 4300 digits; deep nesting
         raise TrajectoryFileError(f"{path}: malformed meta ({type(exc).__name__}: {exc})") from None
     if not isinstance(value, dict):
@@ -309,11 +432,12 @@ def _read_meta(path: Path, meta: np.ndarray) -> dict:
     return value
 
 
-def _entry(path: Path, mapping: dict, name: str, kind: type | tuple[type, ...], default: object = _REQUIRED) -> Any:
+def _entry(path: str | Path, mapping: dict, name: str, kind: type | tuple[type, ...],
+           default: object = _REQUIRED) -> Any:
     """The field ``name`` of meta (dotted, e.g. ``solver.cost``; its last part is the key in ``mapping``).
 
     Args:
-        path: the file, for messages.
+        path: the file, for messages (or any prefix of them).
         mapping: the JSON object holding the field.
         name: the field's dotted name.
         kind: a key of ``_KIND_NAMES``; true and false are no integers or numbers.
@@ -333,7 +457,7 @@ def _entry(path: Path, mapping: dict, name: str, kind: type | tuple[type, ...], 
     return value
 
 
-def _number(path: Path, mapping: dict, name: str, default: object = _REQUIRED) -> float:
+def _number(path: str | Path, mapping: dict, name: str, default: object = _REQUIRED) -> float:
     """The number field ``name`` of meta (see ``_entry``), NaN where it is null."""
     value = _entry(path, mapping, name, _NUMBER, default)
     try:

@@ -1,7 +1,9 @@
 import dataclasses
+import io
 import json
 import math
 import os
+import shutil
 import struct
 import zipfile
 
@@ -10,6 +12,7 @@ import pytest
 
 from cheetah_ocp.exceptions import OutputFileError, TrajectoryFileError
 from cheetah_ocp.files import to_json
+from cheetah_ocp.model import DEFAULT_URDF, load_planar_model
 from cheetah_ocp.plotting import plot_solution
 from cheetah_ocp.problem import Problem
 from cheetah_ocp.shooting import solve_shooting
@@ -77,18 +80,37 @@ def _corrupt_compressed(path, arrays, meta):
     path.write_bytes(bytes(data))
 
 
+def _header_only(key, descr, shape, data=b""):
+    """An npz whose member ``key`` is a .npy header announcing ``descr`` and ``shape``, and ``data``."""
+    def build(path, arrays, meta):
+        np.savez(path, **{k: v for k, v in arrays.items() if k != key})
+        header = io.BytesIO()
+        np.lib.format.write_array_header_1_0(header, {"descr": descr, "fortran_order": False, "shape": shape})
+        with zipfile.ZipFile(path, "a") as archive:
+            archive.writestr(f"{key}.npy", header.getvalue() + data)
+
+    return build
+
+
 def _drop(section, key):
     def edit(meta):
-        del (meta[section] if section else meta)[key]
+        del _section(meta, section)[key]
 
     return edit
 
 
 def _set(section, key, value):
     def edit(meta):
-        (meta[section] if section else meta)[key] = value
+        _section(meta, section)[key] = value
 
     return edit
+
+
+def _section(meta, section):
+    """The object of meta at a dotted path ("problem.limits"), meta itself for None."""
+    for key in section.split(".") if section else ():
+        meta = meta[key]
+    return meta
 
 
 MALFORMED = {
@@ -137,6 +159,30 @@ MALFORMED = {
                             "'duals_1' has dtype <U32, expected real floating point"),
     "multipliers from 1": (lambda p, a, m: np.savez(p, **{k: v for k, v in a.items() if k != "duals_0"}),
                            "multipliers duals_1, expected duals_0 to duals_0"),
+    "limits an array": (lambda p, a, m: _with_meta(p, a, m, _set("problem", "limits", [])),
+                        "problem description: limits must be an object, got list"),
+    "model a string": (lambda p, a, m: _with_meta(p, a, m, _set("problem", "model", "x")),
+                       "problem description: model must be an object, got str"),
+    "weights a number": (lambda p, a, m: _with_meta(p, a, m, _set("problem", "weights", 3)),
+                         "problem description: weights must be an object, got int"),
+    "no clearance": (lambda p, a, m: _with_meta(p, a, m, _drop("problem.limits", "self_collision_clearance_m")),
+                     "lacks or garbles field 'self_collision_clearance_m'"),
+    "urdf null": (lambda p, a, m: _with_meta(p, a, m, _set("problem.model", "urdf", None)),
+                  "model.urdf must be a file name, got None"),
+    "no fingerprint": (lambda p, a, m: _with_meta(p, a, m, _drop(None, "fingerprint")), "meta lacks 'fingerprint'"),
+    "weights edited": (lambda p, a, m: _with_meta(p, a, m, _set("problem.weights", "R", [2.0] * 4)),
+                       "the file's problem no longer matches the one it was saved with"),
+    "optimal, not converged": (lambda p, a, m: _with_meta(p, a, m, _set("solver", "converged", False)),
+                               "meta 'optimal' is true, but 'solver.converged' false"),
+    "iterations negative": (lambda p, a, m: _with_meta(p, a, m, _set("solver", "iterations", -3)),
+                            "meta 'solver.iterations' must be an integer >= 0, got -3"),
+    "t reversed": (lambda p, a, m: _with(p, a, t=a["t"][::-1]), "'t' is not the problem's node times"),
+    "x header announcing 8 TB": (_header_only("x", "<f8", (10**12,), bytes(80)),
+                                 "'x' announces 8000000000000 bytes, its member holds 80"),
+    "x header without data": (_header_only("x", "<f8", (11, 10)), "'x' announces 880 bytes, its member holds 0"),
+    "meta header announcing 4 TB": (_header_only("meta", "<U1", (10**12,)), "'meta' announces 4000000000000"),
+    "multipliers too many": (lambda p, a, m: _with(p, a, duals_0=np.zeros(1101)),
+                             "'duals_0' has shape (1101,), more than 1100 multipliers (100 a node)"),
 }
 
 
@@ -149,6 +195,56 @@ def test_malformed_file_is_a_one_line_trajectory_file_error(case, saved, tmp_pat
         load_solution(path)
     text = str(info.value)
     assert text.startswith(f"{path}: ") and message in text and "\n" not in text
+
+
+def test_a_name_too_long_is_a_one_line_trajectory_file_error(tmp_path):
+    path = tmp_path / ("a" * 300 + ".npz")
+    with pytest.raises(TrajectoryFileError) as info:
+        load_solution(path)
+    assert str(info.value) == f"{path}: cannot read (File name too long)"
+
+
+def test_a_file_whose_urdf_changed_since_it_was_saved_is_refused(solution, tmp_path):
+    urdf = tmp_path / "robot.urdf"
+    shutil.copy(DEFAULT_URDF, urdf)
+    problem = dataclasses.replace(solution.problem, model=load_planar_model("hardware", urdf))
+    path = save_solution(dataclasses.replace(solution, problem=problem), tmp_path / "drop.npz")
+    assert load_solution(path).problem.fingerprint() == problem.fingerprint()
+    urdf.write_text(urdf.read_text().replace('<mass value="0.064"/>', '<mass value="0.065"/>', 1))
+    with pytest.raises(TrajectoryFileError) as info:
+        load_solution(path)
+    text = str(info.value)
+    assert text.startswith(f"{path}: the file's problem no longer matches the one it was saved with")
+    assert f"its URDF {urdf} changed since it was saved" in text and "\n" not in text
+
+
+UNSAVEABLE = {
+    "diverged states": (lambda s: dataclasses.replace(s, xs=np.full_like(s.xs, np.nan), converged=False),
+                        "'x' holds non-finite values"),
+    "torques one short": (lambda s: dataclasses.replace(s, us=s.us[:-1]), "'u' has shape (9, 4), expected (10, 4)"),
+    "integer torques": (lambda s: dataclasses.replace(s, us=s.us.astype(int)),
+                        "'u' has dtype int64, expected real floating point"),
+    "converged a string": (lambda s: dataclasses.replace(s, converged="yes"),
+                           "meta 'solver.converged' is \"yes\", expected true or false"),
+    "iterations negative": (lambda s: dataclasses.replace(s, iterations=-1),
+                            "meta 'solver.iterations' must be an integer >= 0"),
+    "stats not JSON": (lambda s: dataclasses.replace(s, stats={"handle": object()}),
+                       "its report or stats are not JSON (TypeError: Object of type object is not JSON serializable)"),
+    "multipliers not finite": (lambda s: dataclasses.replace(s, duals=(np.full(3, np.inf),)),
+                               "'duals_0' holds non-finite values"),
+}
+
+
+@pytest.mark.parametrize("case", UNSAVEABLE)
+def test_a_solution_no_file_can_hold_is_not_written(case, solution, tmp_path):
+    """``save_solution`` refuses, in one line and before writing anything, what ``load_solution`` would."""
+    change, message = UNSAVEABLE[case]
+    path = tmp_path / "drop.npz"
+    with pytest.raises(TrajectoryFileError) as info:
+        save_solution(change(solution), path)
+    text = str(info.value)
+    assert text.startswith(f"{path}: not written: ") and message in text and "\n" not in text
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_new_file_follows_umask_and_overwritten_file_keeps_its_mode(solution, tmp_path):

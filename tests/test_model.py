@@ -295,6 +295,13 @@ def test_missing_urdf(tmp_path):
     assert str(info.value) == f"{path}: URDF file not found"
 
 
+def test_a_urdf_name_too_long(tmp_path):
+    path = tmp_path / ("a" * 300 + ".urdf")
+    with pytest.raises(ModelError) as info:
+        load_planar_model("hardware", path)
+    assert str(info.value) == f"{path}: cannot read the URDF (File name too long)"
+
+
 def test_malformed_xml(tmp_path):
     path = _write(tmp_path, "bad.urdf", "<robot name='x'><link name='a'></robot>")
     with pytest.raises(ModelError) as info:

@@ -1,3 +1,6 @@
+import json
+import re
+
 import numpy as np
 import pytest
 
@@ -61,6 +64,37 @@ def test_round_trip_and_fingerprint(planar_model):
     assert problem.with_initial_pitch(-0.5).fingerprint() == problem.fingerprint()
     other = Problem(model=planar_model, weights=Weights.paper("printed"))
     assert other.fingerprint() != problem.fingerprint()
+
+
+#: ``_edited``'s value that deletes the field.
+_MISSING = object()
+
+
+def _edited(spec, section, key, value):
+    """A copy of a problem description with one field (of ``spec[section]``, or of spec for None) changed."""
+    spec = json.loads(json.dumps(spec))
+    fields = spec[section] if section else spec
+    if value is _MISSING:
+        del fields[key]
+    else:
+        fields[key] = value
+    return spec
+
+
+@pytest.mark.parametrize(("section", "key", "value", "message"), [
+    (None, "limits", [], "limits must be an object, got list"),
+    (None, "limits", "x", "limits must be an object, got str"),
+    (None, "weights", 3, "weights must be an object, got int"),
+    (None, "model", [], "model must be an object, got list"),
+    ("limits", "self_collision_clearance_m", _MISSING, "lacks or garbles field 'self_collision_clearance_m'"),
+    ("model", "urdf", None, "model.urdf must be a file name, got None"),
+])
+def test_malformed_descriptions_are_problem_errors(planar_model, section, key, value, message):
+    """Every field that ``to_dict`` writes and ``problem_from_dict`` reads is required, of its type: a
+    missing clearance is not read as "no self-collision constraint", nor a null URDF as the packaged one."""
+    spec = _edited(Problem(model=planar_model).to_dict(), section, key, value)
+    with pytest.raises(ProblemError, match=re.escape(message)):
+        problem_from_dict(spec)
 
 
 def test_model_fingerprint_is_the_models_alone(planar_model):

@@ -129,7 +129,8 @@ def test_bad_warm_start_and_backend(small_problem):
 @pytest.mark.parametrize(("options", "message"), [
     ({"start": "bogus"}, "unknown start 'bogus'"),
     ({"tol": float("nan")}, "tol must be a positive finite number"),
-    ({"max_iter": -5}, "max_iter must be an integer >= 0"),
+    ({"max_iter": -5}, "max_iter must be an integer from 0 to 2147483647"),
+    ({"max_iter": 2**32}, "max_iter must be an integer from 0 to 2147483647"),
     ({"threads": 0}, "threads must be an integer >= 1"),
     ({"extra": ["tol"]}, "extra must be a dict"),
 ])

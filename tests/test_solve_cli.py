@@ -1,4 +1,8 @@
+import dataclasses
 import json
+import signal
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -7,6 +11,8 @@ from cheetah_ocp.solve import main
 from cheetah_ocp.trajectory import load_solution
 
 FAST = ["--horizon", "0.04", "--no-compile"]
+#: A file name longer than the file system takes (255 bytes).
+LONG = "a" * 300
 
 
 def test_json_report_and_files(tmp_path, capsys):
@@ -98,6 +104,60 @@ def test_a_solver_that_raises_exits_1_with_one_line(monkeypatch, capsys):
     assert captured.out == "" and captured.err.count("\n") == 1 and "no solution" in captured.err
 
 
+def test_a_diverged_solve_is_not_written_and_exits_1_with_one_line(monkeypatch, tmp_path, capsys):
+    """Its states are not finite: no file can hold them, and the run says so in one line."""
+    from cheetah_ocp import solve as cli
+
+    real = cli.solve
+
+    def diverged(*args, **kwargs):
+        solution = real(*args, **kwargs)
+        return dataclasses.replace(solution, xs=np.full_like(solution.xs, np.nan), converged=False,
+                                   status="Diverging_Iterates")
+
+    monkeypatch.setattr(cli, "solve", diverged)
+    out = tmp_path / "drop.npz"
+    assert main(["--pitch", "30", *FAST, "--json", "--out", str(out)]) == 1
+    captured = capsys.readouterr()
+    assert captured.err == (f"error: {out}: not written: 'x' holds non-finite values "
+                            "(the solve did not converge: Diverging_Iterates)\n")
+    assert list(tmp_path.iterdir()) == []
+
+
+#: Runs the CLI with a writer of the trajectory file that says when it has written part of the
+#: file, then waits for the signal.
+_SLOW_WRITE = """
+import sys, time, numpy
+savez = numpy.savez
+def slow(handle, **arrays):
+    savez(handle, **arrays)
+    handle.flush()
+    print("writing", flush=True)
+    time.sleep(120)
+numpy.savez = slow
+from cheetah_ocp.solve import main
+raise SystemExit(main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP])
+def test_a_signal_while_writing_leaves_no_temporary_file(signum, tmp_path):
+    """SIGTERM or SIGHUP during the write ends the CLI with 128 + the signal's number, and neither the
+    file nor its temporary file is left."""
+    out = tmp_path / "drop.npz"
+    with subprocess.Popen([sys.executable, "-c", _SLOW_WRITE, "--pitch", "30", *FAST, "--quiet", "--out", str(out)],
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as process:
+        try:
+            assert process.stdout.readline() == "writing\n"
+            assert [p.name.startswith(".cheetah_ocp-") for p in tmp_path.iterdir()] == [True]
+            process.send_signal(signum)
+            assert process.wait(timeout=60) == 128 + signum
+        finally:
+            process.kill()
+        assert "Traceback" not in process.stderr.read()
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_help_states_units_defaults_and_exit_codes(capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["--help"])
@@ -129,7 +189,14 @@ def test_help_states_units_defaults_and_exit_codes(capsys):
     (["--pitch", "-180.0001"], "--pitch -180.0001 deg is outside"),
     (["--pitch", "10", "--pitch-rate", "-4000"], "--pitch-rate -4000.0 deg/s is outside [-3600, 3600]"),
     (["--pitch", "10", "--dt", "1e-300"], "from 1 to 50000 are supported"),
-    (["--pitch", "10", "--max-iter", "-1"], "--max-iter -1: must be >= 0"),
+    (["--pitch", "10", "--max-iter", "-1"], "--max-iter -1: must be from 0 to 100000"),
+    (["--pitch", "10", "--max-iter", "100001"], "--max-iter 100001: must be from 0 to 100000"),
+    (["--pitch", "10", "--max-iter", "4294967296"], "--max-iter 4294967296: must be from 0 to 100000"),
+    (["--pitch", "10", "--pitch-r", "-1e2"], "unrecognized arguments: --pitch-r"),
+    (["--pitch", "10", "--pitch-r", "5"], "unrecognized arguments: --pitch-r"),
+    (["--pitch", "10", "--out", f"{LONG}.npz"], "cannot write there (File name too long)"),
+    (["--pitch", "10", "--plot", f"{LONG}.png"], "cannot write there (File name too long)"),
+    (["--pitch", "10", "--guess", f"{LONG}.npz"], "cannot read (File name too long)"),
     (["--pitch", "10", "--guess", "/nonexistent/drop.npz"], "/nonexistent/drop.npz"),
     (["--pitch", "10", "--guess", "/tmp"], "/tmp"),
     ([], "the following arguments are required: --pitch"),
