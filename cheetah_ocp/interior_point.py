@@ -35,7 +35,8 @@ stages are one mapped call of the compiled stage functions. Nothing runs in Pyth
 - Globalisation: Ipopt's filter line search (Wachter and Biegler 2006) on the
   infeasibility ``|gaps|_1 + |c - s|_1`` and the barrier objective ``f - mu sum log s``,
   fraction to the boundary for slacks and multipliers; where it fails, a feasibility
-  step instead of Ipopt's restoration phase (``feasibility_step``). A trial's margins are
+  step instead of Ipopt's restoration phase (``feasibility_step``), and where no step is
+  found at all, a restart at a larger barrier weight (``restart``). A trial's margins are
   evaluated only where it passes the filter without them (``margin_infeasibility``).
 - Screening (``_Screen``): once the barrier weight is at most ``screen_mu``, each node's
   margin of a pair of bodies farther than ``screen_distance`` from contact leaves the
@@ -172,6 +173,18 @@ class InteriorPointOptions:
             107 / 99 iterations cold against 113 / 96 with every margin; 1e-3 144 / 126 (and
             a costlier optimum at +90), 3e-4 a line-search failure at +90; 1e-5 and 1e-6 the
             iterations of every margin, with fewer margins screened.
+        restarts: where no step is found (no definite regularisation up to 1e10, or no
+            acceptable point of the line search and then of the feasibility step), the
+            iteration starts again from the current states and torques at barrier
+            weight ``restart_mu`` (if larger), slacks and multipliers reset as at a start, the
+            filter emptied; at most this many times in a run, then ``regularisation_limit`` or
+            ``line_search_failed``. A
+            light stand-in for Ipopt's restoration phase; solves that do not fail are not
+            touched. Measured (2026-12-18) on the guess of ``experiments/guess_study.py``
+            that failed (-90 deg, "0.50 #2", line search failed after 55 iterations):
+            converged to the optimum (1301.84) in 153 iterations with ``restart_mu`` 1e-2
+            (167 with 1e-3, 159 with 0.1).
+        restart_mu: the barrier weight of a restart (of the scaled objective).
     """
 
     hessian: Hessian = "midpoint"
@@ -194,6 +207,8 @@ class InteriorPointOptions:
     repair_depth: float | None = 0.02
     screen_distance: float | None = 0.1
     screen_mu: float = 1e-4
+    restarts: int = 3
+    restart_mu: float = 1e-2
 
     def __post_init__(self) -> None:
         if self.hessian not in ("midpoint", "exact", "gauss_newton"):
@@ -211,6 +226,8 @@ class InteriorPointOptions:
                               f"{self.mu_superlinear}")
         check_count("max_iter", self.max_iter)
         check_count("threads", self.threads, 1)
+        check_count("restarts", self.restarts)
+        check_positive(restart_mu=self.restart_mu)
         if not self.dual_floor >= 0:
             raise SolverError(f"dual_floor must be >= 0, got {self.dual_floor}")
         check_repair_depth(self.repair_depth)
@@ -464,7 +481,7 @@ class _InteriorPoint:
         # dynamics: steps, Jacobians, curvature; margins: the margins' values, Jacobians and curvature
         # (with the constraint values and cost gradient) at the iterates, the trials' in line_search
         self.timers = {"dynamics": 0.0, "margins": 0.0, "riccati": 0.0, "line_search": 0.0}
-        self.counts = {"riccati_sweeps": 0, "trial_points": 0, "mu_updates": 0, "feasibility_steps": 0,
+        self.counts = {"riccati_sweeps": 0, "trial_points": 0, "mu_updates": 0, "feasibility_steps": 0, "restarts": 0,
                        "margin_hessians": 0, "midpoint_line_search_failures": 0, "margin_evaluations": 0,
                        "admitted_margins": 0, "screen_failures": 0}
 
@@ -749,6 +766,31 @@ class _InteriorPoint:
             return np.inf
         return float(np.abs(self._working_values(cache) - s_q[:, 2 * self.nu:]).sum())
 
+    def restart(self, p: _Point, lin: dict, mu: float, filter_: _Filter) -> float:
+        """Start the iteration again at p (``InteriorPointOptions.restarts``); returns the new barrier weight.
+
+        The barrier weight rises to ``restart_mu``, slacks and multipliers are centred at
+        p's constraint values (``centre``), the regularisation and the filter start afresh.
+        """
+        self.counts["restarts"] += 1
+        mu = max(mu, self.options.restart_mu)
+        self.centre(p, lin["c_u"], lin["c_q"], mu)
+        self.delta = self.delta_last = 0.0
+        filter_.reset()
+        return mu
+
+    def centre(self, p: _Point, c_u: np.ndarray, c_q: np.ndarray, mu: float) -> None:
+        """Slacks and multipliers of p as at a start, from its constraint values c_u, c_q.
+
+        Slacks at the values, at least ``bound_push``; multipliers ``mu / s`` (zero and
+        ``_SCREENED`` at the screened margins). The gaps' multipliers stay.
+        """
+        p.s_u, p.s_q = np.maximum(c_u, self.options.bound_push), np.maximum(c_q, self.options.bound_push)
+        p.lam_u, p.lam_q = mu / p.s_u, mu / p.s_q
+        if self.nc:
+            screened = ~self.screen.working
+            p.s_q[:, 2 * self.nu:][screened], p.lam_q[:, 2 * self.nu:][screened] = _SCREENED, 0.0
+
     # --- the screened margins --------------------------------------------------------------
     def margins(self, q: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
         """The margins (N, nc) [m] at joints q (N, nu) [rad], and with ``jacobian`` their Jacobians transposed.
@@ -880,8 +922,8 @@ class _InteriorPoint:
         """
         self.reset_caches()
         _, c_u, c_q = self.constraints(xs, us)
-        s_u, s_q = np.maximum(c_u, self.options.bound_push), np.maximum(c_q, self.options.bound_push)
-        p = _Point(xs=xs, us=us, s_u=s_u, s_q=s_q, lam_u=mu / s_u, lam_q=mu / s_q, nu_dyn=np.zeros((self.N, self.nx)))
+        p = _Point(xs=xs, us=us, s_u=c_u, s_q=c_q, lam_u=c_u, lam_q=c_q, nu_dyn=np.zeros((self.N, self.nx)))
+        self.centre(p, c_u, c_q, mu)
         if duals is not None:
             p.nu_dyn, p.lam_u, p.lam_q = (np.array(d, dtype=float) for d in duals)
             floor = self.options.dual_floor * mu
@@ -893,6 +935,7 @@ class _InteriorPoint:
         status, converged, iterations = "max_iter", False, 0
         mu_final = self.options.tol / 10
         rk4_jacobian = False  # set when a step with the midpoint Jacobian finds no acceptable trial
+        restarts = 0
         while True:
             lin = self.linearise(p, rk4_jacobian=rk4_jacobian or mu <= mu_final)
             error, barrier_error = self.kkt_errors(p, lin, mu)
@@ -914,6 +957,9 @@ class _InteriorPoint:
                 break
             margin_curvature = self.margin_curvature(p, lin)
             step = self.regularised_step(p, lin, mu, self.condense(p, lin, mu, margin_curvature))
+            if step is None and restarts < self.options.restarts:
+                restarts, mu, rk4_jacobian = restarts + 1, self.restart(p, lin, mu, filter_), False
+                continue
             if step is None:
                 status = "regularisation_limit"
                 break
@@ -938,6 +984,9 @@ class _InteriorPoint:
                       f"stat {self.errors['stationarity']:.1e}  pr {self.errors['primal']:.1e}  "
                       f"mu {mu:.1e}  delta {self.delta:.0e}  "
                       f"alpha {found[0] if found else 0:.2e} / {alpha_max:.2e}")
+            if found is None and restarts < self.options.restarts:
+                restarts, mu, rk4_jacobian = restarts + 1, self.restart(p, lin, mu, filter_), False
+                continue
             if found is None:
                 status = "line_search_failed"
                 break

@@ -353,6 +353,35 @@ def test_a_failed_line_search_of_the_midpoint_step_retries_with_rk4s_jacobian(ea
     assert solution.stats["feasibility_steps"] == 0
 
 
+@pytest.mark.parametrize("failure", ["line_search", "regularised_step"])
+def test_a_run_that_finds_no_step_starts_again_at_a_larger_barrier_weight(easy, monkeypatch, failure):
+    """Where no step is found (no acceptable trial, with either Jacobian, and no feasibility step;
+    or no definite regularisation), the iteration restarts from the current point at
+    ``restart_mu``, centred, and converges to the optimum; with ``restarts=0`` it reports the
+    failure. A warm start (barrier weight ``mu_warm``, one stage) from the cold optimum."""
+    reference = solve_interior_point(easy)
+    guess, options = (reference.xs, reference.us), InteriorPointOptions()
+    solver = _solver(easy, options, compiled=True)
+    original, restart, calls, weights = getattr(solver, failure), solver.restart, [], []
+
+    def failing(*args):
+        calls.append(1)
+        failing_calls = (2, 3) if failure == "line_search" else (2,)  # 3: the line search's retry with RK4's
+        return None if len(calls) in failing_calls else original(*args)
+
+    monkeypatch.setattr(solver, failure, failing)
+    monkeypatch.setattr(solver, "feasibility_step", lambda *args: None)
+    monkeypatch.setattr(solver, "restart", lambda *args: weights.append(restart(*args)) or weights[-1])
+    solution = solve_interior_point(easy, guess=guess)
+    assert solution.converged and solution.stats["restarts"] == len(weights) == 1, solution.status
+    assert weights == [options.restart_mu]  # from mu_warm, 1e-5, or below
+    assert solution.cost == pytest.approx(reference.cost, rel=1e-8)
+    calls.clear()
+    stopped = solve_interior_point(easy, InteriorPointOptions(restarts=0), guess=guess)
+    expected = "line_search_failed" if failure == "line_search" else "regularisation_limit"
+    assert not stopped.converged and stopped.status == expected and stopped.stats["restarts"] == 0
+
+
 def _point_at(solver, solution) -> _Point:
     """An iterate at a solution: its states, torques and multipliers, slacks at the bounds' values
     (at least mu / lam, the solution's complementarity)."""
@@ -726,6 +755,8 @@ def test_bad_duals_are_refused(easy, ip):
     ({"max_iter": -1}, "max_iter must be an integer >= 0"),
     ({"max_iter": float("nan")}, "max_iter must be an integer >= 0"),
     ({"threads": 0}, "threads must be an integer >= 1"),
+    ({"restarts": -1}, "restarts must be an integer >= 0"),
+    ({"restart_mu": 0.0}, "restart_mu must be a positive finite number"),
 ])
 def test_bad_options_are_refused(options, message):
     with pytest.raises(SolverError, match=message):
