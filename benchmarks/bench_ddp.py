@@ -29,7 +29,7 @@ import numpy as np
 
 from cheetah_ocp.ddp import DDPOptions, solve_ddp
 from cheetah_ocp.guesses import shifted
-from cheetah_ocp.ocp_functions import build_ocp_functions
+from cheetah_ocp.ocp_functions import build_ocp_functions, ocp_functions
 from cheetah_ocp.problem import JOINT_BOXES, Limits, Problem
 from cheetah_ocp.shooting import ShootingOptions, shooting_nlp, solve_shooting
 
@@ -87,7 +87,7 @@ def crocoddyl_box_fddp(problem: Problem, max_iter: int, barrier_weight: float = 
     joints = xs[:, 2:6]
     margin = min((joints - problem.limits.joint_lower).min(), (problem.limits.joint_upper - joints).min())
     return {"converged": bool(converged), "iterations": int(solver.iter), "time": elapsed, "xs": xs, "us": us,
-            "cost": build_ocp_functions(problem).cost(xs, us), "final_pitch": float(xs[-1, 0]), "margin": float(margin)}
+            "cost": ocp_functions(problem).cost(xs, us), "final_pitch": float(xs[-1, 0]), "margin": float(margin)}
 
 
 def main() -> None:

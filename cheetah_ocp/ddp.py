@@ -144,19 +144,19 @@ class DDPOptions:
             raise SolverError(f"unknown hessian '{self.hessian}' (expected gauss_newton or exact)")
         check_positive(tol=self.tol, defect_tol=self.defect_tol, mu_init=self.mu_init, mu_warm=self.mu_warm,
                        mu_final=self.mu_final, barrier_delta=self.barrier_delta, bound_push=self.bound_push,
-                       reg_init=self.reg_init, reg_min=self.reg_min, reg_max=self.reg_max, alpha_min=self.alpha_min,
-                       armijo=self.armijo, accept_increase=self.accept_increase)
+                       reg_init=self.reg_init, reg_min=self.reg_min, reg_max=self.reg_max, alpha_min=self.alpha_min)
         if self.mu_kappa is not None:
             check_positive(mu_kappa=self.mu_kappa)
         if not (self.mu_final <= self.mu_init and self.mu_final <= self.mu_warm):
             raise SolverError("barrier weights must satisfy 0 < mu_final <= mu_init, mu_warm")
         if not 0 < self.mu_factor < 1:
             raise SolverError(f"mu_factor must be in (0, 1), got {self.mu_factor}")
-        if not (self.reg_min <= self.reg_max and self.reg_factor > 1 and self.alpha_min <= 1 and self.armijo < 1):
+        if not (self.reg_min <= self.reg_max and self.reg_factor > 1 and self.alpha_min <= 1
+                and 0 <= self.armijo < 1 and 0 <= self.accept_increase < np.inf):
             # each failed backward pass multiplies the regularisation until it passes reg_max; the
             # line search halves its step until it is below alpha_min
             raise SolverError("regularisation and line search must satisfy reg_min <= reg_max, reg_factor > 1, "
-                              "alpha_min <= 1 and armijo < 1")
+                              "alpha_min <= 1, 0 <= armijo < 1 and a finite accept_increase >= 0")
         check_count("max_iter", self.max_iter)
         check_count("threads", self.threads, 1)
         check_count("box_qp_iter", self.box_qp_iter)

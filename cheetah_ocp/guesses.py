@@ -70,15 +70,17 @@ def check_start(start: str) -> None:
         raise SolverError(f"unknown start '{start}' (expected collision_free_box or rest)")
 
 
-def check_clear_start(problem: Problem, functions: OcpFunctions, strict: bool = False) -> None:
+def check_clear_start(problem: Problem, functions: OcpFunctions, strict: bool = False,
+                      x0: np.ndarray | None = None) -> None:
     """Refuse a drop whose initial joint angles violate the self-collision constraint (a SolverError).
 
-    The constraint's margins (``functions.collision``, [m] beyond the clearance) at x0 must
-    be >= 0, or > 0 with ``strict`` (a log barrier needs them positive).
+    The constraint's margins (``functions.collision``, [m] beyond the clearance) at x0 (the
+    problem's when None) must be >= 0, or > 0 with ``strict`` (a log barrier needs them positive).
     """
     if not functions.nc:
         return
-    margin = np.asarray(functions.collision(problem.x0[JOINT_ANGLES])).min()
+    x0 = problem.x0 if x0 is None else x0
+    margin = np.asarray(functions.collision(x0[JOINT_ANGLES])).min()
     if margin < 0 or (strict and margin <= 0):
         raise SolverError("the initial joint angles violate the self-collision constraint "
                           f"(links closer than {problem.limits.self_collision_clearance} m)")

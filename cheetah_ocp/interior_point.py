@@ -176,14 +176,14 @@ class InteriorPointOptions:
         restarts: where no step is found (no definite regularisation up to 1e10, or no
             acceptable point of the line search and then of the feasibility step), the
             iteration starts again from the current states and torques at barrier
-            weight ``restart_mu`` (if larger), slacks and multipliers reset as at a start, the
-            filter emptied; at most this many times in a run, then ``regularisation_limit`` or
-            ``line_search_failed``. A
-            light stand-in for Ipopt's restoration phase; solves that do not fail are not
-            touched. Measured (2026-12-18) on the guess of ``experiments/guess_study.py``
-            that failed (-90 deg, "0.50 #2", line search failed after 55 iterations):
-            converged to the optimum (1301.84) in 153 iterations with ``restart_mu`` 1e-2
-            (167 with 1e-3, 159 with 0.1).
+            weight ``restart_mu`` (if larger): the bounds' slacks and multipliers centred as at
+            a start (without a warm start's ``dual_floor``), the gaps' multipliers kept, the
+            regularisation and the filter's entries cleared; at most this many times in a run,
+            then ``regularisation_limit`` or ``line_search_failed``. A light stand-in for
+            Ipopt's restoration phase; solves that do not fail are not touched. Measured
+            (2026-12-18) on the guess of ``experiments/guess_study.py`` that failed (-90 deg,
+            "0.50 #2", line search failed after 55 iterations): converged to the optimum
+            (1301.84) in 153 iterations with ``restart_mu`` 1e-2 (167 with 1e-3, 159 with 0.1).
         restart_mu: the barrier weight of a restart (of the scaled objective).
     """
 
@@ -937,6 +937,8 @@ class _InteriorPoint:
         rk4_jacobian = False  # set when a step with the midpoint Jacobian finds no acceptable trial
         restarts = 0
         while True:
+            if self.admit(p, mu):  # the screened margins found near at p, by the line search or here
+                filter_.reset()
             lin = self.linearise(p, rk4_jacobian=rk4_jacobian or mu <= mu_final)
             error, barrier_error = self.kkt_errors(p, lin, mu)
             if error <= self.options.tol:
@@ -999,8 +1001,6 @@ class _InteriorPoint:
             p.nu_dyn = p.nu_dyn + alpha * (step["nu_qp"] - p.nu_dyn)
             if self.nc:
                 p.lam_q[:, 2 * self.nu:][~self.screen.working] = 0.0
-            if self.admit(p, mu):
-                filter_.reset()
         self.unscreen(p, mu)
         return p, status, converged, iterations, {**self.errors, "mu": mu}
 

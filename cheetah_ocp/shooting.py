@@ -350,7 +350,7 @@ class ShootingNLP:
                               f"got {[np.shape(d) for d in duals]}")
         if duals is not None and not all(np.all(np.isfinite(d)) for d in duals):
             raise SolverError("duals must be finite")
-        check_clear_start(self.problem.with_initial_state(x0), self.functions)
+        check_clear_start(self.problem, self.functions, x0=x0)
         w0 = np.clip(self.pack(np.asarray(xs, float), np.asarray(us, float)), self.lbw, self.ubw)
         args = {"x0": w0, "p": x0, "lbx": self.lbw, "ubx": self.ubw, "lbg": self.lbg, "ubg": self.ubg}
         solver_options = options
@@ -379,7 +379,7 @@ class ShootingNLP:
             cost=float(out["f"]),
             status=f"return flag {status}" if isinstance(status, int) else str(status),
             converged=bool(stats.get("success", False)) and (options.backend != "ipopt" or status == "Solve_Succeeded"),
-            iterations=int(stats.get("iter_count", -1)),
+            iterations=int(stats.get("iter_count", 0)),
             solve_time=elapsed,
             lam_g=np.asarray(out["lam_g"]).ravel(),
             lam_x=np.asarray(out["lam_x"]).ravel(),

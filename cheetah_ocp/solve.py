@@ -46,8 +46,10 @@ MAX_ITER = 100_000
 _NUMERIC = ("--pitch", "--pitch-rate", "--horizon", "--dt", "--starts", "--max-iter")
 #: Signals that end the command line through ``SystemExit``, which cleans up (SIGHUP is not on Windows).
 _TERMINATING = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name))
-_EXIT_CODES = ("exit codes: 0 converged, 1 not converged (a file written says so) or the solver raised, "
-               "2 bad input or an output file that cannot be written, 128 + N on signal N (SIGTERM, SIGHUP)")
+_EXIT_CODES = ("exit codes: 0 converged; 1 not converged (a file written says so; one line says why when a "
+               "file cannot be written or holds no finite trajectory) or the solver raised; 2 bad input, or a "
+               "converged solve's output file that cannot be written; 128 + N on signal N (SIGTERM, SIGHUP) "
+               "while writing")
 
 
 class _InputError(Exception):
@@ -233,7 +235,8 @@ def _exit_on_termination() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = {signum: signal.signal(signum, _exit) for signum in _TERMINATING}
+    previous = {signum: signal.signal(signum, _exit) for signum in _TERMINATING
+                if signal.getsignal(signum) is not signal.SIG_IGN}  # as nohup leaves SIGHUP: ignored still
     try:
         yield
     finally:

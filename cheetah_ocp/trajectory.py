@@ -204,9 +204,8 @@ def save_solution(solution: Solution, path: str | Path) -> Path:
     arrays = {"t": solution.t, "q": np.asarray(solution.q), "v": np.asarray(solution.v),
               "x": np.asarray(solution.xs), "u": np.asarray(solution.us)}
     arrays.update({f"{_DUALS}{i}": np.asarray(d, dtype=float) for i, d in enumerate(solution.duals or ())})
-    shapes = _shapes(solution.problem.N)
     for key, array in arrays.items():
-        _check_array(refused, key, array.dtype, array.shape, shapes.get(key))
+        _check_array(refused, key, array.dtype, array.shape, solution.problem.N)
         _check_finite(refused, key, array)
     report = solution.report()
     meta = {
@@ -267,15 +266,10 @@ def load_solution(path: str | Path) -> Solution:
                 f"{path}: the file's problem no longer matches the one it was saved with (fingerprint "
                 f"{problem.fingerprint()}, saved {_shown(fingerprint)}): its URDF {problem.model.urdf} changed "
                 "since it was saved, or meta 'problem' was edited")
-        shapes = _shapes(problem.N)
-        most = _MOST_DUALS_PER_NODE * (problem.N + 1)
-        for key in [*shapes, *duals]:
-            dtype, shape = _header(path, archive, key)
-            _check_array(path, key, dtype, shape, shapes.get(key))
-            if key in duals and math.prod(shape) > most:
-                raise TrajectoryFileError(f"{path}: '{key}' has shape {shape}, more than {most} multipliers "
-                                          f"({_MOST_DUALS_PER_NODE} a node)")
-        arrays = {key: _read(path, archive, key) for key in [*shapes, *duals]}
+        keys = [*_shapes(problem.N), *duals]
+        for key in keys:
+            _check_array(path, key, *_header(path, archive, key), problem.N)
+        arrays = {key: _read(path, archive, key) for key in keys}
     for key, array in arrays.items():
         _check_finite(path, key, array)
     if np.abs(arrays["t"] - problem.times).max() > 1e-9:
@@ -293,16 +287,22 @@ def _shapes(N: int) -> dict[str, tuple[int, ...]]:
     return {"t": (N + 1,), "q": (N + 1, 7), "v": (N + 1, 7), "x": (N + 1, 10), "u": (N, 4)}
 
 
-def _check_array(where: str | Path, key: str, dtype: np.dtype, shape: tuple[int, ...],
-                 expected: tuple[int, ...] | None) -> None:
-    """Refuse an array ``key`` that is not real floating point, or not of the ``expected`` shape (None: any).
+def _check_array(where: str | Path, key: str, dtype: np.dtype, shape: tuple[int, ...], N: int) -> None:
+    """Refuse an array ``key`` that is not real floating point, or not of its shape for N intervals.
 
-    ``where`` starts the message: the file, and for ``save_solution`` that it was not written.
+    The trajectory's arrays have the shapes of ``_shapes``; a multiplier array may hold at most
+    ``_MOST_DUALS_PER_NODE`` numbers a node. ``where`` starts the message: the file, and for
+    ``save_solution`` that it was not written.
     """
     if dtype.kind != "f":
         raise TrajectoryFileError(f"{where}: '{key}' has dtype {dtype}, expected real floating point")
+    expected = _shapes(N).get(key)
     if expected is not None and shape != expected:
         raise TrajectoryFileError(f"{where}: '{key}' has shape {shape}, expected {expected}")
+    most = _MOST_DUALS_PER_NODE * (N + 1)
+    if expected is None and math.prod(shape) > most:
+        raise TrajectoryFileError(f"{where}: '{key}' has shape {shape}, more than {most} multipliers "
+                                  f"({_MOST_DUALS_PER_NODE} a node)")
 
 
 def _check_finite(where: str | Path, key: str, array: np.ndarray) -> None:

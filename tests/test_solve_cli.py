@@ -158,6 +158,21 @@ def test_a_signal_while_writing_leaves_no_temporary_file(signum, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_an_ignored_hangup_stays_ignored_while_writing(tmp_path):
+    """Under nohup (SIGHUP ignored) a hangup during the write does not end the CLI: the file is written."""
+    out, script = tmp_path / "drop.npz", _SLOW_WRITE.replace("time.sleep(120)", "time.sleep(3)")
+    with subprocess.Popen([sys.executable, "-c", script, "--pitch", "30", *FAST, "--quiet", "--out", str(out)],
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                          preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN)) as process:
+        try:
+            assert process.stdout.readline() == "writing\n"
+            process.send_signal(signal.SIGHUP)
+            assert process.wait(timeout=60) == 0
+        finally:
+            process.kill()
+    assert [p.name for p in tmp_path.iterdir()] == ["drop.npz"]
+
+
 def test_help_states_units_defaults_and_exit_codes(capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["--help"])
