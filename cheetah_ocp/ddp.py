@@ -483,9 +483,9 @@ def solve_ddp(
     xs[0] = problem.x0
     us = np.clip(us, -problem.limits.torque, problem.limits.torque)
 
+    check_clear_start(problem, functions, strict=True)  # before anything is built
     solver = _DDPSolver(problem, functions, options, compiled)
     start = time.perf_counter()
-    check_clear_start(problem, functions, strict=True)
     repaired_nodes = None
     if guess is not None and options.repair_depth is not None:
         xs, deep = repaired(problem, xs, problem.x0, options.repair_depth, REPAIR_MARGIN, compiled=compiled)

@@ -13,7 +13,7 @@ refuse in collision) or a solution's.
 from __future__ import annotations
 
 import time
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -66,8 +66,8 @@ def shifted(problem: Problem, other: Solution) -> np.ndarray:
 
 def check_start(start: str) -> None:
     """Refuse a solver option ``start`` that is not a ``Start`` (a SolverError)."""
-    if start not in ("collision_free_box", "rest"):
-        raise SolverError(f"unknown start '{start}' (expected collision_free_box or rest)")
+    if start not in get_args(Start):
+        raise SolverError(f"unknown start '{start}' (expected {' or '.join(get_args(Start))})")
 
 
 def check_clear_start(problem: Problem, functions: OcpFunctions, strict: bool = False,

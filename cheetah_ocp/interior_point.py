@@ -770,26 +770,28 @@ class _InteriorPoint:
         """Start the iteration again at p (``InteriorPointOptions.restarts``); returns the new barrier weight.
 
         The barrier weight rises to ``restart_mu``, slacks and multipliers are centred at
-        p's constraint values (``centre``), the regularisation and the filter start afresh.
+        p's constraint values (``centred``), the regularisation and the filter start afresh.
         """
         self.counts["restarts"] += 1
         mu = max(mu, self.options.restart_mu)
-        self.centre(p, lin["c_u"], lin["c_q"], mu)
+        p.s_u, p.s_q, p.lam_u, p.lam_q = self.centred(lin["c_u"], lin["c_q"], mu)
         self.delta = self.delta_last = 0.0
         filter_.reset()
         return mu
 
-    def centre(self, p: _Point, c_u: np.ndarray, c_q: np.ndarray, mu: float) -> None:
-        """Slacks and multipliers of p as at a start, from its constraint values c_u, c_q.
+    def centred(self, c_u: np.ndarray, c_q: np.ndarray,
+                mu: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Slacks and multipliers (s_u, s_q, lam_u, lam_q) as at a start, from constraint values c_u, c_q.
 
-        Slacks at the values, at least ``bound_push``; multipliers ``mu / s`` (zero and
-        ``_SCREENED`` at the screened margins). The gaps' multipliers stay.
+        Slacks at the values, at least ``bound_push``; multipliers ``mu / s`` (``_SCREENED``
+        and zero at the screened margins). The gaps' multipliers are not the bounds'.
         """
-        p.s_u, p.s_q = np.maximum(c_u, self.options.bound_push), np.maximum(c_q, self.options.bound_push)
-        p.lam_u, p.lam_q = mu / p.s_u, mu / p.s_q
+        s_u, s_q = np.maximum(c_u, self.options.bound_push), np.maximum(c_q, self.options.bound_push)
+        lam_u, lam_q = mu / s_u, mu / s_q
         if self.nc:
             screened = ~self.screen.working
-            p.s_q[:, 2 * self.nu:][screened], p.lam_q[:, 2 * self.nu:][screened] = _SCREENED, 0.0
+            s_q[:, 2 * self.nu:][screened], lam_q[:, 2 * self.nu:][screened] = _SCREENED, 0.0
+        return s_u, s_q, lam_u, lam_q
 
     # --- the screened margins --------------------------------------------------------------
     def margins(self, q: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
@@ -922,8 +924,7 @@ class _InteriorPoint:
         """
         self.reset_caches()
         _, c_u, c_q = self.constraints(xs, us)
-        p = _Point(xs=xs, us=us, s_u=c_u, s_q=c_q, lam_u=c_u, lam_q=c_q, nu_dyn=np.zeros((self.N, self.nx)))
-        self.centre(p, c_u, c_q, mu)
+        p = _Point(xs, us, *self.centred(c_u, c_q, mu), nu_dyn=np.zeros((self.N, self.nx)))
         if duals is not None:
             p.nu_dyn, p.lam_u, p.lam_q = (np.array(d, dtype=float) for d in duals)
             floor = self.options.dual_floor * mu

@@ -17,7 +17,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Literal, get_args
 
 import casadi as ca
 import numpy as np
@@ -71,8 +71,8 @@ class ShootingOptions:
 
     def __post_init__(self) -> None:
         check_repair_depth(self.repair_depth)
-        if self.backend not in ("ipopt", "fatrop"):
-            raise SolverError(f"unknown backend '{self.backend}' (expected ipopt or fatrop)")
+        if self.backend not in get_args(Backend):
+            raise SolverError(f"unknown backend '{self.backend}' (expected {' or '.join(get_args(Backend))})")
         check_start(self.start)
         check_positive(tol=self.tol)
         check_count("max_iter", self.max_iter, maximum=2**31 - 1)  # the backends take a 32-bit integer
