@@ -117,21 +117,70 @@ def symmetric_starts(problem: Problem, default: Solution, opposite: Solution,
         optimum). They are starts, not solutions.
     """
     check_symmetric_box(problem)
-    xs_r, us_r = reflected(opposite.xs, opposite.us)
-    combined = [("reflected", (xs_r, us_r))]
-    for name, (front, hind) in {"front + reflected hind": ((default.xs, default.us), (xs_r, us_r)),
-                                "reflected front + hind": ((xs_r, us_r), (default.xs, default.us))}.items():
-        xs, us = hind[0].copy(), hind[1].copy()
-        xs[:, _FRONT_STATE], us[:, _FRONT_INPUT] = front[0][:, _FRONT_STATE], front[1][:, _FRONT_INPUT]
-        xs[:, :2] = default.xs[:, :2]
-        combined.append((name, (xs, us)))
-    starts = []
-    for name, (xs, us) in combined:
-        xs = xs.copy()
-        xs[0] = problem.x0
-        xs, count = repaired(problem, xs, default.xs, box=True, compiled=compiled)
-        starts.append((name, (xs, us), count))
-    return starts
+    own, mirror = (default.xs, default.us), reflected(opposite.xs, opposite.us)
+    combined = {"reflected": mirror,
+                "front + reflected hind": _front_and_hind(own, mirror, default.xs),
+                "reflected front + hind": _front_and_hind(mirror, own, default.xs)}
+    return [(name, *_feasible_start(problem, guess, default.xs, compiled)) for name, guess in combined.items()]
+
+
+def _front_and_hind(front: Guess, hind: Guess, pitch_from: np.ndarray) -> Guess:
+    """The front pair's states and torques of one trajectory, the hind pair's of another, the pitch of a third."""
+    xs, us = hind[0].copy(), hind[1].copy()
+    xs[:, _FRONT_STATE], us[:, _FRONT_INPUT] = front[0][:, _FRONT_STATE], front[1][:, _FRONT_INPUT]
+    xs[:, :2] = pitch_from[:, :2]
+    return xs, us
+
+
+def _feasible_start(problem: Problem, guess: Guess, fallback: np.ndarray, compiled: bool) -> tuple[Guess, int]:
+    """A guess with x0 first, its nodes outside the box or the margins set to ``fallback``'s; the count of those."""
+    xs = guess[0].copy()
+    xs[0] = problem.x0
+    xs, count = repaired(problem, xs, fallback, box=True, compiled=compiled)
+    return (xs, guess[1]), count
+
+
+def check_mirrored_hind(problem: Problem) -> None:
+    """Refuse a drop that ``mirrored_hind_start`` cannot start (a SolverError naming why).
+
+    It needs the box conditions of ``check_symmetric_box`` and x0's joint angles inside
+    the collision-free box (``Problem.in_collision_free_box``), whose optima it combines.
+    """
+    check_symmetric_box(problem)
+    if problem.in_collision_free_box() is None:
+        raise SolverError("the mirrored-hind start needs the self-collision constraint and x0's joint angles "
+                          f"inside the collision-free box, got {np.round(problem.x0[JOINT_ANGLES], 3).tolist()} rad")
+
+
+def mirrored_hind_start(problem: Problem, box: Solution, opposite_box: Solution,
+                        compiled: bool = True) -> tuple[Guess, int]:
+    """A start whose hind knees fold forwards, from two optima in the collision-free box.
+
+    The front pair (and the pitch) of the drop's optimum in the collision-free box, the
+    hind pair of the opposite drop's (``opposite_drop``) reflected (``reflected``): its
+    front pair's motion, mirrored. The box keeps the knees folding backwards, so the
+    default start, which begins at the drop's box optimum, keeps the hind knee below
+    +0.1 rad; the lowest optima found at the large drops bend it forwards, up to +2.6
+    rad. Measured with the interior point (2026-12-22, default problem, ``mu_box_start``):
+    from this start it reached 1361.04 (+3.57 deg) at +90 deg, against 1555.72 (+4.43)
+    from the default start, and 1301.38 (-3.19) against 1301.84 (-3.61) at -90 deg, the
+    lowest optima of the symmetric starts; also at -75, +60 and +75 deg; at -60 to +45
+    deg it reached optima above the default start's (498.66 against 450.51 at -60 deg).
+
+    Args:
+        problem: the drop (``check_mirrored_hind``).
+        box: an optimum of ``problem.in_collision_free_box()``.
+        opposite_box: an optimum of ``opposite_drop(problem).in_collision_free_box()``.
+        compiled: of the problem's stage functions (shared with the solves).
+
+    Returns:
+        The start (states (N+1, 10) [rad, rad/s], pair torques (N, 4) [N m]), x0 its
+        first state, and the number of its nodes that left the joint box or the
+        self-collision margins and took the box optimum's state instead.
+    """
+    check_mirrored_hind(problem)
+    guess = _front_and_hind((box.xs, box.us), reflected(opposite_box.xs, opposite_box.us), box.xs)
+    return _feasible_start(problem, guess, box.xs, compiled)
 
 
 def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float = 0.006,
@@ -202,9 +251,37 @@ def _run_summary(name: str, solution: Solution) -> dict:
             "solve_time_s": solution.solve_time}
 
 
+#: The options ``solve_multistart`` takes.
+MultistartOptions = ShootingOptions | InteriorPointOptions
+
+
+def _box_start_options(options: MultistartOptions) -> tuple[MultistartOptions, MultistartOptions]:
+    """A cold start's options in two stages: of the collision-free box's solve, and of the solve from its optimum.
+
+    With them, ``solve(problem.in_collision_free_box(), first)`` and then ``solve(problem,
+    second, guess=...)`` from its optimum take the iterates of ``solve(problem, options)``
+    (tested): the interior point solves the box to ``box_start_tol`` and starts the
+    problem at ``mu_box_start``; Ipopt and FATROP solve both alike.
+    """
+    if isinstance(options, InteriorPointOptions):
+        return dataclasses.replace(options, tol=options.box_start_tol), dataclasses.replace(
+            options, mu_warm=options.mu_box_start)
+    return options, options
+
+
+def _solve_in_stages(problem: Problem, box: Solution, options: MultistartOptions, compiled: bool) -> Solution:
+    """The drop solved from its collision-free box optimum, reported as ``solve`` reports a cold start's two stages."""
+    solution = solve(problem, options, guess=(box.xs, box.us), compiled=compiled)
+    stats = {name: value for name, value in solution.stats.items() if name != "repaired_nodes"}
+    stats["start"] = {"box": "collision_free", "status": box.status, "iterations": box.iterations,
+                      "solve_time_s": box.solve_time, "cost": box.cost}
+    return dataclasses.replace(solution, iterations=box.iterations + solution.iterations,
+                               solve_time=box.solve_time + solution.solve_time, stats=stats)
+
+
 def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
-                     options: ShootingOptions | InteriorPointOptions | None = None,
-                     compiled: bool = True, symmetric: bool = False) -> Solution:
+                     options: MultistartOptions | None = None, compiled: bool = True,
+                     symmetric: bool = False, mirrored_hind: bool = False) -> Solution:
     """Solve a drop from the default start and others; keep the best optimum.
 
     Args:
@@ -219,32 +296,55 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
             solution when the drop is its own opposite) and start from the three
             ``symmetric_starts``: four more solves, seed-free. They are left out when
             the default or the opposite solve did not converge.
+        mirrored_hind: also start from ``mirrored_hind_start``: the opposite drop solved
+            in the collision-free box (the drop's own box optimum is its default start's,
+            shared), and one more solve (the interior point at ``mu_box_start``).
 
     Returns:
         The converged solution of lowest cost (the lowest-cost one, not converged, when
         none converged); ``solve_time`` and ``iterations`` add up all solves (the
         opposite drop's too). ``stats["starts"]`` lists each start's cost, final pitch
-        [deg], status, iterations and time (a symmetric start's also its repaired
-        nodes), ``stats["kept_start"]`` the name of the kept one; ``stats["opposite_drop"]``
-        the same of the opposite drop's solve, with ``used``, whether the symmetric starts
-        were solved.
+        [deg], status, iterations and time (a symmetric or mirrored-hind start's also its
+        repaired nodes), ``stats["kept_start"]`` the name of the kept one;
+        ``stats["opposite_drop"]`` the same of the opposite drop's solve, with ``used``,
+        whether the symmetric starts were solved; ``stats["opposite_box"]`` that of the
+        opposite drop's box solve.
 
     Raises:
         SolverError: a negative ``starts``, ``symmetric`` with a joint box the reflection
-            does not map onto itself (``check_symmetric_box``), or as ``random_starts`` and
-            ``solve`` raise.
+            does not map onto itself (``check_symmetric_box``), ``mirrored_hind`` with a
+            drop ``check_mirrored_hind`` refuses, or as ``random_starts`` and ``solve`` raise.
     """
     check_count("starts", starts)
     options = options if options is not None else ShootingOptions()
     if symmetric:
         check_symmetric_box(problem)
+    if mirrored_hind:
+        check_mirrored_hind(problem)
     # The interior point starts a guess at mu_warm, meant for a neighbour's optimum; these
     # starts are none: they start at mu_init (measured on the +90 deg drop, seed 0: at a small
     # weight, 1e-3, two of four random starts ended in line-search failures; at mu_init none did).
     start_options = (dataclasses.replace(options, mu_warm=options.mu_init)
                      if isinstance(options, InteriorPointOptions) else options)
-    default = solve(problem, options, compiled=compiled)
-    solutions, summary, stats, extra = [default], [_run_summary("default", default)], {}, []
+    box_options, from_box_options = _box_start_options(options)
+    stats: dict = {}
+    extra: list[Solution] = []
+    if mirrored_hind:
+        box = solve(problem.in_collision_free_box(), box_options, compiled=compiled)
+        shared = options.start == "collision_free_box"  # the default start is that box optimum: solved once
+        default = (_solve_in_stages(problem, box, from_box_options, compiled) if shared
+                   else solve(problem, options, compiled=compiled))
+        opposite_box = solve(opposite_drop(problem).in_collision_free_box(), box_options, compiled=compiled)
+        extra += [opposite_box] if shared else [box, opposite_box]
+        stats["opposite_box"] = _run_summary("opposite drop in the collision-free box", opposite_box)
+        guess, count = mirrored_hind_start(problem, box, opposite_box, compiled)
+        mirrored = solve(problem, from_box_options, guess=guess, compiled=compiled)
+    else:
+        default = solve(problem, options, compiled=compiled)
+    solutions, summary = [default], [_run_summary("default", default)]
+    if mirrored_hind:
+        solutions.append(mirrored)
+        summary.append({**_run_summary("mirrored hind", mirrored), "repaired_nodes": count})
     if symmetric:
         mirror_problem = opposite_drop(problem)
         opposite = default  # a drop that is its own opposite (level, at rest)

@@ -31,7 +31,7 @@ from cheetah_ocp.files import to_json
 from cheetah_ocp.guesses import shifted
 from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.model import VARIANTS, load_planar_model
-from cheetah_ocp.multistart import check_symmetric_box, solve_multistart
+from cheetah_ocp.multistart import check_mirrored_hind, check_symmetric_box, solve_multistart
 from cheetah_ocp.problem import DEFAULT_BOX, JOINT_BOXES, SELF_COLLISION_FREE_BOXES, Limits, Problem, standing_state
 from cheetah_ocp.shooting import ShootingOptions
 from cheetah_ocp.solvers import SolverOptions, solve
@@ -114,13 +114,18 @@ def build_parser() -> argparse.ArgumentParser:
                              "is solved and its optimum reflected front to back, whole and with one leg pair of "
                              "the default optimum (four more solves, no seed; ipopt, fatrop and ip; "
                              "the mechanical box only)")
+    parser.add_argument("--mirrored-hind", action="store_true",
+                        help="also start with the hind knees folding forwards: the front pair of the drop's optimum "
+                             "in the collision-free box with the hind pair of the opposite drop's, reflected front "
+                             "to back (one box solve and one solve more, no seed; ipopt, fatrop and ip; "
+                             "the mechanical box only)")
     parser.add_argument("--guess", type=Path,
                         help="start from the states and torques of a trajectory file (FILE.npz, as --out writes, "
                              "of the same horizon and dt: a neighbouring drop's solution, a network's prediction); "
                              "its states are shifted by the change of the initial state, and its nodes in deep "
                              "self-collision move toward the drop's pose; the multipliers it holds start the solve "
                              "too when the file was solved by the same solver (ip, ipopt) on the same problem but "
-                             "for the drop (not with --starts or --symmetric)")
+                             "for the drop (not with --starts, --symmetric or --mirrored-hind)")
     parser.add_argument("--max-iter", type=int, default=argparse.SUPPRESS,
                         help=f"iteration cap of each solver stage, at most {MAX_ITER} "
                              "(default: the solver's own: 1000 for ip, 500 for the others)")
@@ -179,9 +184,11 @@ def _guess(path: Path, problem: Problem, solver: str) -> tuple[tuple[np.ndarray,
 
 
 def _solve(problem: Problem, options: SolverOptions, compiled: bool, starts: int, symmetric: bool,
-           guess: tuple[np.ndarray, np.ndarray] | None, duals: tuple[np.ndarray, ...] | None) -> Solution:
-    if starts or symmetric:
-        return solve_multistart(problem, starts, options=options, compiled=compiled, symmetric=symmetric)
+           mirrored_hind: bool, guess: tuple[np.ndarray, np.ndarray] | None,
+           duals: tuple[np.ndarray, ...] | None) -> Solution:
+    if starts or symmetric or mirrored_hind:
+        return solve_multistart(problem, starts, options=options, compiled=compiled, symmetric=symmetric,
+                                mirrored_hind=mirrored_hind)
     return solve(problem, options, guess=guess, duals=duals, compiled=compiled)
 
 
@@ -267,8 +274,9 @@ def main(argv: list[str] | None = None) -> int:
             raise _InputError(f"unknown --model '{args.model}' (expected one of: {', '.join(VARIANTS)})")
         if args.starts < 0 or (args.starts and args.solver == "ddp"):
             raise _InputError(f"--starts {args.starts}: must be >= 0, and 0 with --solver ddp")
-        if args.symmetric and args.solver == "ddp":
-            raise _InputError("--symmetric: not with --solver ddp (it takes no multi-start)")
+        for flag, given in (("--symmetric", args.symmetric), ("--mirrored-hind", args.mirrored_hind)):
+            if given and args.solver == "ddp":
+                raise _InputError(f"{flag}: not with --solver ddp (it takes no multi-start)")
         if not 0 <= getattr(args, "max_iter", 0) <= MAX_ITER:
             raise _InputError(f"--max-iter {args.max_iter}: must be from 0 to {MAX_ITER}")
         if args.box not in JOINT_BOXES:
@@ -285,8 +293,11 @@ def main(argv: list[str] | None = None) -> int:
         )
         if args.symmetric:
             check_symmetric_box(problem)
-        if args.guess is not None and (args.starts or args.symmetric):
-            raise _InputError("--guess: not with --starts or --symmetric (they choose their own starts)")
+        if args.mirrored_hind:
+            check_mirrored_hind(problem)
+        if args.guess is not None and (args.starts or args.symmetric or args.mirrored_hind):
+            raise _InputError("--guess: not with --starts, --symmetric or --mirrored-hind "
+                              "(they choose their own starts)")
         guess, duals = (None, None) if args.guess is None else _guess(args.guess, problem, args.solver)
         options = _options(args)
     except (_InputError, CheetahOcpError) as exc:
@@ -295,7 +306,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         solution = _solve(problem, options, compiled=not args.no_compile, starts=args.starts,
-                          symmetric=args.symmetric, guess=guess, duals=duals)
+                          symmetric=args.symmetric, mirrored_hind=args.mirrored_hind, guess=guess, duals=duals)
         if args.guess is not None:
             solution = dataclasses.replace(solution, stats={
                 **solution.stats, "guess": {"file": str(args.guess), "multipliers": duals is not None}})

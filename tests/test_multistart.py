@@ -10,10 +10,20 @@ import pytest
 from cheetah_ocp import multistart
 from cheetah_ocp.collision import SelfCollisionChecker
 from cheetah_ocp.exceptions import SolverError
+from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.model import load_planar_model
-from cheetah_ocp.multistart import opposite_drop, random_starts, reflected, solve_multistart, symmetric_starts
+from cheetah_ocp.multistart import (
+    mirrored_hind_start,
+    opposite_drop,
+    random_starts,
+    reflected,
+    solve_multistart,
+    symmetric_starts,
+)
 from cheetah_ocp.ocp_functions import build_ocp_functions
 from cheetah_ocp.problem import STANDING_JOINTS, Limits, Problem
+from cheetah_ocp.shooting import ShootingOptions
+from cheetah_ocp.solvers import solve
 
 
 @pytest.fixture(scope="module")
@@ -236,3 +246,56 @@ def test_a_level_drop_at_rest_is_its_own_opposite():
     assert best.stats["opposite_drop"]["used"]
     # solved once: the default start's solve is the opposite drop's
     assert best.iterations == sum(r["iterations"] for r in best.stats["starts"])
+
+
+def _box_optimum(problem):
+    return solve(problem.in_collision_free_box(), InteriorPointOptions(tol=1e-3), compiled=False)
+
+
+def test_the_mirrored_hind_start_takes_the_opposite_drops_front_pair_reflected(drop):
+    box, opposite_box = _box_optimum(drop), _box_optimum(opposite_drop(drop))
+    (xs, us), repaired = mirrored_hind_start(drop, box, opposite_box, compiled=False)
+    expected_xs, expected_us = _unrepaired(box, opposite_box)["front + reflected hind"]
+    assert repaired == 0
+    np.testing.assert_array_equal(xs[0], drop.x0)
+    np.testing.assert_array_equal(xs[1:], expected_xs[1:])
+    np.testing.assert_array_equal(us, expected_us)
+    # the box keeps the hind knee folding backwards; in the start it folds forwards
+    assert box.xs[:, 5].max() < 0 < xs[1:, 5].min()
+
+
+@pytest.mark.parametrize("options", [InteriorPointOptions(), ShootingOptions()], ids=["ip", "ipopt"])
+def test_the_mirrored_hind_multistart_shares_the_default_starts_box_solve(drop, options):
+    """Its default start is solved in two stages from one box solve, with the iterates of a plain cold solve."""
+    plain = solve(drop, options, compiled=False)
+    best = solve_multistart(drop, starts=0, options=options, compiled=False, mirrored_hind=True)
+    runs = best.stats["starts"]
+    assert [r["start"] for r in runs] == ["default", "mirrored hind"]
+    assert runs[0]["iterations"] == plain.iterations
+    assert runs[0]["cost"] == pytest.approx(plain.cost, rel=1e-12)
+    assert best.converged and best.cost == pytest.approx(min(r["cost"] for r in runs))
+    opposite = best.stats["opposite_box"]
+    assert best.iterations == sum(r["iterations"] for r in runs) + opposite["iterations"]
+    assert best.solve_time == pytest.approx(sum(r["solve_time_s"] for r in runs) + opposite["solve_time_s"])
+
+
+def test_the_mirrored_hind_multistart_from_rest_solves_the_box_too(drop):
+    options = InteriorPointOptions(start="rest")
+    best = solve_multistart(drop, starts=0, options=options, compiled=False, mirrored_hind=True)
+    runs = best.stats["starts"]
+    assert runs[0]["iterations"] == solve(drop, options, compiled=False).iterations
+    box = _box_optimum(drop)
+    assert best.iterations == (sum(r["iterations"] for r in runs) + box.iterations
+                               + best.stats["opposite_box"]["iterations"])
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda p: dataclasses.replace(p, limits=Limits.for_model(p.model, "paper")), "symmetric starts need a joint box"),
+    (lambda p: dataclasses.replace(p, limits=dataclasses.replace(p.limits, self_collision_clearance=None)),
+     "mirrored-hind start needs the self-collision constraint"),
+    (lambda p: p.with_initial_state(np.r_[p.x0[:2], 0.778, -1.578, 0.2, -1.578, np.zeros(4)]),
+     "joint angles inside the collision-free box"),
+])
+def test_the_mirrored_hind_start_refuses_what_it_cannot_start(drop, change, message):
+    with pytest.raises(SolverError, match=message):
+        solve_multistart(change(drop), starts=0, compiled=False, mirrored_hind=True)

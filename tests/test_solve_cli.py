@@ -65,6 +65,15 @@ def test_symmetric_starts_are_listed(tmp_path, capsys):
     assert stats["opposite_drop"]["used"]
 
 
+def test_the_mirrored_hind_start_is_listed(tmp_path, capsys):
+    out = tmp_path / "best.npz"
+    assert main(["--pitch", "40", *FAST, "--mirrored-hind", "--json", "--out", str(out)]) == 0
+    assert json.loads(capsys.readouterr().out)["converged"]
+    stats = load_solution(out).stats
+    assert [r["start"] for r in stats["starts"]] == ["default", "mirrored hind"]
+    assert stats["opposite_box"]["converged"]
+
+
 def test_fatrop_on_the_collision_free_box(capsys):
     assert main(["--pitch", "20", "--solver", "fatrop", "--box", "collision_free", *FAST, "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
@@ -194,6 +203,8 @@ def test_help_states_units_defaults_and_exit_codes(capsys):
     (["--pitch", "10", "--starts", "2", "--solver", "ddp"], "0 with --solver ddp"),
     (["--pitch", "10", "--symmetric", "--solver", "ddp"], "--symmetric: not with --solver ddp"),
     (["--pitch", "10", "--symmetric", "--box", "paper"], "symmetric starts need a joint box"),
+    (["--pitch", "10", "--mirrored-hind", "--solver", "ddp"], "--mirrored-hind: not with --solver ddp"),
+    (["--pitch", "10", "--mirrored-hind", "--box", "collision_free"], "symmetric starts need a joint box"),
     (["--pitch", "10", "--out", "/nonexistent/dir/x.npz"], "cannot write there"),
     (["--pitch", "10", "--plot", "/proc/x.png"], "cannot write there"),
     (["--pitch", "10", "--out", "/tmp"], "must end in .npz"),
@@ -238,7 +249,9 @@ def test_guess_from_a_trajectory_file(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "its horizon and dt are 0.04 s and 0.001 s, the problem's 0.05 s" in err and err.count("\n") == 1
     assert main(["--pitch", "30", *FAST, "--starts", "1", "--guess", str(neighbour)]) == 2
-    assert "--guess: not with --starts or --symmetric" in capsys.readouterr().err
+    assert "--guess: not with --starts, --symmetric or --mirrored-hind" in capsys.readouterr().err
+    assert main(["--pitch", "30", *FAST, "--mirrored-hind", "--guess", str(neighbour)]) == 2
+    assert "--guess: not with --starts, --symmetric or --mirrored-hind" in capsys.readouterr().err
 
 
 def test_guess_file_multipliers_start_the_same_solver(tmp_path, capsys):
