@@ -83,11 +83,13 @@ def test_symmetric_starts_land_within_4_deg(pitch_deg, solver, planar_model):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("solver", ["ipopt", "ip"])
 @pytest.mark.parametrize("pitch_deg", [-90, 90])
-def test_the_mirrored_hind_start_lands_within_4_deg(pitch_deg, planar_model):
-    """The interior point from the default start and the mirrored-hind one (two solves and two box solves)."""
+def test_the_mirrored_hind_start_lands_within_4_deg(pitch_deg, solver, planar_model):
+    """From the default start and the mirrored-hind one: two solves and two box solves."""
     problem = Problem(model=planar_model).with_initial_pitch(np.deg2rad(pitch_deg))
-    s = solve_multistart(problem, starts=0, options=InteriorPointOptions(), mirrored_hind=True)
+    options = InteriorPointOptions() if solver == "ip" else ShootingOptions(threads=2)
+    s = solve_multistart(problem, starts=0, options=options, mirrored_hind=True)
     assert s.converged and s.min_link_distance >= CLEARANCE - 1e-6
     assert abs(np.rad2deg(s.final_pitch)) <= 4.0
     # the lower optima, whose hind knees fold forwards (docs/solver.md)
