@@ -13,6 +13,7 @@ refuse in collision) or a solution's.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Literal, get_args
 
 import numpy as np
@@ -36,6 +37,58 @@ Start = Literal["collision_free_box", "rest"]
 #: 1609.95, 1615.15 and 1693.28 against 1555.64 at +90); as they were, from 13. The
 #: check costs about 4 ms (501 nodes), a repair of 200 nodes about 40 ms.
 REPAIR_MARGIN = 0.01
+
+
+@dataclass(frozen=True)
+class BoxStart:
+    """The first stage of a solver's cold start: the optimum of ``Problem.in_collision_free_box``.
+
+    Attributes:
+        xs: its states (N+1, 10) [rad, rad/s], x0 the first.
+        us: its pair torques (N, 4) [N m].
+        status: the solver's status on the box problem.
+        converged: whether the solver met its tolerance there.
+        iterations: the solver's iterations.
+        solve_time: the solver's wall time [s].
+        cost: the cost of (xs, us).
+        timings: the interior point's time per part [s], or None.
+    """
+
+    xs: np.ndarray
+    us: np.ndarray
+    status: str
+    converged: bool
+    iterations: int
+    solve_time: float
+    cost: float
+    timings: dict | None = None
+
+    @property
+    def final_pitch(self) -> float:
+        """The pitch at the last node [rad]."""
+        return float(self.xs[-1, 0])
+
+    @property
+    def stats(self) -> dict:
+        """As a solution's ``stats["start"]`` holds it (times in s)."""
+        stats = {"box": "collision_free", "status": self.status, "converged": self.converged,
+                 "iterations": self.iterations, "solve_time_s": self.solve_time, "cost": self.cost}
+        return stats if self.timings is None else {**stats, "timings_s": self.timings}
+
+
+def check_box_start(problem: Problem, box_start: BoxStart | None, guess: Guess | None, start: str) -> None:
+    """Refuse a solver's ``box_start`` where the solve would not start from it, or of another drop (a SolverError).
+
+    It starts only a solve without a guess whose option ``start`` is ``"collision_free_box"``,
+    and it must be of the problem: its shapes the horizon's, its first state x0 (within 1e-6).
+    """
+    if box_start is None:
+        return
+    if guess is not None or start != "collision_free_box":
+        raise SolverError("box_start starts only a cold start with start='collision_free_box' (no guess)")
+    xs, _ = checked_guess(problem, (box_start.xs, box_start.us))
+    if not np.allclose(xs[0], problem.x0, rtol=0.0, atol=1e-6):  # Ipopt's x0 is a constraint, met to its tolerance
+        raise SolverError("box_start is of another drop: its first state is not the problem's x0")
 
 
 def checked_guess(problem: Problem, guess: Guess) -> Guess:

@@ -67,7 +67,15 @@ from cheetah_ocp.checks import check_count, check_positive
 from cheetah_ocp.codegen import compile_functions, compiled_mapaccums
 from cheetah_ocp.dynamics import MIDPOINT_TABLEAU, explicit_rk_derivatives, rk4
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.guesses import Start, check_clear_start, check_repair_depth, check_start, repaired_guess
+from cheetah_ocp.guesses import (
+    BoxStart,
+    Start,
+    check_box_start,
+    check_clear_start,
+    check_repair_depth,
+    check_start,
+    repaired_guess,
+)
 from cheetah_ocp.ocp_functions import OcpFunctions, horizon_map, ocp_functions, upper_entries, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
@@ -1081,6 +1089,7 @@ def solve_interior_point(
     guess: tuple[np.ndarray, np.ndarray] | None = None,
     duals: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     compiled: bool = True,
+    box_start: BoxStart | None = None,
 ) -> Solution:
     """Solve a falling-cat problem by the Riccati interior-point method.
 
@@ -1104,6 +1113,11 @@ def solve_interior_point(
             change of x0, 2026-12-18): 22 / 43 iterations at +-90 deg against 28 / 51
             without; over 13 drops (-90 to 90 deg every 15 deg) 421 against 469.
         compiled: compile the stage functions and the sweeps to C (cached on disk).
+        box_start: the first stage of the cold start (``collision_free_box_start`` with these
+            options), when already solved: the solve starts from it instead of solving it
+            again (the same iterates and result, its iterations and time counted in). Only
+            without a guess and with ``options.start`` ``"collision_free_box"``
+            (``check_box_start``).
 
     Returns:
         The ``Solution`` (``solver="ip"``, ``duals`` its multipliers); ``converged``
@@ -1116,8 +1130,8 @@ def solve_interior_point(
         ``screen_failures`` times a screened margin was found negative before convergence.
 
     Raises:
-        SolverError: the guess or the duals have the wrong shape or values, or x0
-            violates the self-collision constraint.
+        SolverError: the guess, the duals or the box start have the wrong shape or values,
+            or x0 violates the self-collision constraint.
     """
     N, nx, nu = problem.N, problem.nx, problem.nu
     functions = ocp_functions(problem, compiled)
@@ -1135,22 +1149,41 @@ def solve_interior_point(
         if not all(np.all(np.isfinite(d)) for d in duals) or not (np.all(duals[1] > 0) and np.all(duals[2] > 0)):
             raise SolverError("duals must be finite, and the bounds' multipliers positive")
     check_clear_start(problem, functions)
+    check_box_start(problem, box_start, guess, options.start)
     if guess is None:
         xs, us = (np.array(a, dtype=float) for a in problem.cold_start_guess())
         mu = options.mu_init
-        inner = problem.in_collision_free_box() if options.start == "collision_free_box" else None
-        if inner is not None:  # its solution is only a start: iterated, not evaluated as a Solution
-            box, outcome, details = _run(inner, dataclasses.replace(options, tol=options.box_start_tol), compiled,
-                                         xs, us, mu)
-            xs, us, mu = box.xs, box.us, options.mu_box_start
-            iterations, solve_time = outcome["iterations"], outcome["solve_time_s"]
-            stats["start"] = {"box": "collision_free", **outcome, "timings_s": details["timings_s"]}
+        if options.start == "collision_free_box" and box_start is None:
+            box_start = collision_free_box_start(problem, options, compiled)
+        if box_start is not None:
+            xs, us, mu = box_start.xs, box_start.us, options.mu_box_start
+            iterations, solve_time = box_start.iterations, box_start.solve_time
+            stats["start"] = box_start.stats
     p, outcome, details = _run(problem, options, compiled, xs, us, mu, duals)
     stats.update(details)
     return evaluate(problem, p.xs, p.us, functions.step, cost=outcome["cost"], status=outcome["status"],
                     converged=outcome["converged"], iterations=iterations + outcome["iterations"],
                     solve_time=solve_time + outcome["solve_time_s"], solver="ip", stats=stats,
                     duals=(p.nu_dyn, p.lam_u, p.lam_q))
+
+
+def collision_free_box_start(problem: Problem, options: InteriorPointOptions = InteriorPointOptions(),
+                             compiled: bool = True) -> BoxStart | None:
+    """The first stage of the interior point's default cold start: the drop in the collision-free box.
+
+    ``Problem.in_collision_free_box`` solved from rest (``Problem.cold_start_guess``) at
+    ``mu_init`` to ``box_start_tol``; its iterate is only a start, not evaluated as a
+    ``Solution``. None when the problem has no such box (no self-collision constraint, or
+    x0 outside the box).
+    """
+    inner = problem.in_collision_free_box()
+    if inner is None:
+        return None
+    xs, us = (np.array(a, dtype=float) for a in inner.cold_start_guess())
+    box, outcome, details = _run(inner, dataclasses.replace(options, tol=options.box_start_tol), compiled,
+                                 xs, us, options.mu_init)
+    return BoxStart(box.xs, box.us, outcome["status"], outcome["converged"], outcome["iterations"],
+                    outcome["solve_time_s"], outcome["cost"], details["timings_s"])
 
 
 def _run(problem: Problem, options: InteriorPointOptions, compiled: bool, xs: np.ndarray, us: np.ndarray,

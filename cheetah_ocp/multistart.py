@@ -24,12 +24,12 @@ import numpy as np
 from cheetah_ocp.checks import check_count
 from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.guesses import Guess, repaired
+from cheetah_ocp.guesses import BoxStart, Guess, repaired
 from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.ocp_functions import ocp_functions
 from cheetah_ocp.problem import JOINT_ANGLES, STATE_NAMES, Problem
 from cheetah_ocp.shooting import ShootingOptions
-from cheetah_ocp.solvers import solve
+from cheetah_ocp.solvers import collision_free_box_start, solve
 from cheetah_ocp.trajectory import Solution
 
 
@@ -74,20 +74,21 @@ def opposite_drop(problem: Problem) -> Problem:
     return problem.with_initial_state(x0)
 
 
-def check_symmetric_box(problem: Problem) -> None:
+def check_symmetric_box(problem: Problem, what: str = "symmetric starts") -> None:
     """Refuse joint or torque bounds that ``reflected`` does not map onto themselves (a SolverError naming them).
 
     The symmetric starts fold the knees the other way; in a box that allows one way only
     (``paper``: knees <= -0.4 rad; ``collision_free``) every node of them would be
-    repaired back to the default optimum, four solves for nothing.
+    repaired back to the default optimum, four solves for nothing. ``what`` names the
+    starts in the message.
     """
     lim = problem.limits
     if not np.allclose(lim.joint_lower, -lim.joint_upper[_REFLECTED_PAIRS]):
-        raise SolverError("symmetric starts need a joint box that the front-to-back reflection maps onto "
+        raise SolverError(f"{what} need a joint box that the front-to-back reflection maps onto "
                           f"itself (the mechanical box); this one is {np.round(lim.joint_lower, 3).tolist()} to "
                           f"{np.round(lim.joint_upper, 3).tolist()} rad")
     if not np.allclose(lim.torque, lim.torque[_REFLECTED_PAIRS]):
-        raise SolverError("symmetric starts need the same torque bounds on the front and hind pairs, got "
+        raise SolverError(f"{what} need the same torque bounds on the front and hind pairs, got "
                           f"{np.round(lim.torque, 3).tolist()} N m")
 
 
@@ -125,7 +126,7 @@ def symmetric_starts(problem: Problem, default: Solution, opposite: Solution,
 
 
 def _front_and_hind(front: Guess, hind: Guess, pitch_from: np.ndarray) -> Guess:
-    """The front pair's states and torques of one trajectory, the hind pair's of another, the pitch of a third."""
+    """The front pair's states and torques of one trajectory, the hind pair's of another, pitch and rate of a third."""
     xs, us = hind[0].copy(), hind[1].copy()
     xs[:, _FRONT_STATE], us[:, _FRONT_INPUT] = front[0][:, _FRONT_STATE], front[1][:, _FRONT_INPUT]
     xs[:, :2] = pitch_from[:, :2]
@@ -146,13 +147,13 @@ def check_mirrored_hind(problem: Problem) -> None:
     It needs the box conditions of ``check_symmetric_box`` and x0's joint angles inside
     the collision-free box (``Problem.in_collision_free_box``), whose optima it combines.
     """
-    check_symmetric_box(problem)
+    check_symmetric_box(problem, "mirrored-hind starts")
     if problem.in_collision_free_box() is None:
         raise SolverError("the mirrored-hind start needs the self-collision constraint and x0's joint angles "
                           f"inside the collision-free box, got {np.round(problem.x0[JOINT_ANGLES], 3).tolist()} rad")
 
 
-def mirrored_hind_start(problem: Problem, box: Solution, opposite_box: Solution,
+def mirrored_hind_start(problem: Problem, box: BoxStart, opposite_box: BoxStart,
                         compiled: bool = True) -> tuple[Guess, int]:
     """A start whose hind knees fold forwards, from two optima in the collision-free box.
 
@@ -169,8 +170,8 @@ def mirrored_hind_start(problem: Problem, box: Solution, opposite_box: Solution,
 
     Args:
         problem: the drop (``check_mirrored_hind``).
-        box: an optimum of ``problem.in_collision_free_box()``.
-        opposite_box: an optimum of ``opposite_drop(problem).in_collision_free_box()``.
+        box: the drop's optimum in the collision-free box (``solvers.collision_free_box_start``).
+        opposite_box: the same of ``opposite_drop(problem)``.
         compiled: of the problem's stage functions (shared with the solves).
 
     Returns:
@@ -245,38 +246,14 @@ def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float 
     return starts
 
 
-def _run_summary(name: str, solution: Solution) -> dict:
-    return {"start": name, "cost": solution.cost, "converged": solution.converged, "status": solution.status,
-            "final_pitch_deg": float(np.rad2deg(solution.final_pitch)), "iterations": solution.iterations,
-            "solve_time_s": solution.solve_time}
+def _run_summary(name: str, run: Solution | BoxStart) -> dict:
+    return {"start": name, "cost": run.cost, "converged": run.converged, "status": run.status,
+            "final_pitch_deg": float(np.rad2deg(run.final_pitch)), "iterations": run.iterations,
+            "solve_time_s": run.solve_time}
 
 
 #: The options ``solve_multistart`` takes.
 MultistartOptions = ShootingOptions | InteriorPointOptions
-
-
-def _box_start_options(options: MultistartOptions) -> tuple[MultistartOptions, MultistartOptions]:
-    """A cold start's options in two stages: of the collision-free box's solve, and of the solve from its optimum.
-
-    With them, ``solve(problem.in_collision_free_box(), first)`` and then ``solve(problem,
-    second, guess=...)`` from its optimum take the iterates of ``solve(problem, options)``
-    (tested): the interior point solves the box to ``box_start_tol`` and starts the
-    problem at ``mu_box_start``; Ipopt and FATROP solve both alike.
-    """
-    if isinstance(options, InteriorPointOptions):
-        return dataclasses.replace(options, tol=options.box_start_tol), dataclasses.replace(
-            options, mu_warm=options.mu_box_start)
-    return options, options
-
-
-def _solve_in_stages(problem: Problem, box: Solution, options: MultistartOptions, compiled: bool) -> Solution:
-    """The drop solved from its collision-free box optimum, reported as ``solve`` reports a cold start's two stages."""
-    solution = solve(problem, options, guess=(box.xs, box.us), compiled=compiled)
-    stats = {name: value for name, value in solution.stats.items() if name != "repaired_nodes"}
-    stats["start"] = {"box": "collision_free", "status": box.status, "iterations": box.iterations,
-                      "solve_time_s": box.solve_time, "cost": box.cost}
-    return dataclasses.replace(solution, iterations=box.iterations + solution.iterations,
-                               solve_time=box.solve_time + solution.solve_time, stats=stats)
 
 
 def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
@@ -296,9 +273,13 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
             solution when the drop is its own opposite) and start from the three
             ``symmetric_starts``: four more solves, seed-free. They are left out when
             the default or the opposite solve did not converge.
-        mirrored_hind: also start from ``mirrored_hind_start``: the opposite drop solved
-            in the collision-free box (the drop's own box optimum is its default start's,
-            shared), and one more solve (the interior point at ``mu_box_start``).
+        mirrored_hind: also start from ``mirrored_hind_start``, built from the drop's and
+            the opposite drop's optima in the collision-free box
+            (``solvers.collision_free_box_start``), each solved once: with
+            ``options.start`` ``"collision_free_box"`` the drop's is the first stage of its
+            default start (and the opposite drop's that of its solve for ``symmetric``). One
+            solve more (the interior point at ``mu_box_start``), left out when a box solve
+            did not converge.
 
     Returns:
         The converged solution of lowest cost (the lowest-cost one, not converged, when
@@ -308,7 +289,7 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
         repaired nodes), ``stats["kept_start"]`` the name of the kept one;
         ``stats["opposite_drop"]`` the same of the opposite drop's solve, with ``used``,
         whether the symmetric starts were solved; ``stats["opposite_box"]`` that of the
-        opposite drop's box solve.
+        opposite drop's box solve, with ``used``, whether the mirrored-hind start was solved.
 
     Raises:
         SolverError: a negative ``starts``, ``symmetric`` with a joint box the reflection
@@ -326,30 +307,37 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
     # weight, 1e-3, two of four random starts ended in line-search failures; at mu_init none did).
     start_options = (dataclasses.replace(options, mu_warm=options.mu_init)
                      if isinstance(options, InteriorPointOptions) else options)
-    box_options, from_box_options = _box_start_options(options)
-    stats: dict = {}
-    extra: list[Solution] = []
+    mirror_problem = opposite_drop(problem)
+    own_opposite = np.array_equal(mirror_problem.x0, problem.x0)  # a level drop at rest
+    shared = options.start == "collision_free_box"  # a cold start begins at its box start
+    box = opposite_box = None
+    side: list[BoxStart] = []  # box solves that start no solve below (counted once)
     if mirrored_hind:
-        box = solve(problem.in_collision_free_box(), box_options, compiled=compiled)
-        shared = options.start == "collision_free_box"  # the default start is that box optimum: solved once
-        default = (_solve_in_stages(problem, box, from_box_options, compiled) if shared
-                   else solve(problem, options, compiled=compiled))
-        opposite_box = solve(opposite_drop(problem).in_collision_free_box(), box_options, compiled=compiled)
-        extra += [opposite_box] if shared else [box, opposite_box]
-        stats["opposite_box"] = _run_summary("opposite drop in the collision-free box", opposite_box)
-        guess, count = mirrored_hind_start(problem, box, opposite_box, compiled)
-        mirrored = solve(problem, from_box_options, guess=guess, compiled=compiled)
-    else:
-        default = solve(problem, options, compiled=compiled)
-    solutions, summary = [default], [_run_summary("default", default)]
+        box = collision_free_box_start(problem, options, compiled)
+        opposite_box = box if own_opposite else collision_free_box_start(mirror_problem, options, compiled)
+        side = [b for b, started in ((box, shared), (opposite_box, own_opposite or (shared and symmetric)))
+                if not started]
+
+    def cold(drop: Problem, box_start: BoxStart | None) -> Solution:
+        """The drop's default cold start, from its box start when solved already."""
+        return solve(drop, options, compiled=compiled, box_start=box_start if shared else None)
+
+    default = cold(problem, box)
+    solutions, summary, stats, extra = [default], [_run_summary("default", default)], {}, []
     if mirrored_hind:
-        solutions.append(mirrored)
-        summary.append({**_run_summary("mirrored hind", mirrored), "repaired_nodes": count})
+        used = box.converged and opposite_box.converged
+        stats["opposite_box"] = {**_run_summary("opposite drop in the collision-free box", opposite_box),
+                                 "used": used}
+        if used:
+            guess, count = mirrored_hind_start(problem, box, opposite_box, compiled)
+            # from box optima, as the default start after its first stage: the IP at mu_box_start
+            mirrored_options = (dataclasses.replace(options, mu_warm=options.mu_box_start)
+                                if isinstance(options, InteriorPointOptions) else options)
+            solutions.append(solve(problem, mirrored_options, guess=guess, compiled=compiled))
+            summary.append({**_run_summary("mirrored hind", solutions[-1]), "repaired_nodes": count})
     if symmetric:
-        mirror_problem = opposite_drop(problem)
-        opposite = default  # a drop that is its own opposite (level, at rest)
-        if not np.array_equal(mirror_problem.x0, problem.x0):
-            opposite = solve(mirror_problem, options, compiled=compiled)
+        opposite = default if own_opposite else cold(mirror_problem, opposite_box)
+        if opposite is not default:
             extra.append(opposite)
         used = default.converged and opposite.converged
         stats["opposite_drop"] = {**_run_summary("opposite drop", opposite), "used": used}
@@ -362,6 +350,6 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
     converged = [k for k, s in enumerate(solutions) if s.converged]
     kept = min(converged or range(len(solutions)), key=lambda k: solutions[k].cost)
     best, every = solutions[kept], solutions + extra
-    return dataclasses.replace(best, solve_time=sum(s.solve_time for s in every),
-                               iterations=sum(s.iterations for s in every),
+    return dataclasses.replace(best, solve_time=sum(s.solve_time for s in every + side),
+                               iterations=sum(s.iterations for s in every + side),
                                stats={**best.stats, "starts": summary, "kept_start": summary[kept]["start"], **stats})

@@ -25,7 +25,16 @@ import numpy as np
 from cheetah_ocp.checks import check_count, check_positive
 from cheetah_ocp.codegen import compiled_library, compiler
 from cheetah_ocp.exceptions import SolverError, SolverFailedError
-from cheetah_ocp.guesses import Start, check_clear_start, check_repair_depth, check_start, checked_guess, repaired_guess
+from cheetah_ocp.guesses import (
+    BoxStart,
+    Start,
+    check_box_start,
+    check_clear_start,
+    check_repair_depth,
+    check_start,
+    checked_guess,
+    repaired_guess,
+)
 from cheetah_ocp.ocp_functions import OcpFunctions, horizon_map, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.trajectory import Solution, evaluate
@@ -417,12 +426,29 @@ def shooting_nlp(problem: Problem, compiled: bool = True, threads: int = 1) -> S
     return _NLP_CACHE[key]
 
 
+def collision_free_box_start(problem: Problem, options: ShootingOptions = ShootingOptions(),
+                             compiled: bool = True) -> BoxStart | None:
+    """The first stage of the default cold start: the drop in the collision-free box, solved alike.
+
+    ``Problem.in_collision_free_box`` solved by the same backend and options from its cold
+    start guess. None when the problem has no such box (no self-collision constraint, or
+    x0 outside the box).
+    """
+    inner = problem.in_collision_free_box()
+    if inner is None:
+        return None
+    first = shooting_nlp(inner, compiled=compiled, threads=options.threads).solve(inner.x0, options)
+    return BoxStart(first.xs, first.us, first.status, first.converged, first.iterations, first.solve_time,
+                    first.cost)
+
+
 def solve_shooting(
     problem: Problem,
     options: ShootingOptions = ShootingOptions(),
     guess: tuple[np.ndarray, np.ndarray] | None = None,
     duals: tuple[np.ndarray, np.ndarray] | None = None,
     compiled: bool = True,
+    box_start: BoxStart | None = None,
 ) -> Solution:
     """Solve a falling-cat problem by direct multiple shooting.
 
@@ -436,25 +462,30 @@ def solve_shooting(
             toward x0 (``options.repair_depth``; with None the guess is used as it is).
         duals: ``(lam_g, lam_x)``, ``Solution.duals`` of a neighbouring solve.
         compiled: compile the stage functions to C (cached on disk).
+        box_start: the first stage of the cold start (``collision_free_box_start`` with these
+            options), when already solved: the solve starts from it instead of solving it
+            again. Only without a guess and with ``options.start`` ``"collision_free_box"``
+            (``check_box_start``).
 
     Returns:
         The ``Solution``; ``converged`` is False when the backend did not succeed.
         ``stats["repaired_nodes"]``: how many of the guess's nodes were repaired.
 
     Raises:
-        SolverError: a guess or duals of the wrong shape or values, or x0 in collision.
+        SolverError: a guess, duals or box start of the wrong shape or values, or x0 in collision.
         SolverFailedError: the backend raised an error and returned no solution.
     """
     stats: dict = {}
     iterations, solve_time = 0, 0.0
+    check_box_start(problem, box_start, guess, options.start)
     if guess is not None and options.repair_depth is not None:
         guess, stats["repaired_nodes"], solve_time = repaired_guess(problem, guess, options.repair_depth, compiled)
-    inner = problem.in_collision_free_box() if guess is None and options.start == "collision_free_box" else None
-    if inner is not None:
-        first = shooting_nlp(inner, compiled=compiled, threads=options.threads).solve(inner.x0, options)
-        guess, iterations, solve_time = (first.xs, first.us), first.iterations, first.solve_time
-        stats["start"] = {"box": "collision_free", "status": first.status, "iterations": first.iterations,
-                          "solve_time_s": first.solve_time, "cost": first.cost}
+    if guess is None and options.start == "collision_free_box" and box_start is None:
+        box_start = collision_free_box_start(problem, options, compiled)
+    if box_start is not None:
+        guess = box_start.xs, box_start.us
+        iterations, solve_time = box_start.iterations, box_start.solve_time
+        stats["start"] = box_start.stats
     nlp = shooting_nlp(problem, compiled=compiled, threads=options.threads)
     raw = nlp.solve(problem.x0, options, guess=guess, duals=duals)
     stats["timings_s"] = raw.timings

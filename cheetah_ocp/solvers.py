@@ -12,8 +12,10 @@ import dataclasses
 
 import numpy as np
 
+from cheetah_ocp import interior_point, shooting
 from cheetah_ocp.ddp import DDPOptions, solve_ddp
 from cheetah_ocp.exceptions import SolverError
+from cheetah_ocp.guesses import BoxStart
 from cheetah_ocp.interior_point import InteriorPointOptions, solve_interior_point
 from cheetah_ocp.problem import Problem
 from cheetah_ocp.shooting import ShootingOptions, solve_shooting
@@ -23,7 +25,8 @@ SolverOptions = ShootingOptions | InteriorPointOptions | DDPOptions
 
 
 def solve(problem: Problem, options: SolverOptions, guess: tuple[np.ndarray, np.ndarray] | None = None,
-          duals: tuple[np.ndarray, ...] | None = None, compiled: bool = True) -> Solution:
+          duals: tuple[np.ndarray, ...] | None = None, compiled: bool = True,
+          box_start: BoxStart | None = None) -> Solution:
     """Solve a drop with the solver the options are of.
 
     Args:
@@ -33,24 +36,46 @@ def solve(problem: Problem, options: SolverOptions, guess: tuple[np.ndarray, np.
             the solver's cold start when None.
         duals: ``Solution.duals`` of an earlier solve of the same solver (not DDP's).
         compiled: compile the stage functions (cached on disk).
+        box_start: the first stage of the cold start, already solved (``collision_free_box_start``
+            with the same options; not for DDP).
 
     Returns:
         The solver's ``Solution``, its options in ``stats["options"]``.
 
     Raises:
-        SolverError: options of another type, a bad guess or duals (or duals for DDP), options
-            the backend refuses.
+        SolverError: options of another type, a bad guess, duals or box start (or duals or a box
+            start for DDP), options the backend refuses.
         SolverFailedError: Ipopt or FATROP raised an error and returned no solution.
     """
     if isinstance(options, InteriorPointOptions):
-        solution = solve_interior_point(problem, options, guess=guess, duals=duals, compiled=compiled)
+        solution = solve_interior_point(problem, options, guess=guess, duals=duals, compiled=compiled,
+                                        box_start=box_start)
     elif isinstance(options, DDPOptions):
-        if duals is not None:
-            raise SolverError("DDP takes no multipliers (duals)")
+        if duals is not None or box_start is not None:
+            raise SolverError("DDP takes no multipliers (duals) and no box start")
         solution = solve_ddp(problem, options, guess=guess, compiled=compiled)
     elif isinstance(options, ShootingOptions):
-        solution = solve_shooting(problem, options, guess=guess, duals=duals, compiled=compiled)
+        solution = solve_shooting(problem, options, guess=guess, duals=duals, compiled=compiled, box_start=box_start)
     else:
         raise SolverError(f"options must be ShootingOptions, InteriorPointOptions or DDPOptions, "
                           f"got {type(options).__name__}")
     return dataclasses.replace(solution, stats={**solution.stats, "options": dataclasses.asdict(options)})
+
+
+def collision_free_box_start(problem: Problem, options: ShootingOptions | InteriorPointOptions,
+                             compiled: bool = True) -> BoxStart | None:
+    """The first stage of a solver's default cold start, solved: the drop in the collision-free box.
+
+    What ``solve(problem, options)`` solves first when ``options.start`` is
+    ``"collision_free_box"``; given back as ``solve(..., box_start=...)`` it starts that
+    solve without solving it again. Computed whatever ``options.start`` says. None when the
+    problem has no such box (no self-collision constraint, or x0 outside it).
+
+    Raises:
+        SolverError: options of another solver (DDP has no such stage).
+    """
+    if isinstance(options, InteriorPointOptions):
+        return interior_point.collision_free_box_start(problem, options, compiled)
+    if isinstance(options, ShootingOptions):
+        return shooting.collision_free_box_start(problem, options, compiled)
+    raise SolverError(f"options must be ShootingOptions or InteriorPointOptions, got {type(options).__name__}")

@@ -7,8 +7,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from cheetah_ocp import multistart
+from cheetah_ocp import interior_point, multistart, shooting
 from cheetah_ocp.collision import SelfCollisionChecker
+from cheetah_ocp.ddp import DDPOptions
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.model import load_planar_model
@@ -23,7 +24,7 @@ from cheetah_ocp.multistart import (
 from cheetah_ocp.ocp_functions import build_ocp_functions
 from cheetah_ocp.problem import STANDING_JOINTS, Limits, Problem
 from cheetah_ocp.shooting import ShootingOptions
-from cheetah_ocp.solvers import solve
+from cheetah_ocp.solvers import collision_free_box_start, solve
 
 
 @pytest.fixture(scope="module")
@@ -248,12 +249,25 @@ def test_a_level_drop_at_rest_is_its_own_opposite():
     assert best.iterations == sum(r["iterations"] for r in best.stats["starts"])
 
 
-def _box_optimum(problem):
-    return solve(problem.in_collision_free_box(), InteriorPointOptions(tol=1e-3), compiled=False)
+def _box_start(problem):
+    return collision_free_box_start(problem, InteriorPointOptions(), compiled=False)
+
+
+@pytest.fixture
+def box_solves(monkeypatch):
+    """The problems each box stage was solved for (every solver's cold start passes through here)."""
+    solved = []
+    for module in (interior_point, shooting):
+        def counting(problem, *args, original=module.collision_free_box_start, **kwargs):
+            solved.append(problem.x0.copy())
+            return original(problem, *args, **kwargs)
+
+        monkeypatch.setattr(module, "collision_free_box_start", counting)
+    return solved
 
 
 def test_the_mirrored_hind_start_takes_the_opposite_drops_front_pair_reflected(drop):
-    box, opposite_box = _box_optimum(drop), _box_optimum(opposite_drop(drop))
+    box, opposite_box = _box_start(drop), _box_start(opposite_drop(drop))
     (xs, us), repaired = mirrored_hind_start(drop, box, opposite_box, compiled=False)
     expected_xs, expected_us = _unrepaired(box, opposite_box)["front + reflected hind"]
     assert repaired == 0
@@ -264,33 +278,78 @@ def test_the_mirrored_hind_start_takes_the_opposite_drops_front_pair_reflected(d
     assert box.xs[:, 5].max() < 0 < xs[1:, 5].min()
 
 
+def test_infeasible_nodes_of_the_mirrored_hind_start_are_the_box_optimum(drop):
+    box, opposite_box = _box_start(drop), _box_start(opposite_drop(drop))
+    xs = opposite_box.xs.copy()
+    xs[10:20, 3] = 2.59  # the reflected hind knee at -2.59 rad, folded into its thigh
+    xs[30:35, 2] = 3.0  # the reflected hind hip at -3 rad, outside the box
+    opposite_box = dataclasses.replace(opposite_box, xs=xs)
+    expected = _unrepaired(box, opposite_box)["front + reflected hind"][0]
+    (xs, _), repaired = mirrored_hind_start(drop, box, opposite_box, compiled=False)
+    lim = drop.limits
+    joints = xs[:, 2:6]
+    assert np.all(joints >= lim.joint_lower) and np.all(joints <= lim.joint_upper)
+    functions = build_ocp_functions(drop, compiled=False)
+    assert np.asarray(functions.collision.map(len(xs))(joints.T)).min() >= 0
+    changed = np.flatnonzero(np.any(xs[1:] != expected[1:], axis=1)) + 1
+    assert len(changed) == repaired > 0 and {10, 30} <= set(changed)
+    np.testing.assert_array_equal(xs[changed], box.xs[changed])
+
+
 @pytest.mark.parametrize("options", [InteriorPointOptions(), ShootingOptions()], ids=["ip", "ipopt"])
-def test_the_mirrored_hind_multistart_shares_the_default_starts_box_solve(drop, options):
-    """Its default start is solved in two stages from one box solve, with the iterates of a plain cold solve."""
+def test_the_mirrored_hind_multistart_solves_each_box_once(drop, options, box_solves):
+    """The drop's box stage is its default start's, solved once: the default start's result is a plain
+    cold solve's (iterates, stats, options), and every solve and box solve is counted once in the totals."""
     plain = solve(drop, options, compiled=False)
+    box_solves.clear()
     best = solve_multistart(drop, starts=0, options=options, compiled=False, mirrored_hind=True)
+    assert [x0[0] for x0 in box_solves] == [drop.x0[0], -drop.x0[0]]
     runs = best.stats["starts"]
     assert [r["start"] for r in runs] == ["default", "mirrored hind"]
-    assert runs[0]["iterations"] == plain.iterations
-    assert runs[0]["cost"] == pytest.approx(plain.cost, rel=1e-12)
+    default = dict(runs[0], solve_time_s=None)
+    assert default == dict(multistart._run_summary("default", plain), solve_time_s=None)
     assert best.converged and best.cost == pytest.approx(min(r["cost"] for r in runs))
     opposite = best.stats["opposite_box"]
+    assert opposite["used"] and opposite["converged"]
     assert best.iterations == sum(r["iterations"] for r in runs) + opposite["iterations"]
     assert best.solve_time == pytest.approx(sum(r["solve_time_s"] for r in runs) + opposite["solve_time_s"])
+    if best.stats["kept_start"] == "default":
+        assert best.stats["options"] == plain.stats["options"]
+        assert best.stats["start"].keys() == plain.stats["start"].keys()
+        assert best.stats["start"]["cost"] == plain.stats["start"]["cost"]
 
 
-def test_the_mirrored_hind_multistart_from_rest_solves_the_box_too(drop):
+def test_the_mirrored_hind_and_symmetric_starts_share_the_box_solves(drop, box_solves):
+    best = solve_multistart(drop, starts=0, options=InteriorPointOptions(), compiled=False, symmetric=True,
+                            mirrored_hind=True)
+    assert [x0[0] for x0 in box_solves] == [drop.x0[0], -drop.x0[0]]  # the opposite drop's solve starts at its box
+    runs = best.stats["starts"]
+    assert [r["start"] for r in runs] == ["default", "mirrored hind", "reflected", "front + reflected hind",
+                                          "reflected front + hind"]
+    opposite = best.stats["opposite_drop"]
+    assert opposite["iterations"] > best.stats["opposite_box"]["iterations"]  # the box stage counted in it
+    assert best.iterations == sum(r["iterations"] for r in runs) + opposite["iterations"]
+
+
+def test_the_mirrored_hind_multistart_from_rest_counts_the_box_solve(drop):
     options = InteriorPointOptions(start="rest")
     best = solve_multistart(drop, starts=0, options=options, compiled=False, mirrored_hind=True)
     runs = best.stats["starts"]
     assert runs[0]["iterations"] == solve(drop, options, compiled=False).iterations
-    box = _box_optimum(drop)
-    assert best.iterations == (sum(r["iterations"] for r in runs) + box.iterations
+    assert best.iterations == (sum(r["iterations"] for r in runs) + _box_start(drop).iterations
                                + best.stats["opposite_box"]["iterations"])
 
 
+def test_a_level_drop_at_rest_is_its_own_opposite_box(box_solves):
+    drop = Problem(horizon=0.02)
+    best = solve_multistart(drop, starts=0, compiled=False, options=InteriorPointOptions(), mirrored_hind=True)
+    assert len(box_solves) == 1
+    assert best.iterations == sum(r["iterations"] for r in best.stats["starts"])
+
+
 @pytest.mark.parametrize("change, message", [
-    (lambda p: dataclasses.replace(p, limits=Limits.for_model(p.model, "paper")), "symmetric starts need a joint box"),
+    (lambda p: dataclasses.replace(p, limits=Limits.for_model(p.model, "paper")),
+     "mirrored-hind starts need a joint box"),
     (lambda p: dataclasses.replace(p, limits=dataclasses.replace(p.limits, self_collision_clearance=None)),
      "mirrored-hind start needs the self-collision constraint"),
     (lambda p: p.with_initial_state(np.r_[p.x0[:2], 0.778, -1.578, 0.2, -1.578, np.zeros(4)]),
@@ -299,3 +358,17 @@ def test_the_mirrored_hind_multistart_from_rest_solves_the_box_too(drop):
 def test_the_mirrored_hind_start_refuses_what_it_cannot_start(drop, change, message):
     with pytest.raises(SolverError, match=message):
         solve_multistart(change(drop), starts=0, compiled=False, mirrored_hind=True)
+
+
+def test_a_box_start_starts_only_the_cold_start_of_its_own_drop(drop):
+    box = _box_start(drop)
+    guess = drop.cold_start_guess()
+    for options in (InteriorPointOptions(), ShootingOptions()):
+        with pytest.raises(SolverError, match="box_start starts only a cold start"):
+            solve(drop, options, guess=guess, box_start=box, compiled=False)
+        with pytest.raises(SolverError, match="box_start starts only a cold start"):
+            solve(drop, dataclasses.replace(options, start="rest"), box_start=box, compiled=False)
+        with pytest.raises(SolverError, match="box_start is of another drop"):
+            solve(opposite_drop(drop), options, box_start=box, compiled=False)
+    with pytest.raises(SolverError, match="no box start"):
+        solve(drop, DDPOptions(), box_start=box, compiled=False)
