@@ -70,27 +70,17 @@ def test_multistart_lands_within_4_deg(pitch_deg, planar_model):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("starts", ["symmetric", "mirrored_hind"])
 @pytest.mark.parametrize("solver", ["ipopt", "ip"])
 @pytest.mark.parametrize("pitch_deg", [-90, 90])
-def test_symmetric_starts_land_within_4_deg(pitch_deg, solver, planar_model):
-    """The seed-free multi-start: the default start and the three symmetric ones (knees folding the other way)."""
+def test_seed_free_starts_land_within_4_deg(pitch_deg, solver, starts, planar_model):
+    """The default start and the three symmetric ones (knees folding the other way: five solves), or the
+    mirrored-hind one (the hind knees folding forwards: two solves and two box solves)."""
     problem = Problem(model=planar_model).with_initial_pitch(np.deg2rad(pitch_deg))
     options = InteriorPointOptions() if solver == "ip" else ShootingOptions(threads=2)
-    s = solve_multistart(problem, starts=0, options=options, symmetric=True)
+    s = solve_multistart(problem, starts=0, options=options, **{starts: True})
     assert s.converged and s.min_link_distance >= CLEARANCE - 1e-6
     assert abs(np.rad2deg(s.final_pitch)) <= 4.0
-    assert s.stats["opposite_drop"]["used"]
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("solver", ["ipopt", "ip"])
-@pytest.mark.parametrize("pitch_deg", [-90, 90])
-def test_the_mirrored_hind_start_lands_within_4_deg(pitch_deg, solver, planar_model):
-    """From the default start and the mirrored-hind one: two solves and two box solves."""
-    problem = Problem(model=planar_model).with_initial_pitch(np.deg2rad(pitch_deg))
-    options = InteriorPointOptions() if solver == "ip" else ShootingOptions(threads=2)
-    s = solve_multistart(problem, starts=0, options=options, mirrored_hind=True)
-    assert s.converged and s.min_link_distance >= CLEARANCE - 1e-6
-    assert abs(np.rad2deg(s.final_pitch)) <= 4.0
-    # the lower optima, whose hind knees fold forwards (docs/solver.md)
-    assert s.stats["kept_start"] == "mirrored hind" and s.xs[:, 5].max() > 2.0
+    assert s.stats["opposite_drop" if starts == "symmetric" else "opposite_box"]["used"]
+    # both reach lower optima than the default start's, whose hind knees fold forwards (docs/solver.md)
+    assert s.stats["kept_start"] != "default" and s.xs[:, 5].max() > 2.0
