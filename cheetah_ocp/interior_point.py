@@ -193,6 +193,22 @@ class InteriorPointOptions:
             "0.50 #2", line search failed after 55 iterations): converged to the optimum
             (1301.84) in 153 iterations with ``restart_mu`` 1e-2 (167 with 1e-3, 159 with 0.1).
         restart_mu: the barrier weight of a restart (of the scaled objective).
+        exact_after: with ``hessian="midpoint"``, after this many iterations at one barrier
+            weight the run goes on with the exact RK4 curvature and Jacobian (``"exact"``,
+            about twice the time an iteration) to its end; None never. Such a crawl is where
+            the midpoint step's curvature, an approximation of RK4's, is too coarse: without
+            armature (the paper model) the legs are fast. Measured on the 24 drops of
+            ``compare_solvers.py --set beyond`` (2026-12-22): 100 converged in 23 of 24
+            against 20 with None (the paper model in the mechanical box 5 of 6 against 2;
+            the hardware model 18 of 18 both ways). 7 hardware drops switched: 4 reached
+            the same optima in other numbers of iterations (the mechanical box's 150 deg
+            drop 681 against 693), 3 others: 9339.16 against 9344.48 (mechanical box, -170
+            deg), 2285.01 against 2194.80 (paper box, +90 deg; Ipopt's is 2281.43) and
+            13945.00 against 13893.84 (paper box, -170 deg). The 13 drops from -90 to 90 deg
+            never switch (cold, warm and warm with duals: 1050 / 456 / 392 iterations, as
+            with None); the 41 guesses of ``experiments/guess_study.py`` all converge either
+            way. With 30 (measured with a prototype) the paper model converged in 5 of 6,
+            but the +90 deg cold solve took 127 iterations against 107.
     """
 
     hessian: Hessian = "midpoint"
@@ -217,6 +233,7 @@ class InteriorPointOptions:
     screen_mu: float = 1e-4
     restarts: int = 3
     restart_mu: float = 1e-2
+    exact_after: int | None = 100
 
     def __post_init__(self) -> None:
         if self.hessian not in ("midpoint", "exact", "gauss_newton"):
@@ -235,6 +252,8 @@ class InteriorPointOptions:
         check_count("max_iter", self.max_iter)
         check_count("threads", self.threads, 1)
         check_count("restarts", self.restarts)
+        if self.exact_after is not None:
+            check_count("exact_after", self.exact_after, 1)
         check_positive(restart_mu=self.restart_mu)
         if not self.dual_floor >= 0:
             raise SolverError(f"dual_floor must be >= 0, got {self.dual_floor}")
@@ -323,13 +342,12 @@ class _Evaluator:
             return horizon_map(function, n, options.threads)
 
         self.step = Buffered(mapped(functions.step), [(N, nx), (N, nu)], [(N, nx)])
-        self.hessian = options.hessian
         shapes = [(N, nx), (N, nu), (N, nx)]
-        if self.hessian == "midpoint":
+        if options.hessian == "midpoint":
             self.step_derivatives = Buffered(mapped(_midpoint_derivatives(problem, functions, compiled)), shapes,
                                              [(N, nx), (N, nz, nx), (N, nz), (N, self.n_upper)])
         self.step_jac = Buffered(mapped(functions.step_jac), shapes[:2], [(N, nx), (N, nz, nx)])
-        if self.hessian == "exact":
+        if options.hessian != "gauss_newton":  # midpoint: for ``exact_after``
             self.step_hess = Buffered(mapped(functions.step_hess), shapes, [(N, self.n_upper)])
         self.mapped = mapped
         if nc:
@@ -343,7 +361,7 @@ class _Evaluator:
             self._on_nodes: dict[tuple, Buffered] = {}
         self.riccati, self.model = buffered_sweeps(*_sweeps(nx, nu, N, compiled), nx, nu, N)
 
-    def dynamics(self, xs: np.ndarray, us: np.ndarray, nu: np.ndarray,
+    def dynamics(self, xs: np.ndarray, us: np.ndarray, nu: np.ndarray, hessian: Hessian,
                  rk4_jacobian: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """RK4 steps (N, nx), the Newton system's Jacobians transposed (N, nz, nx), RK4's adjoint, the curvature.
 
@@ -351,13 +369,13 @@ class _Evaluator:
         ``rk4_jacobian``; the adjoint ``(dF/dz)' nu`` (N, nz) is RK4's; the curvature
         (N, n_upper) that of ``nu' F``, F as ``hessian`` says (zero for Gauss-Newton).
         """
-        if self.hessian == "midpoint":
+        if hessian == "midpoint":
             x_next, jac_t, adjoint, curvature = (out.copy() for out in self.step_derivatives(xs, us, nu))
             if rk4_jacobian:
                 jac_t = self.step_jac(xs, us)[1].copy()
             return x_next, jac_t, adjoint, curvature
         x_next, jac_t = (out.copy() for out in self.step_jac(xs, us))
-        curvature = (self.step_hess(xs, us, nu)[0].copy() if self.hessian == "exact" else
+        curvature = (self.step_hess(xs, us, nu)[0].copy() if hessian == "exact" else
                      np.zeros((self.N, self.n_upper)))
         return x_next, jac_t, (jac_t @ nu[:, :, None])[:, :, 0], curvature
 
@@ -464,6 +482,7 @@ class _InteriorPoint:
         self.N, self.nx, self.nu, self.nc = problem.N, problem.nx, problem.nu, functions.nc
         self.nz = self.nx + self.nu
         self.ev = _Evaluator(problem, functions, options, compiled)
+        self.hessian: Hessian = options.hessian  # of the current run: ``exact_after`` may switch it
         lim = problem.limits
         self.torque = lim.torque
         self.q_lower, self.q_upper = lim.joint_lower, lim.joint_upper
@@ -490,6 +509,7 @@ class _InteriorPoint:
         # (with the constraint values and cost gradient) at the iterates, the trials' in line_search
         self.timers = {"dynamics": 0.0, "margins": 0.0, "riccati": 0.0, "line_search": 0.0}
         self.counts = {"riccati_sweeps": 0, "trial_points": 0, "mu_updates": 0, "feasibility_steps": 0, "restarts": 0,
+                       "exact_iterations": 0,
                        "margin_hessians": 0, "midpoint_line_search_failures": 0, "margin_evaluations": 0,
                        "admitted_margins": 0, "screen_failures": 0}
 
@@ -526,7 +546,8 @@ class _InteriorPoint:
         """
         start = time.perf_counter()
         fns, N, nu = self.functions, self.N, self.nu
-        x_next, jac_t, adjoint, dyn_curvature = self.ev.dynamics(p.xs[:-1], p.us, p.nu_dyn, rk4_jacobian)
+        x_next, jac_t, adjoint, dyn_curvature = self.ev.dynamics(p.xs[:-1], p.us, p.nu_dyn, self.hessian,
+                                                                 rk4_jacobian)
         self.timers["dynamics"] += time.perf_counter() - start
         start = time.perf_counter()
         q = p.xs[1:, JOINT_ANGLES]
@@ -539,7 +560,7 @@ class _InteriorPoint:
         lin = {
             "gaps": x_next - p.xs[1:],
             "jac_t": jac_t,
-            "rk4_jacobian": rk4_jacobian or self.ev.hessian != "midpoint",
+            "rk4_jacobian": rk4_jacobian or self.hessian != "midpoint",
             "adjoint": adjoint,
             # what makes the Newton system's fixed point RK4's KKT point (zero with RK4's Jacobians)
             "correction": adjoint - (jac_t @ p.nu_dyn[:, :, None])[:, :, 0],
@@ -940,6 +961,8 @@ class _InteriorPoint:
         if mu <= self.options.screen_mu:
             self.screen_out(p, c_q)
         self.delta = self.delta_last = 0.0
+        self.hessian = self.options.hessian
+        at_mu = 0  # iterations at the current barrier weight
         filter_ = _Filter()
         status, converged, iterations = "max_iter", False, 0
         mu_final = self.options.tol / 10
@@ -958,6 +981,7 @@ class _InteriorPoint:
                 filter_.reset()
                 continue
             while mu > mu_final and barrier_error <= 10 * mu:  # Fiacco-McCormick
+                at_mu = 0
                 mu = max(mu_final, min(self.options.mu_factor * mu, mu**self.options.mu_superlinear))
                 self.counts["mu_updates"] += 1
                 filter_.reset()
@@ -985,6 +1009,11 @@ class _InteriorPoint:
                 self.counts["midpoint_line_search_failures"] += 1
                 continue  # the same iteration again
             iterations += 1
+            at_mu += 1
+            if self.hessian != self.options.hessian:
+                self.counts["exact_iterations"] += 1
+            elif self.hessian == "midpoint" and at_mu == self.options.exact_after:
+                self.hessian = "exact"  # a crawl: the midpoint curvature may be too coarse here
             if found is None:
                 rescue = self.feasibility_step(p, lin, mu, margin_curvature, tau)
                 if rescue is not None:

@@ -289,8 +289,8 @@ def test_evaluator_returns_each_hessians_dynamics_derivatives(hessian, easy, fun
     rng = np.random.default_rng(4)
     xs = easy.x0 + rng.normal(scale=0.2, size=(easy.N, 10))
     us, nu = rng.uniform(-20.0, 20.0, (easy.N, 4)), rng.normal(size=(easy.N, 10))
-    x_next, jac_t, adjoint, curvature = evaluator.dynamics(xs, us, nu)
-    rk4s_next, rk4s_jac_t, rk4s_adjoint, rk4s_curvature = evaluator.dynamics(xs, us, nu, rk4_jacobian=True)
+    x_next, jac_t, adjoint, curvature = evaluator.dynamics(xs, us, nu, hessian)
+    rk4s_next, rk4s_jac_t, rk4s_adjoint, rk4s_curvature = evaluator.dynamics(xs, us, nu, hessian, rk4_jacobian=True)
     for a, b in ((x_next, rk4s_next), (adjoint, rk4s_adjoint), (curvature, rk4s_curvature)):
         np.testing.assert_array_equal(a, b)  # only the Jacobian changes
     rows, cols = upper_triangle(14)
@@ -334,6 +334,29 @@ def test_the_end_game_takes_rk4s_jacobian(easy, monkeypatch):
     assert flags.index(True) > 0 and all(flags[flags.index(True):])  # from some iteration on, to the end
     for flag, correction, adjoint in calls[1:]:  # (the first iterate has no multipliers yet)
         assert correction < 1e-12 * adjoint if flag else correction > 1e-9 * adjoint  # measured 1e-16; 5e-8 to 5e-7
+
+
+def test_a_crawl_at_one_barrier_weight_switches_to_the_exact_curvature(boxed, ip, monkeypatch):
+    """After ``exact_after`` iterations at one barrier weight the run goes on with RK4's curvature and
+    Jacobian (``hessian="exact"``) to its end, and reaches the same optimum; by default (100) these
+    drops never switch."""
+    assert ip["boxed"].stats["exact_iterations"] == 0
+    options = InteriorPointOptions(exact_after=2)
+    solver = _solver(boxed, options, compiled=True)
+    linearise, used = solver.linearise, []
+
+    def recording(p, rk4_jacobian=False):
+        lin = linearise(p, rk4_jacobian)
+        used.append((solver.hessian, lin["rk4_jacobian"]))
+        return lin
+
+    monkeypatch.setattr(solver, "linearise", recording)
+    solution = solve_interior_point(boxed, options)
+    assert solution.converged
+    first = [hessian for hessian, _ in used].index("exact")
+    assert first >= 2 and all(hessian == "exact" and rk4 for hessian, rk4 in used[first:])
+    assert solution.stats["exact_iterations"] == len(used) - first - 1  # the last linearisation only checks
+    assert solution.cost == pytest.approx(ip["boxed"].cost, rel=1e-7)
 
 
 def test_a_failed_line_search_of_the_midpoint_step_retries_with_rk4s_jacobian(easy, monkeypatch):
@@ -757,6 +780,8 @@ def test_bad_duals_are_refused(easy, ip):
     ({"threads": 0}, "threads must be an integer >= 1"),
     ({"restarts": -1}, "restarts must be an integer >= 0"),
     ({"restart_mu": 0.0}, "restart_mu must be a positive finite number"),
+    ({"exact_after": 0}, "exact_after must be an integer >= 1"),
+    ({"exact_after": 2.5}, "exact_after must be an integer >= 1"),
 ])
 def test_bad_options_are_refused(options, message):
     with pytest.raises(SolverError, match=message):
