@@ -51,7 +51,8 @@ class BoxStart:
         iterations: the solver's iterations.
         solve_time: the solver's wall time [s].
         cost: the cost of (xs, us).
-        timings: the interior point's time per part [s], or None.
+        details: the interior point's final KKT errors and barrier weight, time per part
+            [s] (``timings_s``) and counters, or None.
     """
 
     xs: np.ndarray
@@ -61,7 +62,7 @@ class BoxStart:
     iterations: int
     solve_time: float
     cost: float
-    timings: dict | None = None
+    details: dict | None = None
 
     @property
     def final_pitch(self) -> float:
@@ -73,7 +74,7 @@ class BoxStart:
         """As a solution's ``stats["start"]`` holds it (times in s)."""
         stats = {"box": "collision_free", "status": self.status, "converged": self.converged,
                  "iterations": self.iterations, "solve_time_s": self.solve_time, "cost": self.cost}
-        return stats if self.timings is None else {**stats, "timings_s": self.timings}
+        return stats if self.details is None else {**stats, **self.details}
 
 
 def check_box_start(problem: Problem, box_start: BoxStart | None, guess: Guess | None, start: str) -> None:

@@ -26,7 +26,8 @@ stages are one mapped call of the compiled stage functions. Nothing runs in Pyth
   collision-free box came within 5e-8 of the tolerance, then wandered until ``max_iter``).
   It also does so for the rest of the solve once a line search finds no acceptable trial
   of the midpoint Jacobian's step (that iteration is then taken again, before any
-  feasibility step).
+  feasibility step). After ``exact_after`` iterations at one barrier weight (a crawl) the
+  run takes RK4's curvature too, as ``"exact"`` does, to its end.
   The four are one compiled Function, the midpoint step's derivatives by the chain rule
   through the midpoint: 32.3k instructions a stage (46.1k with CasADi's derivatives of the
   composed step, both with common subexpressions merged; 79.1k with RK4's Jacobian). Regularised by ``delta I`` until
@@ -56,6 +57,7 @@ stages are one mapped call of the compiled stage functions. Nothing runs in Pyth
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import time
 from dataclasses import dataclass
 from typing import Literal
@@ -194,21 +196,23 @@ class InteriorPointOptions:
             (1301.84) in 153 iterations with ``restart_mu`` 1e-2 (167 with 1e-3, 159 with 0.1).
         restart_mu: the barrier weight of a restart (of the scaled objective).
         exact_after: with ``hessian="midpoint"``, after this many iterations at one barrier
-            weight the run goes on with the exact RK4 curvature and Jacobian (``"exact"``,
-            about twice the time an iteration) to its end; None never. Such a crawl is where
+            weight (counted again after each decrease and restart) the run goes on with the
+            exact RK4 curvature and Jacobian (``"exact"``, about twice the time an
+            iteration) to its end, restarts included; None never. Each stage of a cold start
+            (the collision-free box's too) is a run of its own. Such a crawl is where
             the midpoint step's curvature, an approximation of RK4's, is too coarse: without
             armature (the paper model) the legs are fast. Measured on the 24 drops of
             ``compare_solvers.py --set beyond`` (2026-12-22): 100 converged in 23 of 24
             against 20 with None (the paper model in the mechanical box 5 of 6 against 2;
-            the hardware model 18 of 18 both ways). 7 hardware drops switched: 4 reached
-            the same optima in other numbers of iterations (the mechanical box's 150 deg
+            the hardware model 18 of 18 both ways). 7 hardware drops took other numbers of
+            iterations (a switch in one of their stages): 4 reached the same optima (the mechanical box's 150 deg
             drop 681 against 693), 3 others: 9339.16 against 9344.48 (mechanical box, -170
             deg), 2285.01 against 2194.80 (paper box, +90 deg; Ipopt's is 2281.43) and
             13945.00 against 13893.84 (paper box, -170 deg). The 13 drops from -90 to 90 deg
             never switch (cold, warm and warm with duals: 1050 / 456 / 392 iterations, as
             with None); the 41 guesses of ``experiments/guess_study.py`` all converge either
             way. With 30 (measured with a prototype) the paper model converged in 5 of 6,
-            but the +90 deg cold solve took 127 iterations against 107.
+            but the hardware model's +90 deg cold solve took 127 iterations against 107.
     """
 
     hessian: Hessian = "midpoint"
@@ -252,8 +256,9 @@ class InteriorPointOptions:
         check_count("max_iter", self.max_iter)
         check_count("threads", self.threads, 1)
         check_count("restarts", self.restarts)
-        if self.exact_after is not None:
-            check_count("exact_after", self.exact_after, 1)
+        if self.exact_after is not None and (isinstance(self.exact_after, bool) or not isinstance(
+                self.exact_after, numbers.Integral) or self.exact_after < 1):
+            raise SolverError(f"exact_after must be an integer >= 1 or None, got {self.exact_after!r}")
         check_positive(restart_mu=self.restart_mu)
         if not self.dual_floor >= 0:
             raise SolverError(f"dual_floor must be >= 0, got {self.dual_floor}")
@@ -509,9 +514,8 @@ class _InteriorPoint:
         # (with the constraint values and cost gradient) at the iterates, the trials' in line_search
         self.timers = {"dynamics": 0.0, "margins": 0.0, "riccati": 0.0, "line_search": 0.0}
         self.counts = {"riccati_sweeps": 0, "trial_points": 0, "mu_updates": 0, "feasibility_steps": 0, "restarts": 0,
-                       "exact_iterations": 0,
-                       "margin_hessians": 0, "midpoint_line_search_failures": 0, "margin_evaluations": 0,
-                       "admitted_margins": 0, "screen_failures": 0}
+                       "exact_iterations": 0, "margin_hessians": 0, "midpoint_line_search_failures": 0,
+                       "margin_evaluations": 0, "admitted_margins": 0, "screen_failures": 0}
 
     def reset_caches(self) -> None:
         """Forget the margins and Hessians kept from earlier iterates (a new run): every margin working."""
@@ -994,6 +998,7 @@ class _InteriorPoint:
             step = self.regularised_step(p, lin, mu, self.condense(p, lin, mu, margin_curvature))
             if step is None and restarts < self.options.restarts:
                 restarts, mu, rk4_jacobian = restarts + 1, self.restart(p, lin, mu, filter_), False
+                at_mu = 0
                 continue
             if step is None:
                 status = "regularisation_limit"
@@ -1026,6 +1031,7 @@ class _InteriorPoint:
                       f"alpha {found[0] if found else 0:.2e} / {alpha_max:.2e}")
             if found is None and restarts < self.options.restarts:
                 restarts, mu, rk4_jacobian = restarts + 1, self.restart(p, lin, mu, filter_), False
+                at_mu = 0
                 continue
             if found is None:
                 status = "line_search_failed"
@@ -1107,6 +1113,7 @@ def _solver(problem: Problem, options: InteriorPointOptions, compiled: bool) -> 
         _SOLVERS[key] = _InteriorPoint(problem, ocp_functions(problem, compiled), options, compiled)
     solver = _SOLVERS[key]
     solver.options = options
+    solver.hessian = options.hessian
     solver.timers = dict.fromkeys(solver.timers, 0.0)
     solver.counts = dict.fromkeys(solver.counts, 0)
     return solver
@@ -1152,7 +1159,8 @@ def solve_interior_point(
         The ``Solution`` (``solver="ip"``, ``duals`` its multipliers); ``converged``
         is True only when the KKT error met ``tol``. ``stats`` holds the final KKT errors, the barrier
         weight, the time per part [s] (``timings_s``: ``dynamics``, ``margins``, ``riccati``,
-        ``line_search``) and counters of the last stage, and
+        ``line_search``) and counters of the last stage (``exact_iterations``: iterations after an
+        ``exact_after`` switch), and
         ``start``, the first stage's, when the cold start solved the collision-free box first;
         ``repaired_nodes``, how many of a guess's nodes were repaired; ``margin_evaluations``
         (node, pair) margins evaluated, ``admitted_margins`` screened ones that joined again,
@@ -1212,7 +1220,7 @@ def collision_free_box_start(problem: Problem, options: InteriorPointOptions = I
     box, outcome, details = _run(inner, dataclasses.replace(options, tol=options.box_start_tol), compiled,
                                  xs, us, options.mu_init)
     return BoxStart(box.xs, box.us, outcome["status"], outcome["converged"], outcome["iterations"],
-                    outcome["solve_time_s"], outcome["cost"], details["timings_s"])
+                    outcome["solve_time_s"], outcome["cost"], details)
 
 
 def _run(problem: Problem, options: InteriorPointOptions, compiled: bool, xs: np.ndarray, us: np.ndarray,

@@ -338,25 +338,37 @@ def test_the_end_game_takes_rk4s_jacobian(easy, monkeypatch):
 
 def test_a_crawl_at_one_barrier_weight_switches_to_the_exact_curvature(boxed, ip, monkeypatch):
     """After ``exact_after`` iterations at one barrier weight the run goes on with RK4's curvature and
-    Jacobian (``hessian="exact"``) to its end, and reaches the same optimum; by default (100) these
-    drops never switch."""
+    Jacobian to its end (the derivatives of ``hessian="exact"``: RK4's Hessian, no adjoint correction),
+    and reaches the same optimum; by default (100) this drop never switches."""
     assert ip["boxed"].stats["exact_iterations"] == 0
     options = InteriorPointOptions(exact_after=2)
     solver = _solver(boxed, options, compiled=True)
-    linearise, used = solver.linearise, []
+    regularised_step, steps = solver.regularised_step, []
 
-    def recording(p, rk4_jacobian=False):
-        lin = linearise(p, rk4_jacobian)
-        used.append((solver.hessian, lin["rk4_jacobian"]))
-        return lin
+    def recording(p, lin, mu, system):
+        exact_curvature = solver.ev.step_hess(p.xs[:-1], p.us, p.nu_dyn)[0]
+        steps.append((mu, solver.hessian, np.abs(lin["dyn_curvature"] - exact_curvature).max(),
+                      np.abs(lin["correction"]).max(), np.abs(lin["adjoint"]).max()))
+        return regularised_step(p, lin, mu, system)
 
-    monkeypatch.setattr(solver, "linearise", recording)
+    monkeypatch.setattr(solver, "regularised_step", recording)
     solution = solve_interior_point(boxed, options)
-    assert solution.converged
-    first = [hessian for hessian, _ in used].index("exact")
-    assert first >= 2 and all(hessian == "exact" and rk4 for hessian, rk4 in used[first:])
-    assert solution.stats["exact_iterations"] == len(used) - first - 1  # the last linearisation only checks
+    assert solution.converged and solution.stats["restarts"] == 0
+    assert solution.stats["midpoint_line_search_failures"] == 0  # one step an iteration
+    weights, hessians = [w for w, *_ in steps], [h for _, h, *_ in steps]
+    first = hessians.index("exact")
+    # the switch follows the first two iterations at one barrier weight, and holds to the end
+    pairs = [k for k in range(1, len(steps)) if weights[k] == weights[k - 1]]
+    assert first == pairs[0] + 1 and set(hessians[first:]) == {"exact"}
+    assert solution.stats["exact_iterations"] == len(steps) - first
+    for _, hessian, curvature_gap, correction, adjoint in steps[1:]:  # (the first iterate has no multipliers)
+        if hessian == "exact":
+            assert curvature_gap == 0.0 and correction < 1e-12 * adjoint
+        else:
+            assert curvature_gap > 0.0
     assert solution.cost == pytest.approx(ip["boxed"].cost, rel=1e-7)
+    # the cached solver starts its next run with the options' curvature again
+    assert _solver(boxed, InteriorPointOptions(), compiled=True).hessian == "midpoint"
 
 
 def test_a_failed_line_search_of_the_midpoint_step_retries_with_rk4s_jacobian(easy, monkeypatch):
