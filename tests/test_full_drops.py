@@ -52,8 +52,8 @@ def test_default_problem_lands_within_5_deg(pitch_deg, solver, planar_model):
     -90,
     pytest.param(90, marks=pytest.mark.xfail(reason=(
         "known gap: the default start reaches the +4.39 deg optimum (cost 1555.9); the best of five "
-        "random starts (seed 0) and the symmetric starts land +3.61 (cost 1361.0, the next tests; "
-        "docs/solver.md)"))),
+        "random starts (seed 0), the symmetric starts and the mirrored-hind start land +3.55 to +3.61 "
+        "(cost 1361.0-1361.5, the next tests; docs/solver.md)"))),
 ])
 def test_default_problem_lands_within_4_deg(pitch_deg, planar_model):
     _, s = _solve(planar_model, pitch_deg, "mechanical")
