@@ -57,7 +57,6 @@ stages are one mapped call of the compiled stage functions. Nothing runs in Pyth
 from __future__ import annotations
 
 import dataclasses
-import numbers
 import time
 from dataclasses import dataclass
 from typing import Literal
@@ -256,9 +255,8 @@ class InteriorPointOptions:
         check_count("max_iter", self.max_iter)
         check_count("threads", self.threads, 1)
         check_count("restarts", self.restarts)
-        if self.exact_after is not None and (isinstance(self.exact_after, bool) or not isinstance(
-                self.exact_after, numbers.Integral) or self.exact_after < 1):
-            raise SolverError(f"exact_after must be an integer >= 1 or None, got {self.exact_after!r}")
+        if self.exact_after is not None:
+            check_count("exact_after", self.exact_after, 1)
         check_positive(restart_mu=self.restart_mu)
         if not self.dual_floor >= 0:
             raise SolverError(f"dual_floor must be >= 0, got {self.dual_floor}")
@@ -487,7 +485,7 @@ class _InteriorPoint:
         self.N, self.nx, self.nu, self.nc = problem.N, problem.nx, problem.nu, functions.nc
         self.nz = self.nx + self.nu
         self.ev = _Evaluator(problem, functions, options, compiled)
-        self.hessian: Hessian = options.hessian  # of the current run: ``exact_after`` may switch it
+        self.hessian: Hessian = options.hessian  # the run's (reset by _solver); exact_after may switch it
         lim = problem.limits
         self.torque = lim.torque
         self.q_lower, self.q_upper = lim.joint_lower, lim.joint_upper
@@ -965,7 +963,6 @@ class _InteriorPoint:
         if mu <= self.options.screen_mu:
             self.screen_out(p, c_q)
         self.delta = self.delta_last = 0.0
-        self.hessian = self.options.hessian
         at_mu = 0  # iterations at the current barrier weight
         filter_ = _Filter()
         status, converged, iterations = "max_iter", False, 0

@@ -315,8 +315,10 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
     if mirrored_hind:
         box = collision_free_box_start(problem, options, compiled)
         opposite_box = box if own_opposite else collision_free_box_start(mirror_problem, options, compiled)
-        side = [b for b, started in ((box, shared), (opposite_box, own_opposite or (shared and symmetric)))
-                if not started]
+        if not shared:  # the default start begins elsewhere
+            side.append(box)
+        if not (own_opposite or (shared and symmetric)):  # no solve of the opposite drop begins at it
+            side.append(opposite_box)
 
     def cold(drop: Problem, box_start: BoxStart | None) -> Solution:
         """The drop's default cold start, from its box start when solved already."""
@@ -336,8 +338,9 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
             solutions.append(solve(problem, mirrored_options, guess=guess, compiled=compiled))
             summary.append({**_run_summary("mirrored hind", solutions[-1]), "repaired_nodes": count})
     if symmetric:
-        opposite = default if own_opposite else cold(mirror_problem, opposite_box)
-        if opposite is not default:
+        opposite = default
+        if not own_opposite:
+            opposite = cold(mirror_problem, opposite_box)
             extra.append(opposite)
         used = default.converged and opposite.converged
         stats["opposite_drop"] = {**_run_summary("opposite drop", opposite), "used": used}
