@@ -6,12 +6,21 @@ its Jacobian, the Hessian of the Lagrangian) are compiled with the system's C
 compiler into ``$CHEETAH_OCP_CACHE`` (default ``~/.cache/cheetah_ocp``), named by
 the hash of their C source, so a model is compiled once per machine. Nothing is
 downloaded. Without a C compiler the Functions are used as they are.
+
+Generating the C source to hash it means building the SX Functions first, which takes
+seconds for the default problem. ``compiled_parts`` skips that too: a part of the stage
+functions (the dynamics', the self-collision margins', ...) is recorded under the key of
+what it is built from (its spec, the package's source, the versions of CasADi, Pinocchio
+and coal, the compiler and its flags), and a later process loads the recorded libraries
+without building the part.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
+import json
 import os
 import platform
 import shutil
@@ -19,9 +28,12 @@ import subprocess
 import tempfile
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 
 import casadi as ca
+import coal
+import pinocchio
 
 
 def cache_dir() -> Path:
@@ -115,8 +127,30 @@ def compiled_library(source: Path, name: str, flags: tuple[str, ...] = DEFAULT_F
     return compiled_libraries([(source, name)], flags)[0]
 
 
-def compile_libraries(groups: list[tuple[list[ca.Function], str]],
-                      flags: tuple[str, ...] = DEFAULT_FLAGS) -> list[list[ca.Function]]:
+Groups = list[tuple[list[ca.Function], str]]
+
+
+def _generated_libraries(groups: Groups, flags: tuple[str, ...]) -> list[Path]:
+    """The C of each group generated and compiled (``compiled_libraries``): the libraries' paths."""
+    with tempfile.TemporaryDirectory() as tmp:
+        sources = []
+        for functions, name in groups:
+            generator = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+            for function in functions:
+                generator.add(function)
+            sources.append((Path(generator.generate(tmp + os.sep)), name))
+        return compiled_libraries(sources, flags)
+
+
+def _loaded(names: list[str], library: Path) -> list[ca.Function]:
+    return [ca.external(name, str(library)) for name in names]
+
+
+def _no_compiler_warning() -> None:
+    warnings.warn("no C compiler found: CasADi Functions run in the virtual machine (slower)", stacklevel=3)
+
+
+def compile_libraries(groups: Groups, flags: tuple[str, ...] = DEFAULT_FLAGS) -> list[list[ca.Function]]:
     """Compile groups of CasADi Functions to C, a library per group (concurrently), or load them from the cache.
 
     Args:
@@ -127,18 +161,79 @@ def compile_libraries(groups: list[tuple[list[ca.Function], str]],
         Per group, external Functions in the same order, or the inputs when no compiler exists.
     """
     if compiler() is None:
-        warnings.warn("no C compiler found: CasADi Functions run in the virtual machine (slower)", stacklevel=2)
+        _no_compiler_warning()
         return [functions for functions, _ in groups]
-    with tempfile.TemporaryDirectory() as tmp:
-        sources = []
-        for functions, name in groups:
-            generator = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-            for function in functions:
-                generator.add(function)
-            sources.append((Path(generator.generate(tmp + os.sep)), name))
-        libraries = compiled_libraries(sources, flags)
-    return [[ca.external(function.name(), str(library)) for function in functions]
+    libraries = _generated_libraries(groups, flags)
+    return [_loaded([f.name() for f in functions], library)
             for (functions, _), library in zip(groups, libraries, strict=True)]
+
+
+@functools.cache
+def _package_digest() -> str:
+    """Hash of the package's Python source and of the versions of the libraries the parts are built with."""
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).resolve().parent.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    digest.update(" ".join([ca.__version__, pinocchio.__version__, coal.__version__]).encode())
+    return digest.hexdigest()
+
+
+def _record_path(spec: dict, flags: tuple[str, ...], cc: str) -> Path:
+    key = json.dumps({"spec": spec, "package": _package_digest(), "flags": flags, "cc": cc,
+                      "machine": _machine_id()}, sort_keys=True)
+    return cache_dir() / f"record_{hashlib.sha256(key.encode()).hexdigest()[:16]}.json"
+
+
+def _recorded(path: Path) -> tuple[list[list[ca.Function]], dict] | None:
+    """The libraries and notes of a record, or None when it or one of its libraries is missing or unreadable."""
+    try:
+        record = json.loads(path.read_text())
+        libraries = [(entry["functions"], cache_dir() / entry["library"]) for entry in record["libraries"]]
+        notes = record["notes"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if not all(library.is_file() for _, library in libraries):
+        return None
+    return [_loaded(names, library) for names, library in libraries], notes
+
+
+Part = tuple[dict, Callable[[], tuple[Groups, dict]]]
+
+
+def compiled_parts(parts: list[Part],
+                   flags: tuple[str, ...] = DEFAULT_FLAGS) -> list[tuple[list[list[ca.Function]], dict]]:
+    """Each part's Functions compiled (``compile_libraries``), loaded from its record when there is one.
+
+    A part is ``(spec, build)``: ``spec`` (JSON) names what it is built from; ``build()``
+    returns its groups of Functions (as ``compile_libraries`` takes them) and notes (JSON)
+    to keep with them. A part recorded under the same spec, package source, library
+    versions, compiler, flags and machine (``_record_path``) is loaded without calling
+    ``build``. The others are built, compiled together (concurrently) and recorded
+    (written atomically). Without a C compiler every part is built and used as it is.
+
+    Returns:
+        Per part, its groups' Functions (external, or the built ones without a compiler) and its notes.
+    """
+    cc = compiler()
+    if cc is None:
+        _no_compiler_warning()
+        return [([functions for functions, _ in groups], notes) for groups, notes in (build() for _, build in parts)]
+    paths = [_record_path(spec, flags, cc) for spec, _ in parts]
+    found = [_recorded(path) for path in paths]
+    missing = [k for k, done in enumerate(found) if done is None]
+    built = {k: parts[k][1]() for k in missing}
+    groups = [group for k in missing for group in built[k][0]]
+    libraries = iter(_generated_libraries(groups, flags) if groups else [])
+    for k in missing:
+        part_groups, notes = built[k]
+        made = [(functions, next(libraries)) for functions, _ in part_groups]
+        record = {"libraries": [{"library": library.name, "functions": [f.name() for f in functions]}
+                                for functions, library in made], "notes": notes}
+        partial = paths[k].with_suffix(f".{os.getpid()}.tmp")
+        partial.write_text(json.dumps(record))
+        partial.replace(paths[k])
+        found[k] = ([_loaded([f.name() for f in functions], library) for functions, library in made], notes)
+    return found
 
 
 def compile_functions(functions: list[ca.Function], name: str,
@@ -156,7 +251,8 @@ def compile_functions(functions: list[ca.Function], name: str,
     return compile_libraries([(functions, name)], flags)[0]
 
 
-def compiled_mapaccums(stages: list[ca.Function], N: int, name: str | None) -> list[ca.Function]:
+def compiled_mapaccums(stages: Callable[[], list[ca.Function]], N: int, name: str | None,
+                       spec: dict | None = None) -> list[ca.Function]:
     """Each stage Function's ``mapaccum`` over N stages, compiled to C as one loop (cached), or as it is.
 
     A mapaccum of a compiled stage runs its loop in CasADi's virtual machine, one call of
@@ -167,9 +263,16 @@ def compiled_mapaccums(stages: list[ca.Function], N: int, name: str | None) -> l
     both takes about 2 s, once per N.
 
     Args:
-        stages: SX (or MX) stage Functions with distinct names.
+        stages: builds the SX (or MX) stage Functions, with distinct names (not called
+            when the compiled loops are recorded, ``compiled_parts``).
         N: number of stages.
         name: library name prefix; None keeps the mapaccums in the virtual machine.
+        spec: what the stages are built from (JSON), with N and the name the record's key.
     """
-    functions = [stage.mapaccum(N) for stage in stages]
-    return compile_functions(functions, f"{name}_n{N}") if name is not None else functions
+    def build() -> tuple[Groups, dict]:
+        return [([stage.mapaccum(N) for stage in stages()], f"{name}_n{N}")], {}
+
+    if name is None:
+        return [stage.mapaccum(N) for stage in stages()]
+    (functions,), _ = compiled_parts([({"part": name, "N": N, **(spec or {})}, build)])[0]
+    return functions

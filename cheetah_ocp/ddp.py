@@ -263,9 +263,12 @@ def _sweeps(problem: Problem, functions: OcpFunctions, box_iter: int, compiled: 
     """The Riccati sweep, the rollout and the model's rollout over the horizon, built (and compiled) once."""
     key = (problem.fingerprint(), box_iter, compiled)
     if key not in _SWEEPS:
-        stages = [riccati_stage(problem.nx, problem.nu, box_iter), rollout_stage(problem, functions),
-                  model_stage(problem.nx, problem.nu)]
-        _SWEEPS[key] = compiled_mapaccums(stages, problem.N, "cheetah_ocp_ddp" if compiled else None)
+        def stages() -> list[ca.Function]:
+            return [riccati_stage(problem.nx, problem.nu, box_iter), rollout_stage(problem, functions),
+                    model_stage(problem.nx, problem.nu)]
+
+        _SWEEPS[key] = compiled_mapaccums(stages, problem.N, "cheetah_ocp_ddp" if compiled else None,
+                                          {"problem": problem.fingerprint(), "box_iter": box_iter})
     return _SWEEPS[key]
 
 

@@ -65,7 +65,7 @@ import casadi as ca
 import numpy as np
 
 from cheetah_ocp.checks import check_count, check_positive
-from cheetah_ocp.codegen import compile_functions, compiled_mapaccums
+from cheetah_ocp.codegen import compiled_mapaccums, compiled_parts
 from cheetah_ocp.dynamics import MIDPOINT_TABLEAU, explicit_rk_derivatives, rk4
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.guesses import (
@@ -285,8 +285,8 @@ def _sweeps(nx: int, nu: int, N: int, compiled: bool) -> list[ca.Function]:
     """The Riccati sweep and the linear rollout (no box on the inputs) over N stages, built (and compiled) once."""
     key = (nx, nu, N, compiled)
     if key not in _SWEEPS:
-        _SWEEPS[key] = compiled_mapaccums([riccati_stage(nx, nu, box_iter=None), model_stage(nx, nu)], N,
-                                          "cheetah_ocp_ip" if compiled else None)
+        _SWEEPS[key] = compiled_mapaccums(lambda: [riccati_stage(nx, nu, box_iter=None), model_stage(nx, nu)], N,
+                                          "cheetah_ocp_ip" if compiled else None, {"nx": nx, "nu": nu})
     return _SWEEPS[key]
 
 
@@ -307,16 +307,24 @@ def _midpoint_derivatives(problem: Problem, functions: OcpFunctions, compiled: b
     """
     key = (problem.model_fingerprint(), problem.dt, compiled)
     if key not in _MIDPOINT:
-        nx, nu, dt, f = problem.nx, problem.nu, problem.dt, functions.dynamics.f
-        x, u, lam = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("nu", nx)
-        z = ca.vertcat(x, u)
-        _, jac_midpoint, hess = explicit_rk_derivatives(f, x, u, lam, dt, MIDPOINT_TABLEAU)
-        x_next = rk4(f, x, u, dt)
-        function = ca.Function("cat_step_adjoint_midpoint_derivatives", [x, u, lam],
-                               [x_next, jac_midpoint, ca.jtimes(x_next, z, lam, True),
-                                upper_entries(hess, nx + nu)],
-                               ["x", "u", "nu"], ["x_next", "jac_midpoint", "adjoint", "hess_upper"], {"cse": True})
-        _MIDPOINT[key] = compile_functions([function], "cheetah_ocp_midpoint")[0] if compiled else function
+        def build() -> tuple[list[tuple[list[ca.Function], str]], dict]:
+            nx, nu, dt, f = problem.nx, problem.nu, problem.dt, functions.dynamics.f
+            x, u, lam = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("nu", nx)
+            z = ca.vertcat(x, u)
+            _, jac_midpoint, hess = explicit_rk_derivatives(f, x, u, lam, dt, MIDPOINT_TABLEAU)
+            x_next = rk4(f, x, u, dt)
+            function = ca.Function("cat_step_adjoint_midpoint_derivatives", [x, u, lam],
+                                   [x_next, jac_midpoint, ca.jtimes(x_next, z, lam, True),
+                                    upper_entries(hess, nx + nu)], ["x", "u", "nu"],
+                                   ["x_next", "jac_midpoint", "adjoint", "hess_upper"], {"cse": True})
+            return [([function], "cheetah_ocp_midpoint")], {}
+
+        spec = {"part": "midpoint", "model": problem.model_fingerprint(), "dt": problem.dt}
+        if compiled:  # loaded without building it when recorded
+            (functions,), _ = compiled_parts([(spec, build)])[0]
+        else:
+            ((functions, _),), _ = build()
+        _MIDPOINT[key] = functions[0]
     return _MIDPOINT[key]
 
 

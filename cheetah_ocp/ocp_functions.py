@@ -4,19 +4,23 @@ Built once per problem structure from ``dynamics.falling_cat_dynamics``, the pro
 weights and its self-collision clearance, as SX Functions of one stage, optionally
 compiled to C (``codegen``). Solvers evaluate them for all stages at once with ``map``
 (``horizon_map``): Ipopt/FATROP through an MX graph of one stage, the interior point and
-DDP numerically.
+DDP numerically. Compiled, they are loaded from the records of ``codegen.compiled_parts``
+when there are some, and the symbolic graphs (``dynamics``, ``step_graph``,
+``collision_graph``) are built only when asked for.
 """
 
 from __future__ import annotations
 
+import json
+from abc import ABC, abstractmethod
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TypeVar
 
 import casadi as ca
 import numpy as np
 
-from cheetah_ocp.codegen import compile_libraries
+from cheetah_ocp.codegen import Groups, compiled_parts
 from cheetah_ocp.collision_constraints import CollisionConstraints
 from cheetah_ocp.dynamics import RK4_TABLEAU, FallingCatDynamics, explicit_rk_derivatives, falling_cat_dynamics, rk4
 from cheetah_ocp.problem import Problem
@@ -29,10 +33,11 @@ class OcpFunctions:
     """Stage functions of a problem, with ``z = [x; u]`` (nx + nu = 14).
 
     Attributes:
-        dynamics: the continuous dynamics they were built from.
+        dynamics: the continuous dynamics they were built from (built when first asked for).
         step: ``(x, u) -> x_next``, one RK4 step of the problem's dt.
         step_graph: the same step as a differentiable MX graph of four calls of f
-            (never compiled), for solvers that differentiate the NLP themselves.
+            (never compiled; built when first asked for), for solvers that differentiate
+            the NLP themselves.
         step_jac: ``(x, u) -> (x_next, dF/dz)``, dF/dz of shape (nx, nz).
         step_hess: ``(x, u, lam) -> h``, the upper triangle (column-major) of the
             Hessian of ``lam' F(x, u)`` w.r.t. z, as nz (nz + 1) / 2 numbers.
@@ -43,7 +48,8 @@ class OcpFunctions:
         x_des: the desired state (nx,).
         collision: ``joints (4) -> margins (nc)``, the self-collision lower bounds less
             the clearance [m], to keep >= 0; None when the problem has no such constraint.
-        collision_graph: the same margins, never compiled (differentiable by CasADi).
+        collision_graph: the same margins, never compiled (differentiable by CasADi; built
+            when first asked for).
         collision_jac: ``joints -> (margins, d margins / d joints (nc, 4))``.
         collision_hess: ``(joints, mu) -> h``, upper triangle (column-major) of the
             Hessian of ``mu' margins`` w.r.t. the joints, 10 numbers.
@@ -56,9 +62,7 @@ class OcpFunctions:
         pair_margin_jacs: for each pair j, ``joints -> (margin j, d margin j / d joints (1, 4))``.
     """
 
-    dynamics: FallingCatDynamics
     step: ca.Function
-    step_graph: ca.Function
     step_jac: ca.Function
     step_hess: ca.Function
     running: ca.Function
@@ -66,8 +70,9 @@ class OcpFunctions:
     running_hess: np.ndarray
     terminal_hess: np.ndarray
     x_des: np.ndarray
+    #: name -> the symbolic graph (``dynamics``, ``step_graph``, ``collision_graph``), built once
+    graphs: Callable[[str], object] = field(repr=False)
     collision: ca.Function | None = None
-    collision_graph: ca.Function | None = None
     collision_jac: ca.Function | None = None
     collision_hess: ca.Function | None = None
     collision_hessians: ca.Function | None = None
@@ -76,14 +81,29 @@ class OcpFunctions:
     pair_margin_jacs: tuple[ca.Function, ...] = ()
 
     @property
+    def dynamics(self) -> FallingCatDynamics:
+        """The continuous dynamics the stage functions were built from."""
+        return self.graphs("dynamics")
+
+    @property
+    def step_graph(self) -> ca.Function:
+        """The RK4 step as an MX graph of four calls of f (never compiled)."""
+        return self.graphs("step_graph")
+
+    @property
+    def collision_graph(self) -> ca.Function | None:
+        """The self-collision margins as an SX Function never compiled; None without them."""
+        return self.graphs("collision_graph") if self.collision is not None else None
+
+    @property
     def nx(self) -> int:
         """State dimension."""
-        return self.dynamics.nx
+        return self.step.size1_in(0)
 
     @property
     def nu(self) -> int:
         """Input dimension."""
-        return self.dynamics.nu
+        return self.step.size1_in(1)
 
     @property
     def nc(self) -> int:
@@ -128,10 +148,11 @@ def upper_entries(matrix: ca.SX | ca.MX, n: int) -> ca.SX | ca.MX:
 def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions:
     """Build (and compile, unless told not to) the stage functions of a problem.
 
-    The dynamics' and the self-collision margins' functions are built once per process
+    The dynamics' and the self-collision margins' functions are made once per process
     and model, dt or clearance (``Problem.model_fingerprint``): problems that differ in their joint box,
-    weights or horizon share them (a cold start solves two such problems). Their libraries
-    are compiled side by side (``codegen.compile_libraries``).
+    weights or horizon share them (a cold start solves two such problems). Compiled, they are
+    loaded from their records in the cache without building them
+    (``codegen.compiled_parts``), or built, and their libraries compiled side by side.
 
     Args:
         problem: its model, dt, weights, x_des and self-collision clearance are used; x0
@@ -142,11 +163,20 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
         The ``OcpFunctions``.
     """
     nx, nu = problem.nx, problem.nu
+    clearance = problem.limits.self_collision_clearance
     steps_key = ("steps", problem.model_fingerprint(), problem.dt, compiled)
-    collision_key = ("collision", problem.model_fingerprint(), problem.limits.self_collision_clearance, compiled)
-    _build_parts(problem, {steps_key: _step_functions, collision_key: _collision_functions}, compiled)
-    dynamics, step, step_graph, step_jac, step_hess = _PARTS[steps_key]
-    collision = _PARTS[collision_key]
+    collision_key = ("collision", problem.model_fingerprint(), clearance, compiled)
+    parts = {steps_key: _StepPart(problem)}
+    if clearance is not None:
+        parts[collision_key] = _CollisionPart(problem)
+    _make_parts(parts, compiled)
+    step, step_jac, step_hess = _PARTS[steps_key]
+    collision = _PARTS.get(collision_key, {})
+
+    def graphs(name: str) -> object:
+        part = parts[collision_key] if name == "collision_graph" else parts[steps_key]
+        return part.graphs()[name]
+
     x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
     dx = x - ca.DM(problem.x_des)
     w = problem.weights
@@ -154,9 +184,7 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
         problem.dt * (ca.dot(ca.DM(w.Q) * dx, dx) + ca.dot(ca.DM(w.R) * u, u))])
     terminal = ca.Function("terminal_cost", [x], [ca.dot(ca.DM(w.Qf) * dx, dx)])
     return OcpFunctions(
-        dynamics=dynamics,
         step=step,
-        step_graph=step_graph,
         step_jac=step_jac,
         step_hess=step_hess,
         running=running,
@@ -164,42 +192,82 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
         running_hess=np.diag(2.0 * problem.dt * np.concatenate([w.Q, w.R])),
         terminal_hess=np.diag(2.0 * w.Qf),
         x_des=np.asarray(problem.x_des),
+        graphs=graphs,
         **collision,
     )
 
 
-#: A part's libraries to compile (Functions, library name prefix), and how to make the part of them.
-_Pending = tuple[list[tuple[list[ca.Function], str]], Callable[[list[list[ca.Function]]], object]]
+class _Part(ABC):
+    """A part of the stage functions: its spec, its symbolic graphs (built once per process), how to assemble it."""
+
+    def __init__(self, problem: Problem, spec: dict) -> None:
+        self.problem, self.spec = problem, spec
+
+    def graphs(self) -> dict:
+        """The part's symbolic Functions and graphs (``_build``), once per process and spec."""
+        return _shared(("graphs", json.dumps(self.spec, sort_keys=True)), self._build)
+
+    @abstractmethod
+    def _build(self) -> dict:
+        """The symbolic Functions and graphs."""
+
+    @abstractmethod
+    def groups(self) -> tuple[Groups, dict]:
+        """The libraries to compile (Functions, name prefix) and the notes to record with them."""
+
+    @abstractmethod
+    def assemble(self, made: list[list[ca.Function]], notes: dict) -> object:
+        """The part from its groups' Functions (compiled or not) and notes."""
 
 
-def _build_parts(problem: Problem, builders: dict[tuple, Callable[[Problem], _Pending]], compiled: bool) -> None:
-    """Build the parts not built yet in this process, their libraries compiled together (concurrently)."""
-    pending = {key: build(problem) for key, build in builders.items() if key not in _PARTS}
-    groups = [group for libraries, _ in pending.values() for group in libraries]
-    made = compile_libraries(groups) if compiled and groups else [functions for functions, _ in groups]
-    for key, (libraries, assemble) in pending.items():
-        _PARTS[key], made = assemble(made[:len(libraries)]), made[len(libraries):]
+def _make_parts(parts: dict[tuple, _Part], compiled: bool) -> None:
+    """Make the parts not made yet in this process, compiled or built.
+
+    Compiled parts are loaded from their records, or built and compiled together
+    (concurrently; ``codegen.compiled_parts``).
+    """
+    pending = {key: part for key, part in parts.items() if key not in _PARTS}
+    if compiled:
+        made = compiled_parts([(part.spec, part.groups) for part in pending.values()])
+    else:
+        made = [([functions for functions, _ in groups], notes)
+                for groups, notes in (part.groups() for part in pending.values())]
+    for (key, part), (functions, notes) in zip(pending.items(), made, strict=True):
+        _PARTS[key] = part.assemble(functions, notes)
 
 
-def _step_functions(problem: Problem) -> _Pending:
+class _StepPart(_Part):
     """The dynamics of the problem's model, and its RK4 step of dt with the step's derivatives."""
-    dynamics = falling_cat_dynamics(problem.model)
-    nx, nu = problem.nx, problem.nu
-    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
-    step = ca.Function("cat_step", [x, u], [dynamics.step(x, u, problem.dt)], ["x", "u"], ["x_next"])
-    # The derivatives by the chain rule through RK4's four stages (``explicit_rk_derivatives``):
-    # 59k instructions for the Hessian, 3.3 times faster compiled than CasADi's Hessian of the
-    # MX graph of four calls of f used before.
-    lam = ca.SX.sym("lam", nx)
-    x_next, jac, hess = explicit_rk_derivatives(dynamics.f, x, u, lam, problem.dt, RK4_TABLEAU)
-    step_jac = ca.Function("cat_step_jac", [x, u], [x_next, jac], ["x", "u"], ["x_next", "jac"], {"cse": True})
-    step_hess = ca.Function("cat_step_hess", [x, u, lam], [upper_entries(hess, nx + nu)], ["x", "u", "lam"],
-                            ["hess_upper"], {"cse": True})
-    # An MX graph of four calls of f, for symbolic use (the shooting NLP's constraints).
-    xm, um = ca.MX.sym("x", nx), ca.MX.sym("u", nu)
-    step_graph = ca.Function("cat_step_graph", [xm, um], [rk4(dynamics.f, xm, um, problem.dt)], ["x", "u"], ["x_next"])
-    return ([([step, step_jac, step_hess], "cheetah_ocp_stage")],
-            lambda made: (dynamics, made[0][0], step_graph, made[0][1], made[0][2]))
+
+    def __init__(self, problem: Problem) -> None:
+        super().__init__(problem, {"part": "steps", "model": problem.model_fingerprint(), "dt": problem.dt})
+
+    def _build(self) -> dict:
+        problem = self.problem
+        dynamics = falling_cat_dynamics(problem.model)
+        # An MX graph of four calls of f, for symbolic use (the shooting NLP's constraints).
+        xm, um = ca.MX.sym("x", problem.nx), ca.MX.sym("u", problem.nu)
+        step_graph = ca.Function("cat_step_graph", [xm, um], [rk4(dynamics.f, xm, um, problem.dt)],
+                                 ["x", "u"], ["x_next"])
+        return {"dynamics": dynamics, "step_graph": step_graph}
+
+    def groups(self) -> tuple[Groups, dict]:
+        problem, dynamics = self.problem, self.graphs()["dynamics"]
+        nx, nu = problem.nx, problem.nu
+        x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+        step = ca.Function("cat_step", [x, u], [dynamics.step(x, u, problem.dt)], ["x", "u"], ["x_next"])
+        # The derivatives by the chain rule through RK4's four stages (``explicit_rk_derivatives``):
+        # 59k instructions for the Hessian, 3.3 times faster compiled than CasADi's Hessian of the
+        # MX graph of four calls of f used before.
+        lam = ca.SX.sym("lam", nx)
+        x_next, jac, hess = explicit_rk_derivatives(dynamics.f, x, u, lam, problem.dt, RK4_TABLEAU)
+        step_jac = ca.Function("cat_step_jac", [x, u], [x_next, jac], ["x", "u"], ["x_next", "jac"], {"cse": True})
+        step_hess = ca.Function("cat_step_hess", [x, u, lam], [upper_entries(hess, nx + nu)], ["x", "u", "lam"],
+                                ["hess_upper"], {"cse": True})
+        return [([step, step_jac, step_hess], "cheetah_ocp_stage")], {}
+
+    def assemble(self, made: list[list[ca.Function]], notes: dict) -> object:
+        return tuple(made[0])
 
 
 _PARTS: dict[tuple, object] = {}
@@ -215,56 +283,67 @@ def _shared(key: tuple, build: Callable[[], T]) -> T:
 def ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions:
     """``build_ocp_functions``, once per process and problem structure (``Problem.fingerprint``).
 
-    Building costs about a second even when the compiled libraries are cached on disk
-    (the C code is generated and hashed); problems that differ only in x0 share one.
+    Problems that differ only in x0 share one. Compiled and recorded on disk
+    (``codegen.compiled_parts``), the default problem's load in 0.01 s; built, they took
+    5.4 s although their libraries were cached (the C code is generated and hashed; 2026-12-22).
     """
     return _shared(("ocp", problem.fingerprint(), compiled), lambda: build_ocp_functions(problem, compiled=compiled))
 
 
-def _collision_functions(problem: Problem) -> _Pending:
-    """The self-collision margins of the problem's clearance and their derivatives (or nothing).
+class _CollisionPart(_Part):
+    """The self-collision margins of the problem's clearance and their derivatives.
 
     Compiled into libraries of their own, so that the dynamics library is shared by
     problems with and without the constraint.
     """
-    clearance = problem.limits.self_collision_clearance
-    if clearance is None:
-        return [], lambda made: {}
-    bounds = CollisionConstraints(problem.model.urdf, clearance=clearance)
-    joints = ca.SX.sym("joints", problem.nu)
-    mu = ca.SX.sym("mu", bounds.distance.size1_out(0))
-    margin = bounds.distance(joints) - clearance
-    jac = ca.densify(ca.jacobian(margin, joints))
-    # Ipopt's weighted Hessian as the Jacobian of the (forward-mode) Jacobian, common
-    # subexpressions merged: 67k instructions against 99k for CasADi's forward-over-reverse
-    # Hessian, and 21 against 27 ms compiled for 501 nodes (2026-12-17); the same values to
-    # rounding. The IP's per-margin Hessians stay CasADi's (docs/solver_history.md, "Eighth session":
-    # in this form a guess of experiments/guess_study.py failed); the IP evaluates few of them.
-    hess = ca.densify(ca.jacobian(ca.mtimes(jac.T, mu), joints))
-    functions = [
-        ca.Function("collision", [joints], [margin], ["joints"], ["margin"]),
-        ca.Function("collision_jac", [joints], [margin, jac], ["joints"], ["margin", "jac"]),
-        ca.Function("collision_hess", [joints, mu], [upper_entries(hess, problem.nu)],
-                    ["joints", "mu"], ["hess_upper"], {"cse": True}),
-        ca.Function("collision_hessians", [joints],
-                    [ca.horzcat(*[upper_entries(ca.densify(ca.hessian(margin[i], joints)[0]), problem.nu)
-                                  for i in range(margin.numel())])], ["joints"], ["hess_upper"]),
-    ]
-    graph = functions[0]
-    # Each pair's margin on its own (CasADi keeps only the expressions it depends on); a library of
-    # their own, so that the one above stays cached.
-    pairs = [ca.Function(f"collision_pair_{j}", [joints], [margin[j]], ["joints"], ["margin"])
-             for j in range(margin.numel())]
-    pairs += [ca.Function(f"collision_pair_jac_{j}", [joints], [margin[j], jac[j, :]], ["joints"], ["margin", "jac"])
-              for j in range(margin.numel())]
-    nc = margin.numel()
 
-    def assemble(made: list[list[ca.Function]]) -> dict:
+    def __init__(self, problem: Problem) -> None:
+        super().__init__(problem, {"part": "collision", "model": problem.model_fingerprint(),
+                                   "clearance": problem.limits.self_collision_clearance})
+
+    def _build(self) -> dict:
+        problem = self.problem
+        clearance = problem.limits.self_collision_clearance
+        bounds = CollisionConstraints(problem.model.urdf, clearance=clearance)
+        joints = ca.SX.sym("joints", problem.nu)
+        margin = bounds.distance(joints) - clearance
+        return {"collision_graph": ca.Function("collision", [joints], [margin], ["joints"], ["margin"]),
+                "joints": joints, "margin": margin, "body_pairs": [list(pair) for pair in bounds.pairs]}
+
+    def groups(self) -> tuple[Groups, dict]:
+        graphs = self.graphs()
+        joints, margin, nu = graphs["joints"], graphs["margin"], self.problem.nu
+        mu = ca.SX.sym("mu", margin.numel())
+        jac = ca.densify(ca.jacobian(margin, joints))
+        # Ipopt's weighted Hessian as the Jacobian of the (forward-mode) Jacobian, common
+        # subexpressions merged: 67k instructions against 99k for CasADi's forward-over-reverse
+        # Hessian, and 21 against 27 ms compiled for 501 nodes (2026-12-17); the same values to
+        # rounding. The IP's per-margin Hessians stay CasADi's (docs/solver_history.md, "Eighth session":
+        # in this form a guess of experiments/guess_study.py failed); the IP evaluates few of them.
+        hess = ca.densify(ca.jacobian(ca.mtimes(jac.T, mu), joints))
+        functions = [
+            ca.Function("collision", [joints], [margin], ["joints"], ["margin"]),
+            ca.Function("collision_jac", [joints], [margin, jac], ["joints"], ["margin", "jac"]),
+            ca.Function("collision_hess", [joints, mu], [upper_entries(hess, nu)],
+                        ["joints", "mu"], ["hess_upper"], {"cse": True}),
+            ca.Function("collision_hessians", [joints],
+                        [ca.horzcat(*[upper_entries(ca.densify(ca.hessian(margin[i], joints)[0]), nu)
+                                      for i in range(margin.numel())])], ["joints"], ["hess_upper"]),
+        ]
+        # Each pair's margin on its own (CasADi keeps only the expressions it depends on); a library of
+        # their own, so that the one above stays cached.
+        pairs = [ca.Function(f"collision_pair_{j}", [joints], [margin[j]], ["joints"], ["margin"])
+                 for j in range(margin.numel())]
+        pairs += [ca.Function(f"collision_pair_jac_{j}", [joints], [margin[j], jac[j, :]], ["joints"],
+                              ["margin", "jac"]) for j in range(margin.numel())]
+        # three libraries of about 113k, 99k and 47k instructions, so that they compile side by side
+        return ([(functions[:3], "cheetah_ocp_collision"), (functions[3:], "cheetah_ocp_collision_hessians"),
+                 (pairs, "cheetah_ocp_collision_pairs")], {"body_pairs": graphs["body_pairs"]})
+
+    def assemble(self, made: list[list[ca.Function]], notes: dict) -> object:
         (margins, jacobian, weighted), (each,), pairs = made
-        return {"collision": margins, "collision_graph": graph, "collision_jac": jacobian,
-                "collision_hess": weighted, "collision_hessians": each, "collision_pairs": bounds.pairs,
+        nc = len(pairs) // 2
+        return {"collision": margins, "collision_jac": jacobian, "collision_hess": weighted,
+                "collision_hessians": each,
+                "collision_pairs": tuple(tuple(pair) for pair in notes["body_pairs"]),
                 "pair_margins": tuple(pairs[:nc]), "pair_margin_jacs": tuple(pairs[nc:])}
-
-    # three libraries of about 113k, 99k and 47k instructions, so that they compile side by side
-    return [(functions[:3], "cheetah_ocp_collision"), (functions[3:], "cheetah_ocp_collision_hessians"),
-            (pairs, "cheetah_ocp_collision_pairs")], assemble

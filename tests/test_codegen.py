@@ -90,7 +90,9 @@ def test_compiled_mapaccums_equal_the_virtual_machines(tmp_path, monkeypatch):
 
     monkeypatch.setenv("CHEETAH_OCP_CACHE", str(tmp_path))
     nx, nu, N = 3, 2, 7
-    stages = [riccati_stage(nx, nu, None), model_stage(nx, nu)]
+    def stages() -> list[ca.Function]:
+        return [riccati_stage(nx, nu, None), model_stage(nx, nu)]
+
     rng = np.random.default_rng(0)
     for compiled, plain in zip(codegen.compiled_mapaccums(stages, N, "test_sweeps"),
                                codegen.compiled_mapaccums(stages, N, None), strict=True):
@@ -101,3 +103,75 @@ def test_compiled_mapaccums_equal_the_virtual_machines(tmp_path, monkeypatch):
         for ours, theirs in zip(compiled(*inputs), plain(*inputs), strict=True):
             np.testing.assert_allclose(np.asarray(ours), np.asarray(theirs), rtol=1e-12, atol=1e-12)
     assert [path.name.split("_n")[1].split("_")[0] for path in tmp_path.glob("test_sweeps*.so")] == [str(N)]
+
+
+@pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
+def test_recorded_parts_load_without_building(tmp_path, monkeypatch):
+    """A part compiled once is recorded under its spec: the next call loads its libraries and
+    notes without building it; another spec, a changed package source or a missing library
+    builds it again (the library itself then comes from the cache, not compiled twice)."""
+    monkeypatch.setenv("CHEETAH_OCP_CACHE", str(tmp_path))
+    builds = []
+
+    def build() -> tuple[list, dict]:
+        builds.append(1)
+        return _groups(), {"pairs": [["a", "b"]]}
+
+    x = np.array([1.0, -2.0, 3.0])
+    (first,) = codegen.compiled_parts([({"part": "test", "n": 1}, build)])
+    assert len(builds) == 1 and first[1] == {"pairs": [["a", "b"]]}
+    records = list(tmp_path.glob("record_*.json"))
+    assert len(records) == 1 and not list(tmp_path.glob("*.tmp"))
+    stamps = {path: path.stat().st_mtime_ns for path in tmp_path.glob("*.so")}
+
+    def refuse() -> tuple[list, dict]:
+        raise AssertionError("a recorded part was built again")
+
+    (again,) = codegen.compiled_parts([({"part": "test", "n": 1}, refuse)])
+    assert again[1] == first[1]
+    assert [[f.name() for f in group] for group in again[0]] == [["square", "norm"], ["twice"]]
+    np.testing.assert_allclose(np.asarray(again[0][1][0](x)).ravel(), 2 * x)
+    np.testing.assert_allclose(np.asarray(again[0][0][1](x)), np.linalg.norm(x))
+
+    codegen.compiled_parts([({"part": "test", "n": 2}, build)])  # another spec
+    assert len(builds) == 2
+    monkeypatch.setattr(codegen, "_package_digest", lambda: "edited")  # another package source
+    codegen.compiled_parts([({"part": "test", "n": 1}, build)])
+    assert len(builds) == 3
+    monkeypatch.undo()
+    monkeypatch.setenv("CHEETAH_OCP_CACHE", str(tmp_path))
+    gone = next(tmp_path.glob("test_second_*.so"))
+    gone.unlink()  # a library of the record is gone
+    codegen.compiled_parts([({"part": "test", "n": 1}, build)])
+    assert len(builds) == 4 and gone.is_file()  # built again, and compiled again
+    assert all(path.stat().st_mtime_ns == stamp for path, stamp in stamps.items() if path != gone)
+    records[0].write_text("{not json")  # an unreadable record is a miss, not an error
+    codegen.compiled_parts([({"part": "test", "n": 1}, build)])
+    assert len(builds) == 5
+
+
+@pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
+def test_recorded_stage_functions_load_without_building_the_graphs(monkeypatch):
+    """Once recorded, the default problem's stage functions load in a new process (here: the
+    process's own parts forgotten) without building the dynamics or the self-collision bounds;
+    they evaluate as before, and the symbolic graphs are built only when asked for."""
+    from cheetah_ocp import ocp_functions
+    from cheetah_ocp.problem import Problem
+
+    problem = Problem()
+    first = ocp_functions.build_ocp_functions(problem)  # records them if not yet
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("built although recorded")
+
+    monkeypatch.setattr(ocp_functions, "_PARTS", {})
+    monkeypatch.setattr(ocp_functions, "falling_cat_dynamics", refuse)
+    monkeypatch.setattr(ocp_functions, "CollisionConstraints", refuse)
+    again = ocp_functions.build_ocp_functions(problem)
+    x, u, q = problem.x0, np.array([1.0, -2.0, 0.5, 3.0]), problem.x0[1:5]
+    np.testing.assert_array_equal(np.asarray(again.step(x, u)), np.asarray(first.step(x, u)))
+    np.testing.assert_array_equal(np.asarray(again.collision(q)), np.asarray(first.collision(q)))
+    assert again.collision_pairs == first.collision_pairs and again.nc == first.nc == len(again.pair_margins)
+    assert (again.nx, again.nu) == (10, 4)
+    with pytest.raises(AssertionError, match="built although recorded"):
+        _ = again.step_graph
