@@ -18,8 +18,8 @@ without building the part.
 from __future__ import annotations
 
 import contextlib
-import functools
 import hashlib
+import importlib.metadata
 import json
 import os
 import platform
@@ -32,8 +32,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 import casadi as ca
-import coal
-import pinocchio
 
 
 def cache_dir() -> Path:
@@ -168,18 +166,26 @@ def compile_libraries(groups: Groups, flags: tuple[str, ...] = DEFAULT_FLAGS) ->
             for (functions, _), library in zip(groups, libraries, strict=True)]
 
 
-@functools.cache
 def _package_digest() -> str:
     """Hash of the package's Python source and of the versions of the libraries the parts are built with."""
     digest = hashlib.sha256()
     for path in sorted(Path(__file__).resolve().parent.glob("*.py")):
         digest.update(path.name.encode() + b"\0" + path.read_bytes())
-    digest.update(" ".join([ca.__version__, pinocchio.__version__, coal.__version__]).encode())
+    for distribution in ("casadi", "pin", "coal"):
+        try:
+            digest.update(f"{distribution} {importlib.metadata.version(distribution)}".encode())
+        except importlib.metadata.PackageNotFoundError:
+            digest.update(f"{distribution} none".encode())
     return digest.hexdigest()
 
 
+#: Read when the package is imported, not when a part is first compiled: a source edited
+#: while a process runs does not key what that process's (older) code builds.
+_PACKAGE_DIGEST = _package_digest()
+
+
 def _record_path(spec: dict, flags: tuple[str, ...], cc: str) -> Path:
-    key = json.dumps({"spec": spec, "package": _package_digest(), "flags": flags, "cc": cc,
+    key = json.dumps({"spec": spec, "package": _PACKAGE_DIGEST, "flags": flags, "cc": cc,
                       "machine": _machine_id()}, sort_keys=True)
     return cache_dir() / f"record_{hashlib.sha256(key.encode()).hexdigest()[:16]}.json"
 
@@ -188,13 +194,26 @@ def _recorded(path: Path) -> tuple[list[list[ca.Function]], dict] | None:
     """The libraries and notes of a record, or None when it or one of its libraries is missing or unreadable."""
     try:
         record = json.loads(path.read_text())
-        libraries = [(entry["functions"], cache_dir() / entry["library"]) for entry in record["libraries"]]
-        notes = record["notes"]
-    except (OSError, ValueError, KeyError, TypeError):
+        libraries = [(list(entry["functions"]), cache_dir() / entry["library"]) for entry in record["libraries"]]
+        notes = dict(record["notes"])
+        if not all(library.is_file() and all(isinstance(name, str) for name in names)
+                   for names, library in libraries):
+            return None
+        return [_loaded(names, library) for names, library in libraries], notes
+    except (OSError, ValueError, KeyError, TypeError, RuntimeError):  # RuntimeError: CasADi's, loading
         return None
-    if not all(library.is_file() for _, library in libraries):
-        return None
-    return [_loaded(names, library) for names, library in libraries], notes
+
+
+def _write_record(path: Path, record: dict) -> None:
+    """Write a record atomically; a cache that cannot be written only warns (the Functions are loaded already)."""
+    partial = path.with_suffix(f".{os.getpid()}.tmp")
+    try:
+        partial.write_text(json.dumps(record))
+        partial.replace(path)
+    except OSError as error:
+        warnings.warn(f"compile cache {path.parent}: the record of a part was not written ({error})", stacklevel=3)
+    finally:
+        partial.unlink(missing_ok=True)
 
 
 Part = tuple[dict, Callable[[], tuple[Groups, dict]]]
@@ -217,7 +236,7 @@ def compiled_parts(parts: list[Part],
     cc = compiler()
     if cc is None:
         _no_compiler_warning()
-        return [([functions for functions, _ in groups], notes) for groups, notes in (build() for _, build in parts)]
+        return made_parts(parts, compiled=False)
     paths = [_record_path(spec, flags, cc) for spec, _ in parts]
     found = [_recorded(path) for path in paths]
     missing = [k for k, done in enumerate(found) if done is None]
@@ -227,11 +246,8 @@ def compiled_parts(parts: list[Part],
     for k in missing:
         part_groups, notes = built[k]
         made = [(functions, next(libraries)) for functions, _ in part_groups]
-        record = {"libraries": [{"library": library.name, "functions": [f.name() for f in functions]}
-                                for functions, library in made], "notes": notes}
-        partial = paths[k].with_suffix(f".{os.getpid()}.tmp")
-        partial.write_text(json.dumps(record))
-        partial.replace(paths[k])
+        _write_record(paths[k], {"libraries": [{"library": library.name, "functions": [f.name() for f in functions]}
+                                               for functions, library in made], "notes": notes})
         found[k] = ([_loaded([f.name() for f in functions], library) for functions, library in made], notes)
     return found
 
@@ -251,8 +267,15 @@ def compile_functions(functions: list[ca.Function], name: str,
     return compile_libraries([(functions, name)], flags)[0]
 
 
+def made_parts(parts: list[Part], compiled: bool) -> list[tuple[list[list[ca.Function]], dict]]:
+    """``compiled_parts``, or with ``compiled=False`` each part built and its Functions used as they are."""
+    if compiled:
+        return compiled_parts(parts)
+    return [([functions for functions, _ in groups], notes) for groups, notes in (build() for _, build in parts)]
+
+
 def compiled_mapaccums(stages: Callable[[], list[ca.Function]], N: int, name: str | None,
-                       spec: dict | None = None) -> list[ca.Function]:
+                       spec: dict) -> list[ca.Function]:
     """Each stage Function's ``mapaccum`` over N stages, compiled to C as one loop (cached), or as it is.
 
     A mapaccum of a compiled stage runs its loop in CasADi's virtual machine, one call of
@@ -267,12 +290,11 @@ def compiled_mapaccums(stages: Callable[[], list[ca.Function]], N: int, name: st
             when the compiled loops are recorded, ``compiled_parts``).
         N: number of stages.
         name: library name prefix; None keeps the mapaccums in the virtual machine.
-        spec: what the stages are built from (JSON), with N and the name the record's key.
+        spec: everything the stages are built from (JSON): with the name and N, the key of
+            their record, so two builders of one name must differ in it.
     """
     def build() -> tuple[Groups, dict]:
         return [([stage.mapaccum(N) for stage in stages()], f"{name}_n{N}")], {}
 
-    if name is None:
-        return [stage.mapaccum(N) for stage in stages()]
-    (functions,), _ = compiled_parts([({"part": name, "N": N, **(spec or {})}, build)])[0]
+    (functions,), _ = made_parts([({**spec, "part": name, "N": N}, build)], compiled=name is not None)[0]
     return functions

@@ -397,6 +397,25 @@ class PlanarModel:
         """SHA-256 of the URDF file's bytes, read once."""
         return hashlib.sha256(self.urdf.read_bytes()).hexdigest()
 
+    @property
+    def dynamics_sha256(self) -> str:
+        """SHA-256 of what the dynamics are computed from, read from the Pinocchio model (about 0.1 ms).
+
+        Every joint's name, type and placement, every body's mass, centre of mass and
+        inertia, the armature, the limits and gravity: two models of one URDF built with
+        other options (``SagittalSpec``), or a model edited after loading, differ in it.
+        """
+        model, digest = self.model, hashlib.sha256()
+        for jid in range(model.njoints):
+            inertia, placement = model.inertias[jid], model.jointPlacements[jid]
+            digest.update(f"{model.names[jid]} {model.joints[jid].shortname()}".encode())
+            for values in (placement.rotation, placement.translation, [inertia.mass], inertia.lever, inertia.inertia):
+                digest.update(np.ascontiguousarray(values, dtype=float).tobytes())
+        for values in (model.armature, model.lowerPositionLimit, model.upperPositionLimit, model.effortLimit,
+                       model.velocityLimit, model.gravity.linear):
+            digest.update(np.ascontiguousarray(values, dtype=float).tobytes())
+        return digest.hexdigest()
+
     def summary(self) -> dict:
         """Return masses [kg], inertias [kg m^2] of the merged bodies, limits and variant."""
         model = self.model

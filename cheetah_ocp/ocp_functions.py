@@ -15,12 +15,12 @@ import json
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import casadi as ca
 import numpy as np
 
-from cheetah_ocp.codegen import Groups, compiled_parts
+from cheetah_ocp.codegen import Groups, made_parts
 from cheetah_ocp.collision_constraints import CollisionConstraints
 from cheetah_ocp.dynamics import RK4_TABLEAU, FallingCatDynamics, explicit_rk_derivatives, falling_cat_dynamics, rk4
 from cheetah_ocp.problem import Problem
@@ -71,7 +71,7 @@ class OcpFunctions:
     terminal_hess: np.ndarray
     x_des: np.ndarray
     #: name -> the symbolic graph (``dynamics``, ``step_graph``, ``collision_graph``), built once
-    graphs: Callable[[str], object] = field(repr=False)
+    graphs: Callable[[str], Any] = field(repr=False)
     collision: ca.Function | None = None
     collision_jac: ca.Function | None = None
     collision_hess: ca.Function | None = None
@@ -164,7 +164,7 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
     """
     nx, nu = problem.nx, problem.nu
     clearance = problem.limits.self_collision_clearance
-    steps_key = ("steps", problem.model_fingerprint(), problem.dt, compiled)
+    steps_key = ("steps", json.dumps(dynamics_spec(problem), sort_keys=True), compiled)
     collision_key = ("collision", problem.model_fingerprint(), clearance, compiled)
     parts = {steps_key: _StepPart(problem)}
     if clearance is not None:
@@ -173,7 +173,7 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
     step, step_jac, step_hess = _PARTS[steps_key]
     collision = _PARTS.get(collision_key, {})
 
-    def graphs(name: str) -> object:
+    def graphs(name: str) -> Any:
         part = parts[collision_key] if name == "collision_graph" else parts[steps_key]
         return part.graphs()[name]
 
@@ -195,6 +195,14 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
         graphs=graphs,
         **collision,
     )
+
+
+def dynamics_spec(problem: Problem) -> dict:
+    """What a problem's dynamics and their RK4 step are built from (JSON), a key of their compiled Functions.
+
+    The model's fingerprint, its numbers (``PlanarModel.dynamics_sha256``) and dt.
+    """
+    return {"model": problem.model_fingerprint(), "dynamics": problem.model.dynamics_sha256, "dt": float(problem.dt)}
 
 
 class _Part(ABC):
@@ -227,11 +235,7 @@ def _make_parts(parts: dict[tuple, _Part], compiled: bool) -> None:
     (concurrently; ``codegen.compiled_parts``).
     """
     pending = {key: part for key, part in parts.items() if key not in _PARTS}
-    if compiled:
-        made = compiled_parts([(part.spec, part.groups) for part in pending.values()])
-    else:
-        made = [([functions for functions, _ in groups], notes)
-                for groups, notes in (part.groups() for part in pending.values())]
+    made = made_parts([(part.spec, part.groups) for part in pending.values()], compiled)
     for (key, part), (functions, notes) in zip(pending.items(), made, strict=True):
         _PARTS[key] = part.assemble(functions, notes)
 
@@ -240,7 +244,7 @@ class _StepPart(_Part):
     """The dynamics of the problem's model, and its RK4 step of dt with the step's derivatives."""
 
     def __init__(self, problem: Problem) -> None:
-        super().__init__(problem, {"part": "steps", "model": problem.model_fingerprint(), "dt": problem.dt})
+        super().__init__(problem, {"part": "steps", **dynamics_spec(problem)})
 
     def _build(self) -> dict:
         problem = self.problem
@@ -281,13 +285,14 @@ def _shared(key: tuple, build: Callable[[], T]) -> T:
 
 
 def ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions:
-    """``build_ocp_functions``, once per process and problem structure (``Problem.fingerprint``).
+    """``build_ocp_functions``, once per process and problem structure (``Problem.fingerprint``, the model's numbers).
 
     Problems that differ only in x0 share one. Compiled and recorded on disk
     (``codegen.compiled_parts``), the default problem's load in 0.01 s; built, they took
     5.4 s although their libraries were cached (the C code is generated and hashed; 2026-12-22).
     """
-    return _shared(("ocp", problem.fingerprint(), compiled), lambda: build_ocp_functions(problem, compiled=compiled))
+    key = ("ocp", problem.fingerprint(), problem.model.dynamics_sha256, compiled)
+    return _shared(key, lambda: build_ocp_functions(problem, compiled=compiled))
 
 
 class _CollisionPart(_Part):
@@ -299,7 +304,7 @@ class _CollisionPart(_Part):
 
     def __init__(self, problem: Problem) -> None:
         super().__init__(problem, {"part": "collision", "model": problem.model_fingerprint(),
-                                   "clearance": problem.limits.self_collision_clearance})
+                                   "clearance": float(problem.limits.self_collision_clearance)})
 
     def _build(self) -> dict:
         problem = self.problem
@@ -322,7 +327,7 @@ class _CollisionPart(_Part):
         # in this form a guess of experiments/guess_study.py failed); the IP evaluates few of them.
         hess = ca.densify(ca.jacobian(ca.mtimes(jac.T, mu), joints))
         functions = [
-            ca.Function("collision", [joints], [margin], ["joints"], ["margin"]),
+            graphs["collision_graph"],
             ca.Function("collision_jac", [joints], [margin, jac], ["joints"], ["margin", "jac"]),
             ca.Function("collision_hess", [joints, mu], [upper_entries(hess, nu)],
                         ["joints", "mu"], ["hess_upper"], {"cse": True}),

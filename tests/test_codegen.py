@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import re
 import signal
 import subprocess
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -94,8 +96,8 @@ def test_compiled_mapaccums_equal_the_virtual_machines(tmp_path, monkeypatch):
         return [riccati_stage(nx, nu, None), model_stage(nx, nu)]
 
     rng = np.random.default_rng(0)
-    for compiled, plain in zip(codegen.compiled_mapaccums(stages, N, "test_sweeps"),
-                               codegen.compiled_mapaccums(stages, N, None), strict=True):
+    for compiled, plain in zip(codegen.compiled_mapaccums(stages, N, "test_sweeps", {"nx": nx, "nu": nu}),
+                               codegen.compiled_mapaccums(stages, N, None, {"nx": nx, "nu": nu}), strict=True):
         assert isinstance(plain, ca.Function) and plain.name().startswith("mapaccum")
         inputs = [rng.standard_normal(plain.size_in(i)) for i in range(plain.n_in())]
         if plain.name() == "mapaccum_riccati_stage":
@@ -135,7 +137,7 @@ def test_recorded_parts_load_without_building(tmp_path, monkeypatch):
 
     codegen.compiled_parts([({"part": "test", "n": 2}, build)])  # another spec
     assert len(builds) == 2
-    monkeypatch.setattr(codegen, "_package_digest", lambda: "edited")  # another package source
+    monkeypatch.setattr(codegen, "_PACKAGE_DIGEST", "edited")  # another package source
     codegen.compiled_parts([({"part": "test", "n": 1}, build)])
     assert len(builds) == 3
     monkeypatch.undo()
@@ -151,15 +153,63 @@ def test_recorded_parts_load_without_building(tmp_path, monkeypatch):
 
 
 @pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
+def test_a_cache_that_cannot_be_written_only_warns(tmp_path, monkeypatch):
+    """Records are a shortcut: where one cannot be written the Functions still load (with a
+    warning) and no partial file is left; a record that names a Function its library lacks is
+    a miss, not an error."""
+    monkeypatch.setenv("CHEETAH_OCP_CACHE", str(tmp_path))
+    codegen.compile_libraries(_groups())  # the libraries are in the cache
+    original = Path.write_text
+
+    def refuse(path, *args, **kwargs):
+        if path.name.startswith("record_"):
+            raise PermissionError(13, "Permission denied", str(path))
+        return original(path, *args, **kwargs)
+
+    with monkeypatch.context() as patched:
+        patched.setattr(Path, "write_text", refuse)
+        with pytest.warns(UserWarning, match="the record of a part was not written"):
+            ((first, _), _), = codegen.compiled_parts([({"part": "test"}, lambda: (_groups(), {}))])
+    assert [f.name() for f in first] == ["square", "norm"] and not list(tmp_path.glob("record_*"))
+    codegen.compiled_parts([({"part": "test"}, lambda: (_groups(), {}))])
+    (record,) = tmp_path.glob("record_*.json")
+    text = json.loads(record.read_text())
+    text["libraries"][0]["functions"] = ["no_such_function"]
+    record.write_text(json.dumps(text))
+    builds = []
+    codegen.compiled_parts([({"part": "test"}, lambda: builds.append(1) or (_groups(), {}))])
+    assert builds == [1]
+
+
+def test_the_dynamics_key_holds_the_models_numbers():
+    """Two models of one URDF and variant that differ in a number of their dynamics (here the
+    armature, as another ``SagittalSpec`` would give) have one fingerprint but not one key for
+    their compiled dynamics; dt is in the key too."""
+    from cheetah_ocp.model import load_planar_model
+    from cheetah_ocp.ocp_functions import dynamics_spec
+    from cheetah_ocp.problem import Problem
+
+    default, edited = load_planar_model(), load_planar_model()
+    edited.model.armature[3] *= 10
+    a, b = Problem(model=default), Problem(model=edited)
+    assert a.model_fingerprint() == b.model_fingerprint()
+    assert dynamics_spec(a) != dynamics_spec(b)
+    assert dynamics_spec(a) == dynamics_spec(Problem(model=load_planar_model()))
+    assert dynamics_spec(a) != dynamics_spec(Problem(model=default, dt=5e-4))
+
+
+@pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
 def test_recorded_stage_functions_load_without_building_the_graphs(monkeypatch):
     """Once recorded, the default problem's stage functions load in a new process (here: the
     process's own parts forgotten) without building the dynamics or the self-collision bounds;
-    they evaluate as before, and the symbolic graphs are built only when asked for."""
+    they give the values of the same Functions built and not compiled, and the symbolic graphs
+    are built only when asked for."""
     from cheetah_ocp import ocp_functions
-    from cheetah_ocp.problem import Problem
+    from cheetah_ocp.problem import JOINT_ANGLES, Problem
 
     problem = Problem()
-    first = ocp_functions.build_ocp_functions(problem)  # records them if not yet
+    ocp_functions.build_ocp_functions(problem)  # records them if not yet
+    built = ocp_functions.build_ocp_functions(problem, compiled=False)
 
     def refuse(*args, **kwargs):
         raise AssertionError("built although recorded")
@@ -167,11 +217,15 @@ def test_recorded_stage_functions_load_without_building_the_graphs(monkeypatch):
     monkeypatch.setattr(ocp_functions, "_PARTS", {})
     monkeypatch.setattr(ocp_functions, "falling_cat_dynamics", refuse)
     monkeypatch.setattr(ocp_functions, "CollisionConstraints", refuse)
-    again = ocp_functions.build_ocp_functions(problem)
-    x, u, q = problem.x0, np.array([1.0, -2.0, 0.5, 3.0]), problem.x0[1:5]
-    np.testing.assert_array_equal(np.asarray(again.step(x, u)), np.asarray(first.step(x, u)))
-    np.testing.assert_array_equal(np.asarray(again.collision(q)), np.asarray(first.collision(q)))
-    assert again.collision_pairs == first.collision_pairs and again.nc == first.nc == len(again.pair_margins)
-    assert (again.nx, again.nu) == (10, 4)
+    loaded = ocp_functions.build_ocp_functions(problem)
+    x, u = problem.x0.copy(), np.array([1.0, -2.0, 0.5, 3.0])
+    x[JOINT_ANGLES] += [0.3, -0.2, 0.1, 0.4]
+    np.testing.assert_allclose(np.asarray(loaded.step(x, u)), np.asarray(built.step(x, u)), rtol=1e-12)
+    q = x[JOINT_ANGLES]
+    np.testing.assert_allclose(np.asarray(loaded.collision(q)), np.asarray(built.collision(q)), rtol=1e-12)
+    for j in range(built.nc):
+        np.testing.assert_allclose(float(loaded.pair_margins[j](q)), float(built.pair_margins[j](q)), rtol=1e-12)
+    assert loaded.collision_pairs == built.collision_pairs and loaded.nc == built.nc == len(loaded.pair_margins)
+    assert (loaded.nx, loaded.nu) == (10, 4)
     with pytest.raises(AssertionError, match="built although recorded"):
-        _ = again.step_graph
+        _ = loaded.step_graph
