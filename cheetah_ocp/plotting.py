@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -13,29 +14,27 @@ from cheetah_ocp.problem import JOINT_ANGLES
 from cheetah_ocp.simulation import angular_momentum
 from cheetah_ocp.trajectory import Solution
 
+if TYPE_CHECKING:  # matplotlib is imported when a figure is made
+    from matplotlib.figure import Figure
 
-def plot_solution(solution: Solution, path: str | Path) -> Path:
-    """Write a PNG of five panels against time [s] (degrees, per-motor torques), atomically.
+
+def solution_figure(solution: Solution) -> Figure:
+    """A matplotlib Figure of five panels against time [s] (degrees, per-motor torques).
 
     The panels, on a 2 x 3 grid whose last cell is empty: pitch; joint angles with
     their bounds; motor torques with their bounds [N m]; centroidal angular momentum
     of trunk, legs and their sum [kg m²/s]; the smallest distance between links
-    (coal) with the clearance kept [mm]. The file is replaced atomically
-    (``files.atomic_write``).
-
-    Raises:
-        OutputFileError: the PNG cannot be written at ``path``.
+    (coal) with the clearance kept [mm]. Built without pyplot, so it neither changes
+    matplotlib's backend nor stays open: a notebook shows it as its cell's value.
     """
-    import matplotlib
+    from matplotlib import rcParams
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
     problem, t = solution.problem, solution.t
     names = problem.model.joint_names
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    fig, axes = plt.subplots(2, 3, figsize=(15, 7), sharex=True)
+    colors = rcParams["axes.prop_cycle"].by_key()["color"]
+    fig = Figure(figsize=(15, 7), layout="tight")
+    axes = fig.subplots(2, 3, sharex=True)
 
     ax = axes[0, 0]
     ax.plot(t, np.rad2deg(solution.xs[:, 0]), color="k")
@@ -81,11 +80,19 @@ def plot_solution(solution: Solution, path: str | Path) -> Path:
         ax.set(xlabel="time [s]")
         ax.tick_params(labelbottom=True)
     axes[1, 2].axis("off")
-    fig.tight_layout()
+    return fig
+
+
+def plot_solution(solution: Solution, path: str | Path) -> Path:
+    """Write ``solution_figure`` of a solution as a PNG, atomically (``files.atomic_write``).
+
+    Raises:
+        OutputFileError: the PNG cannot be written at ``path``.
+    """
+    path = Path(path)
+    fig = solution_figure(solution)
     try:
         atomic_write(path, lambda handle: fig.savefig(handle, format="png", dpi=110))
     except OSError as exc:
         raise OutputFileError(f"{path}: cannot write ({exc.strerror or exc})") from None
-    finally:
-        plt.close(fig)
     return path
