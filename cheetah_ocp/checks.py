@@ -26,3 +26,8 @@ def check_count(name: str, value: int, minimum: int = 0, error: type[CheetahOcpE
             or (maximum is not None and value > maximum)):
         bounds = f">= {minimum}" if maximum is None else f"from {minimum} to {maximum}"
         raise error(f"{name} must be an integer {bounds}, got {value!r}")
+
+
+def is_json_number(value: object) -> bool:
+    """Whether a value read from JSON is a number (true and false are not)."""
+    return isinstance(value, int | float) and not isinstance(value, bool)

@@ -397,24 +397,32 @@ class PlanarModel:
         """SHA-256 of the URDF file's bytes, read once."""
         return hashlib.sha256(self.urdf.read_bytes()).hexdigest()
 
-    @property
-    def dynamics_sha256(self) -> str:
-        """SHA-256 of what the dynamics are computed from, read from the Pinocchio model (about 0.1 ms).
+    def dynamics_numbers(self) -> dict[str, list[float]]:
+        """What the dynamics are computed from, read from the Pinocchio model: name -> numbers.
 
-        Every joint's name, type and placement, every body's mass, centre of mass and
-        inertia, the armature, the limits and gravity: two models of one URDF built with
-        other options (``SagittalSpec``), or a model edited after loading, differ in it.
+        Per joint (``joint <name> <type>``): its placement (rotation row by row, then the
+        translation [m]) and its body's mass [kg], centre of mass [m] and rotational
+        inertia (row by row) [kg m^2]; then the armature [kg m^2], the position [rad],
+        effort [N m] and velocity [rad/s] limits and gravity [m/s^2]. Two models of one
+        URDF built with other options (``SagittalSpec``), or a model edited after loading,
+        differ in it.
         """
-        model, digest = self.model, hashlib.sha256()
+        model, numbers = self.model, {}
         for jid in range(model.njoints):
             inertia, placement = model.inertias[jid], model.jointPlacements[jid]
-            digest.update(f"{model.names[jid]} {model.joints[jid].shortname()}".encode())
-            for values in (placement.rotation, placement.translation, [inertia.mass], inertia.lever, inertia.inertia):
-                digest.update(np.ascontiguousarray(values, dtype=float).tobytes())
-        for values in (model.armature, model.lowerPositionLimit, model.upperPositionLimit, model.effortLimit,
-                       model.velocityLimit, model.gravity.linear):
-            digest.update(np.ascontiguousarray(values, dtype=float).tobytes())
-        return digest.hexdigest()
+            numbers[f"joint {model.names[jid]} {model.joints[jid].shortname()}"] = np.concatenate([
+                np.ravel(placement.rotation), placement.translation, [inertia.mass], inertia.lever,
+                np.ravel(inertia.inertia)]).tolist()
+        for name, values in (("armature", model.armature), ("lower_position_limit", model.lowerPositionLimit),
+                             ("upper_position_limit", model.upperPositionLimit), ("effort_limit", model.effortLimit),
+                             ("velocity_limit", model.velocityLimit), ("gravity", model.gravity.linear)):
+            numbers[name] = np.asarray(values, dtype=float).tolist()
+        return numbers
+
+    @property
+    def dynamics_sha256(self) -> str:
+        """SHA-256 of ``dynamics_numbers`` (exactly: JSON writes each float so that it reads back the same)."""
+        return hashlib.sha256(json.dumps(self.dynamics_numbers(), sort_keys=True).encode()).hexdigest()
 
     def summary(self) -> dict:
         """Return masses [kg], inertias [kg m^2] of the merged bodies, limits and variant."""

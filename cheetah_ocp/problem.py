@@ -21,6 +21,7 @@ from typing import Literal
 
 import numpy as np
 
+from cheetah_ocp.checks import is_json_number
 from cheetah_ocp.collision import CLEARANCE, COLLISION_FREE_LOWER, COLLISION_FREE_UPPER
 from cheetah_ocp.exceptions import ProblemError
 from cheetah_ocp.model import PlanarModel, load_planar_model
@@ -335,21 +336,16 @@ def _digest(spec: dict) -> str:
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def _is_number(value: object) -> bool:
-    """Whether a JSON value is a number (true and false are not)."""
-    return isinstance(value, int | float) and not isinstance(value, bool)
-
-
 def _real(spec: dict, key: str) -> float:
     """A number field of a problem description."""
-    if not _is_number(spec[key]):
+    if not is_json_number(spec[key]):
         raise ProblemError(f"problem description: {key} must be a number, got {spec[key]!r}")
     return float(spec[key])
 
 
 def _numbers(values: object, key: str) -> np.ndarray:
     """A list-of-numbers field of a problem description."""
-    if not isinstance(values, list) or not all(_is_number(v) for v in values):
+    if not isinstance(values, list) or not all(is_json_number(v) for v in values):
         raise ProblemError(f"problem description: {key} must be a list of numbers")
     return np.array(values, dtype=float)
 

@@ -21,11 +21,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cheetah_ocp.checks import check_count
+from cheetah_ocp.checks import check_count, is_json_number
 from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import CheetahOcpError, TrajectoryFileError
 from cheetah_ocp.files import atomic_write, to_json
-from cheetah_ocp.model import COORDINATES
+from cheetah_ocp.model import COORDINATES, PlanarModel
 from cheetah_ocp.problem import JOINT_ANGLES, Problem, problem_from_dict
 from cheetah_ocp.simulation import full_trajectory, rollout, total_angular_momentum
 
@@ -214,6 +214,7 @@ def save_solution(solution: Solution, path: str | Path) -> Path:
         "coordinates": list(COORDINATES),
         "problem": solution.problem.to_dict(),
         "fingerprint": solution.problem.fingerprint(),
+        "model_numbers": solution.problem.model.dynamics_numbers(),
         "urdf": str(solution.problem.model.urdf),
         "urdf_joints": solution.problem.to_dict()["model"]["urdf_joints"],
         "solver": {**report, "stats": solution.stats},
@@ -233,7 +234,7 @@ def save_solution(solution: Solution, path: str | Path) -> Path:
     return path
 
 
-def load_solution(path: str | Path) -> Solution:
+def load_solution(path: str | Path, model: PlanarModel | None = None) -> Solution:
     """Read a solution written by ``save_solution``; a null number in ``meta`` reads as NaN.
 
     The multipliers, when the file holds them (``duals_0``, ``duals_1``, ...), become the
@@ -241,12 +242,19 @@ def load_solution(path: str | Path) -> Solution:
     Each array's ``.npy`` header is checked before its data are read, so that a corrupt
     header announcing a huge array is refused without allocating it.
 
+    Args:
+        path: the ``.npz`` file.
+        model: the model its problem was built with, when not the one ``load_planar_model``
+            makes of the file's URDF, variant and armature (another ``SagittalSpec``, an
+            edited Pinocchio model); its numbers must be those saved.
+
     Raises:
         TrajectoryFileError: the file is missing, a directory, unreadable, not an npz
             of this format, or inconsistent (array shapes or node times other than the
             problem's, arrays not real floating point or not finite, meta fields missing
             or of the wrong type, ``optimal`` other than ``solver.converged``), or its
-            problem no longer the one saved (``fingerprint``: its URDF was edited since).
+            problem no longer the one saved (``fingerprint``: its URDF was edited since;
+            ``model_numbers``: the model rebuilt, or given, has other dynamics).
     """
     path = Path(path)
     with _archive(path) as (archive, duals):
@@ -257,7 +265,7 @@ def load_solution(path: str | Path) -> Solution:
         spec = _entry(path, meta, "problem", dict)
         fingerprint = _entry(path, meta, "fingerprint", str)
         try:
-            problem = problem_from_dict(spec)
+            problem = problem_from_dict(spec, model)
         except CheetahOcpError as exc:
             reason = " ".join(str(exc).split())  # on one line, though it may quote an array
             raise TrajectoryFileError(f"{path}: malformed meta 'problem' ({reason})") from None
@@ -266,6 +274,8 @@ def load_solution(path: str | Path) -> Solution:
                 f"{path}: the file's problem no longer matches the one it was saved with (fingerprint "
                 f"{problem.fingerprint()}, saved {_shown(fingerprint)}): its URDF {problem.model.urdf} changed "
                 "since it was saved, or meta 'problem' was edited")
+        if "model_numbers" in meta:  # files written before 2026-12-22 lack them
+            _check_model_numbers(path, _entry(path, meta, "model_numbers", dict), problem.model, model is None)
         keys = [*_shapes(problem.N), *duals]
         for key in keys:
             _check_array(path, key, *_header(path, archive, key), problem.N)
@@ -280,6 +290,27 @@ def load_solution(path: str | Path) -> Solution:
         **_report_fields(path, meta),
         duals=tuple(arrays[key] for key in duals) or None,
     )
+
+
+def _check_model_numbers(path: Path, saved: dict, model: PlanarModel, rebuilt: bool) -> None:
+    """Refuse a model whose dynamics' numbers (``PlanarModel.dynamics_numbers``) are not those saved (to 1e-9)."""
+    numbers = model.dynamics_numbers()
+    where = ("the model rebuilt from its URDF, variant and armature" if rebuilt else "the model given")
+    for name, values in numbers.items():
+        stored = saved.get(name)
+        if not (isinstance(stored, list) and len(stored) == len(values)
+                and all(v is None or is_json_number(v) for v in stored)):
+            raise TrajectoryFileError(f"{path}: meta 'model_numbers' lacks or garbles '{name}' of {where}")
+        finite = np.isfinite(values)  # strict JSON holds an infinite limit as null
+        if not (all((v is None) == (not f) for v, f in zip(stored, finite, strict=True))
+                and np.allclose(np.array(stored, dtype=float)[finite], np.array(values)[finite],
+                                rtol=1e-9, atol=1e-12)):
+            raise TrajectoryFileError(
+                f"{path}: {where} is not the one the file was saved with ('{name}' differs): it was built with "
+                "another SagittalSpec or edited; load_solution(path, model=...) takes that model")
+    if set(saved) != set(numbers):
+        raise TrajectoryFileError(f"{path}: meta 'model_numbers' holds other entries than {where}: "
+                                  f"{', '.join(sorted(set(saved) ^ set(numbers)))}")
 
 
 def _shapes(N: int) -> dict[str, tuple[int, ...]]:

@@ -319,3 +319,32 @@ def test_plot_writes_a_png_of_the_longest_name(solution, tmp_path):
     path = plot_solution(solution, tmp_path / ("d" * 246 + ".png"))
     assert path.read_bytes()[:8] == PNG_MAGIC
     assert [p.name for p in tmp_path.iterdir()] == [path.name]
+
+
+def test_a_file_holds_its_models_numbers(solution, saved, tmp_path):
+    """A solution of a model that the file's URDF, variant and armature do not rebuild (here:
+    its armature edited, as another SagittalSpec would give) is refused on load with a line
+    naming what differs, and loads given that model; a file without the numbers (written
+    before they were saved) still loads, one with garbled numbers does not."""
+    edited = load_planar_model()
+    edited.model.armature[3] *= 10
+    problem = dataclasses.replace(solution.problem, model=edited)
+    path = save_solution(dataclasses.replace(solution, problem=problem), tmp_path / "edited.npz")
+    with pytest.raises(TrajectoryFileError) as info:
+        load_solution(path)
+    text = str(info.value)
+    assert text.startswith(f"{path}: ") and "'armature' differs" in text and "model=" in text and "\n" not in text
+    loaded = load_solution(path, model=edited)
+    assert loaded.problem.model is edited and np.array_equal(loaded.xs, solution.xs)
+    arrays, meta = saved
+    older = tmp_path / "older.npz"
+    _with_meta(older, arrays, meta, lambda m: m.pop("model_numbers"))
+    assert np.array_equal(load_solution(older).xs, solution.xs)
+    garbled = tmp_path / "garbled.npz"
+    _with_meta(garbled, arrays, meta, lambda m: m["model_numbers"].update(gravity=["down"]))
+    with pytest.raises(TrajectoryFileError, match="meta 'model_numbers' lacks or garbles 'gravity'"):
+        load_solution(garbled)
+    extra = tmp_path / "extra.npz"
+    _with_meta(extra, arrays, meta, lambda m: m["model_numbers"].update(spring=[1.0]))
+    with pytest.raises(TrajectoryFileError, match=r"other entries .*: spring"):
+        load_solution(extra)
