@@ -400,17 +400,19 @@ class PlanarModel:
     def dynamics_numbers(self) -> dict[str, list[float]]:
         """What the dynamics are computed from, read from the Pinocchio model: name -> numbers.
 
-        Per joint (``joint <name> <type>``): its placement (rotation row by row, then the
-        translation [m]) and its body's mass [kg], centre of mass [m] and rotational
-        inertia (row by row) [kg m^2]; then the armature [kg m^2], the position [rad],
-        effort [N m] and velocity [rad/s] limits and gravity [m/s^2]. Two models of one
-        URDF built with other options (``SagittalSpec``), or a model edited after loading,
-        differ in it.
+        Per joint, named by its index, name, type and parent's index (so the order and the
+        tree are in the names): its placement (rotation row by row, then the translation
+        [m]) and its body's mass [kg], centre of mass [m] and rotational inertia (row by
+        row) [kg m^2]; then the armature [kg m^2], the position limits [m, rad; infinite
+        where none], the effort [N, N m] and velocity [m/s, rad/s] limits and gravity [m/s^2].
+        Two models of one URDF built with other options (``SagittalSpec``), or a model edited
+        after loading, differ in it.
         """
         model, numbers = self.model, {}
         for jid in range(model.njoints):
             inertia, placement = model.inertias[jid], model.jointPlacements[jid]
-            numbers[f"joint {model.names[jid]} {model.joints[jid].shortname()}"] = np.concatenate([
+            name = f"joint {jid} {model.names[jid]} {model.joints[jid].shortname()} parent {model.parents[jid]}"
+            numbers[name] = np.concatenate([
                 np.ravel(placement.rotation), placement.translation, [inertia.mass], inertia.lever,
                 np.ravel(inertia.inertia)]).tolist()
         for name, values in (("armature", model.armature), ("lower_position_limit", model.lowerPositionLimit),

@@ -25,7 +25,8 @@ def solution_figure(solution: Solution) -> Figure:
     their bounds; motor torques with their bounds [N m]; centroidal angular momentum
     of trunk, legs and their sum [kg m²/s]; the smallest distance between links
     (coal) with the clearance kept [mm]. Built without pyplot, so it neither changes
-    matplotlib's backend nor stays open: a notebook shows it as its cell's value.
+    matplotlib's backend nor stays open; in Jupyter, after ``%matplotlib inline``, a cell
+    whose value it is shows it.
     """
     from matplotlib import rcParams
     from matplotlib.figure import Figure

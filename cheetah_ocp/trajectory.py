@@ -270,10 +270,12 @@ def load_solution(path: str | Path, model: PlanarModel | None = None) -> Solutio
             reason = " ".join(str(exc).split())  # on one line, though it may quote an array
             raise TrajectoryFileError(f"{path}: malformed meta 'problem' ({reason})") from None
         if problem.fingerprint() != fingerprint:
+            cause = (f"its URDF {problem.model.urdf} changed since it was saved, meta 'problem' was edited, or "
+                     "the model was built with another SagittalSpec (load_solution(path, model=...) takes it)"
+                     if model is None else "the model given is not the one it was saved with, or its URDF changed")
             raise TrajectoryFileError(
                 f"{path}: the file's problem no longer matches the one it was saved with (fingerprint "
-                f"{problem.fingerprint()}, saved {_shown(fingerprint)}): its URDF {problem.model.urdf} changed "
-                "since it was saved, or meta 'problem' was edited")
+                f"{problem.fingerprint()}, saved {_shown(fingerprint)}): {cause}")
         if "model_numbers" in meta:  # files written before 2026-12-22 lack them
             _check_model_numbers(path, _entry(path, meta, "model_numbers", dict), problem.model, model is None)
         keys = [*_shapes(problem.N), *duals]
@@ -298,8 +300,12 @@ def _check_model_numbers(path: Path, saved: dict, model: PlanarModel, rebuilt: b
     where = ("the model rebuilt from its URDF, variant and armature" if rebuilt else "the model given")
     for name, values in numbers.items():
         stored = saved.get(name)
-        if not (isinstance(stored, list) and len(stored) == len(values)
-                and all(v is None or is_json_number(v) for v in stored)):
+        try:
+            garbled = not (isinstance(stored, list) and len(stored) == len(values) and all(
+                v is None or (is_json_number(v) and math.isfinite(float(v))) for v in stored))
+        except OverflowError:  # an integer beyond float
+            garbled = True
+        if garbled:
             raise TrajectoryFileError(f"{path}: meta 'model_numbers' lacks or garbles '{name}' of {where}")
         finite = np.isfinite(values)  # strict JSON holds an infinite limit as null
         if not (all((v is None) == (not f) for v, f in zip(stored, finite, strict=True))
@@ -307,7 +313,8 @@ def _check_model_numbers(path: Path, saved: dict, model: PlanarModel, rebuilt: b
                                 rtol=1e-9, atol=1e-12)):
             raise TrajectoryFileError(
                 f"{path}: {where} is not the one the file was saved with ('{name}' differs): it was built with "
-                "another SagittalSpec or edited; load_solution(path, model=...) takes that model")
+                "another SagittalSpec or edited, or this package builds it otherwise now; "
+                "load_solution(path, model=...) takes the model it was saved with")
     if set(saved) != set(numbers):
         raise TrajectoryFileError(f"{path}: meta 'model_numbers' holds other entries than {where}: "
                                   f"{', '.join(sorted(set(saved) ^ set(numbers)))}")

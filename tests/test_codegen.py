@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 import signal
@@ -185,7 +186,7 @@ def test_the_dynamics_key_holds_the_models_numbers():
     """Two models of one URDF and variant that differ in a number of their dynamics (here the
     armature, as another ``SagittalSpec`` would give) have one fingerprint but not one key for
     their compiled dynamics; dt is in the key too."""
-    from cheetah_ocp.model import load_planar_model
+    from cheetah_ocp.model import MINI_CHEETAH, load_planar_model
     from cheetah_ocp.ocp_functions import dynamics_spec
     from cheetah_ocp.problem import Problem
 
@@ -196,6 +197,12 @@ def test_the_dynamics_key_holds_the_models_numbers():
     assert dynamics_spec(a) != dynamics_spec(b)
     assert dynamics_spec(a) == dynamics_spec(Problem(model=load_planar_model()))
     assert dynamics_spec(a) != dynamics_spec(Problem(model=default, dt=5e-4))
+    # the same joints in another order (the hind pair first): the same numbers joint by joint,
+    # but another state layout, so other dynamics
+    hind_first = dataclasses.replace(MINI_CHEETAH, pairs=MINI_CHEETAH.pairs[2:] + MINI_CHEETAH.pairs[:2])
+    reordered = load_planar_model(spec=hind_first)
+    assert reordered.joint_names[0] == "hind_hip"
+    assert dynamics_spec(Problem(model=reordered)) != dynamics_spec(a)
 
 
 @pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")

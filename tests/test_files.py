@@ -344,6 +344,10 @@ def test_a_file_holds_its_models_numbers(solution, saved, tmp_path):
     _with_meta(garbled, arrays, meta, lambda m: m["model_numbers"].update(gravity=["down"]))
     with pytest.raises(TrajectoryFileError, match="meta 'model_numbers' lacks or garbles 'gravity'"):
         load_solution(garbled)
+    huge = tmp_path / "huge.npz"
+    _with_meta(huge, arrays, meta, lambda m: m["model_numbers"].update(gravity=[0, 0, 10**400]))
+    with pytest.raises(TrajectoryFileError, match="meta 'model_numbers' lacks or garbles 'gravity'"):
+        load_solution(huge)
     extra = tmp_path / "extra.npz"
     _with_meta(extra, arrays, meta, lambda m: m["model_numbers"].update(spring=[1.0]))
     with pytest.raises(TrajectoryFileError, match=r"other entries .*: spring"):
