@@ -1,6 +1,9 @@
 """Cold and warm solve times of the falling-cat problem, Ipopt, FATROP and the Riccati IP, N = 500, dt = 1 ms.
 
-Run: ``python benchmarks/bench_solve.py [--pitches 90 -90] [--repeats 1] [--configs ...]``.
+Run: ``python benchmarks/bench_solve.py [--pitches 90 -90] [--repeats 1] [--configs ...]``; with
+more than two drops (``--pitches -90 -75 -60 -45 -30 -15 0 15 30 45 60 75 90``) it also prints,
+per configuration and start, the median drop's time, the iterations in all and how many
+drops meet the issue's targets.
 Configurations (``--configs``, all by default): ``ipopt`` is the default problem (the
 mechanical joint box with the self-collision constraint), cold from the
 collision-free box's optimum (the default start, its time included); ``ipopt-rest``
@@ -46,6 +49,8 @@ CONFIGS = {
     "ip-box": ("ip", "collision_free", "rest"),
     "ip-every-margin": ("ip", "mechanical", "collision_free_box"),
 }
+#: The issue's targets on this machine [s]: the median cold solve at +-90 deg, the warm one 5 deg away
+TARGETS = {"cold": 2.0, "warm": 0.3}
 #: IP options other than the defaults, by configuration
 IP_OPTIONS = {"ip-every-margin": {"screen_distance": None}}
 
@@ -116,6 +121,17 @@ def main() -> None:
               f"{cost:>11.3f}{final:>10.2f}{dist:>12.1f}")
     print("time s: the solver's (Solution.solve_time); call s: the whole solve() call, with the Solution's "
           "checks (re-simulation with Pinocchio, angular momentum, coal's distances at every node)")
+    if len(args.pitches) > 2:
+        print(f"\nover the {len(args.pitches)} drops (the issue's targets: cold <= {TARGETS['cold']} s, "
+              f"warm <= {TARGETS['warm']} s):")
+        for name in args.configs:
+            for kind in ("cold", "warm", "warm+duals"):
+                times = [t for config, _, k, _, _, t, *_ in rows if config == name and k == kind]
+                if times:
+                    target = TARGETS["cold" if kind == "cold" else "warm"]
+                    iterations = sum(i for config, _, k, _, i, *_ in rows if config == name and k == kind)
+                    print(f"  {name} {kind}: median drop {statistics.median(times):.2f} s, {iterations} iterations "
+                          f"in all, <= {target} s at {sum(t <= target for t in times)} of {len(times)}")
     print("\nwhere the time goes (last run of each row, both stages of a cold start) [s]:")
     for config, pitch, kind, *_, timings in rows:
         parts = ", ".join(f"{name} {value:.2f}" for name, value in sorted(timings.items(), key=lambda kv: -kv[1]))
