@@ -293,8 +293,11 @@ def compiled_mapaccums(stages: Callable[[], list[ca.Function]], N: int, name: st
         spec: everything the stages are built from (JSON): with the name and N, the key of
             their record, so two builders of one name must differ in it.
     """
+    if name is None:
+        return [stage.mapaccum(N) for stage in stages()]
+
     def build() -> tuple[Groups, dict]:
         return [([stage.mapaccum(N) for stage in stages()], f"{name}_n{N}")], {}
 
-    (functions,), _ = made_parts([({**spec, "part": name, "N": N}, build)], compiled=name is not None)[0]
+    (functions,), _ = compiled_parts([({**spec, "part": name, "N": N}, build)])[0]
     return functions
