@@ -50,7 +50,7 @@ from cheetah_ocp.checks import check_count, check_positive
 from cheetah_ocp.codegen import compiled_mapaccums
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.guesses import REPAIR_MARGIN, check_clear_start, check_repair_depth, checked_guess, repaired
-from cheetah_ocp.ocp_functions import OcpFunctions, dynamics_spec, horizon_map, ocp_functions, upper_triangle
+from cheetah_ocp.ocp_functions import OcpFunctions, horizon_map, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
 from cheetah_ocp.trajectory import Solution, evaluate
@@ -261,15 +261,14 @@ _SWEEPS: dict[tuple, list[ca.Function]] = {}
 
 def _sweeps(problem: Problem, functions: OcpFunctions, box_iter: int, compiled: bool) -> list[ca.Function]:
     """The Riccati sweep, the rollout and the model's rollout over the horizon, built (and compiled) once."""
-    key = (problem.fingerprint(), problem.model.dynamics_sha256, box_iter, compiled)
+    key = (problem.structure_fingerprint(), box_iter, compiled)
     if key not in _SWEEPS:
         def stages() -> list[ca.Function]:
             return [riccati_stage(problem.nx, problem.nu, box_iter), rollout_stage(problem, functions),
                     model_stage(problem.nx, problem.nu)]
 
         _SWEEPS[key] = compiled_mapaccums(stages, problem.N, "cheetah_ocp_ddp" if compiled else None,
-                                          {"problem": problem.fingerprint(), **dynamics_spec(problem),
-                                           "box_iter": box_iter})
+                                          {"problem": problem.structure_fingerprint(), "box_iter": box_iter})
     return _SWEEPS[key]
 
 

@@ -57,7 +57,6 @@ stages are one mapped call of the compiled stage functions. Nothing runs in Pyth
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from dataclasses import dataclass
 from typing import Literal
@@ -78,14 +77,7 @@ from cheetah_ocp.guesses import (
     check_start,
     repaired_guess,
 )
-from cheetah_ocp.ocp_functions import (
-    OcpFunctions,
-    dynamics_spec,
-    horizon_map,
-    ocp_functions,
-    upper_entries,
-    upper_triangle,
-)
+from cheetah_ocp.ocp_functions import OcpFunctions, horizon_map, ocp_functions, upper_entries, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
 from cheetah_ocp.trajectory import Solution, evaluate
@@ -313,7 +305,7 @@ def _midpoint_derivatives(problem: Problem, functions: OcpFunctions, compiled: b
     against 5.2 ms for 500 stages on two threads (2026-12-17, medians of three runs in
     turn). One SX Function, so that the compiler shares f's evaluations and derivatives.
     """
-    key = (json.dumps(dynamics_spec(problem), sort_keys=True), compiled)
+    key = (problem.dynamics_fingerprint(), compiled)
     if key not in _MIDPOINT:
         def build() -> tuple[list[tuple[list[ca.Function], str]], dict]:
             nx, nu, dt, f = problem.nx, problem.nu, problem.dt, functions.dynamics.f
@@ -327,7 +319,8 @@ def _midpoint_derivatives(problem: Problem, functions: OcpFunctions, compiled: b
                                    ["x_next", "jac_midpoint", "adjoint", "hess_upper"], {"cse": True})
             return [([function], "cheetah_ocp_midpoint")], {}
 
-        (functions,), _ = made_parts([({"part": "midpoint", **dynamics_spec(problem)}, build)], compiled)[0]
+        (functions,), _ = made_parts([({"part": "midpoint", "dynamics": problem.dynamics_fingerprint()}, build)],
+                                    compiled)[0]
         _MIDPOINT[key] = functions[0]
     return _MIDPOINT[key]
 
@@ -1116,7 +1109,7 @@ _SOLVERS: dict[tuple, _InteriorPoint] = {}
 
 def _solver(problem: Problem, options: InteriorPointOptions, compiled: bool) -> _InteriorPoint:
     """The solver of a problem's structure and options, built once per process (x0 comes with each run)."""
-    key = (problem.fingerprint(), problem.model.dynamics_sha256, compiled, options.hessian, options.threads,
+    key = (problem.structure_fingerprint(), compiled, options.hessian, options.threads,
            options.cost_scale)  # what the evaluations depend on
     if key not in _SOLVERS:
         _SOLVERS[key] = _InteriorPoint(problem, ocp_functions(problem, compiled), options, compiled)

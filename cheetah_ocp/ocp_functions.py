@@ -164,7 +164,7 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
     """
     nx, nu = problem.nx, problem.nu
     clearance = problem.limits.self_collision_clearance
-    steps_key = ("steps", json.dumps(dynamics_spec(problem), sort_keys=True), compiled)
+    steps_key = ("steps", problem.dynamics_fingerprint(), compiled)
     collision_key = ("collision", problem.model_fingerprint(), clearance, compiled)
     parts = {steps_key: _StepPart(problem)}
     if clearance is not None:
@@ -195,14 +195,6 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
         graphs=graphs,
         **collision,
     )
-
-
-def dynamics_spec(problem: Problem) -> dict:
-    """What a problem's dynamics and their RK4 step are built from (JSON), a key of their compiled Functions.
-
-    The model's fingerprint, its numbers (``PlanarModel.dynamics_sha256``) and dt.
-    """
-    return {"model": problem.model_fingerprint(), "dynamics": problem.model.dynamics_sha256, "dt": float(problem.dt)}
 
 
 class _Part(ABC):
@@ -244,7 +236,7 @@ class _StepPart(_Part):
     """The dynamics of the problem's model, and its RK4 step of dt with the step's derivatives."""
 
     def __init__(self, problem: Problem) -> None:
-        super().__init__(problem, {"part": "steps", **dynamics_spec(problem)})
+        super().__init__(problem, {"part": "steps", "dynamics": problem.dynamics_fingerprint()})
 
     def _build(self) -> dict:
         problem = self.problem
@@ -285,13 +277,13 @@ def _shared(key: tuple, build: Callable[[], T]) -> T:
 
 
 def ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions:
-    """``build_ocp_functions``, once per process and problem structure (``Problem.fingerprint``, the model's numbers).
+    """``build_ocp_functions``, once per process and problem structure (``Problem.structure_fingerprint``).
 
     Problems that differ only in x0 share one. Compiled and recorded on disk
     (``codegen.compiled_parts``), the default problem's load in 0.01 s; built, they took
     5.4 s although their libraries were cached (the C code is generated and hashed; 2026-12-22).
     """
-    key = ("ocp", problem.fingerprint(), problem.model.dynamics_sha256, compiled)
+    key = ("ocp", problem.structure_fingerprint(), compiled)
     return _shared(key, lambda: build_ocp_functions(problem, compiled=compiled))
 
 

@@ -328,6 +328,23 @@ class Problem:
         """Hash of the model alone (variant, URDF and its content, armature): what the dynamics depend on."""
         return _digest(self._model_spec())
 
+    def dynamics_fingerprint(self) -> str:
+        """Hash of what the dynamics and their RK4 step are built from: the model and its numbers, dt.
+
+        The model's numbers (``PlanarModel.dynamics_sha256``) hold what ``model_fingerprint``
+        does not: another ``SagittalSpec``, an edited Pinocchio model. The key of the compiled
+        dynamics, in the process and on disk.
+        """
+        return _digest({**self._model_spec(), "dynamics_sha256": self.model.dynamics_sha256, "dt": self.dt})
+
+    def structure_fingerprint(self) -> str:
+        """``fingerprint`` with the model's numbers: what the solvers built for a problem are kept by.
+
+        Not in trajectory files (their ``fingerprint`` stays comparable across versions; they
+        hold the numbers themselves).
+        """
+        return _digest({"problem": self.fingerprint(), "dynamics_sha256": self.model.dynamics_sha256})
+
     def _model_spec(self) -> dict:
         return {**self.to_dict()["model"], "urdf_sha256": self.model.urdf_sha256}
 

@@ -420,7 +420,7 @@ def shooting_nlp(problem: Problem, compiled: bool = True, threads: int = 1) -> S
         compiled: compile the stage functions to C (cached on disk).
         threads: threads over which stages are evaluated.
     """
-    key = (problem.fingerprint(), problem.model.dynamics_sha256, compiled, threads)
+    key = (problem.structure_fingerprint(), compiled, threads)
     if key not in _NLP_CACHE:
         _NLP_CACHE[key] = ShootingNLP(problem, ocp_functions(problem, compiled), threads=threads, compiled=compiled)
     return _NLP_CACHE[key]

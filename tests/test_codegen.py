@@ -187,22 +187,22 @@ def test_the_dynamics_key_holds_the_models_numbers():
     armature, as another ``SagittalSpec`` would give) have one fingerprint but not one key for
     their compiled dynamics; dt is in the key too."""
     from cheetah_ocp.model import MINI_CHEETAH, load_planar_model
-    from cheetah_ocp.ocp_functions import dynamics_spec
     from cheetah_ocp.problem import Problem
 
     default, edited = load_planar_model(), load_planar_model()
     edited.model.armature[3] *= 10
     a, b = Problem(model=default), Problem(model=edited)
     assert a.model_fingerprint() == b.model_fingerprint()
-    assert dynamics_spec(a) != dynamics_spec(b)
-    assert dynamics_spec(a) == dynamics_spec(Problem(model=load_planar_model()))
-    assert dynamics_spec(a) != dynamics_spec(Problem(model=default, dt=5e-4))
+    assert a.dynamics_fingerprint() != b.dynamics_fingerprint()
+    assert a.structure_fingerprint() != b.structure_fingerprint()
+    assert a.dynamics_fingerprint() == Problem(model=load_planar_model()).dynamics_fingerprint()
+    assert a.dynamics_fingerprint() != Problem(model=default, dt=5e-4).dynamics_fingerprint()
     # the same joints in another order (the hind pair first): the same numbers joint by joint,
     # but another state layout, so other dynamics
     hind_first = dataclasses.replace(MINI_CHEETAH, pairs=MINI_CHEETAH.pairs[2:] + MINI_CHEETAH.pairs[:2])
     reordered = load_planar_model(spec=hind_first)
     assert reordered.joint_names[0] == "hind_hip"
-    assert dynamics_spec(Problem(model=reordered)) != dynamics_spec(a)
+    assert Problem(model=reordered).dynamics_fingerprint() != a.dynamics_fingerprint()
 
 
 @pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
