@@ -149,7 +149,8 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
     """Build (and compile, unless told not to) the stage functions of a problem.
 
     The dynamics' and the self-collision margins' functions are made once per process
-    and model, dt or clearance (``Problem.model_fingerprint``): problems that differ in their joint box,
+    and dynamics (``Problem.dynamics_fingerprint``: model and dt) or model and clearance
+    (``Problem.model_fingerprint``; the margins are built from the URDF): problems that differ in their joint box,
     weights or horizon share them (a cold start solves two such problems). Compiled, they are
     loaded from their records in the cache without building them
     (``codegen.compiled_parts``), or built, and their libraries compiled side by side.
