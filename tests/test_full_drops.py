@@ -1,4 +1,12 @@
-"""The issue's acceptance drops at full size (N = 500, dt = 1 ms): run with ``pytest -m slow``."""
+"""The issue's acceptance drops at full size (N = 500, dt = 1 ms).
+
+The interior point's drops on the default problem (about 20 s in all on a warm compile
+cache) and its mirrored-hind landings within 4 deg run in the default suite, so that CI
+checks the issue's criteria; Ipopt's, the collision-free box's and the other multi-starts'
+with ``pytest -m slow``.
+"""
+
+import itertools
 
 import numpy as np
 import pytest
@@ -12,6 +20,12 @@ from cheetah_ocp.shooting import ShootingOptions, solve_shooting
 _SOLVED: dict = {}
 
 
+def _cases(*axes: list, fast) -> list:
+    """Every combination of the axes, marked slow unless ``fast(*combination)``."""
+    return [pytest.param(*case, marks=() if fast(*case) else pytest.mark.slow)
+            for case in itertools.product(*axes)]
+
+
 def _solve(model, pitch_deg, box, solver="ipopt"):
     key = (model.variant, pitch_deg, box, solver)
     if key not in _SOLVED:
@@ -22,10 +36,9 @@ def _solve(model, pitch_deg, box, solver="ipopt"):
     return _SOLVED[key]
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("solver", ["ipopt", "ip"])
-@pytest.mark.parametrize("box", ["mechanical", "collision_free"])
-@pytest.mark.parametrize("pitch_deg", [-90, -60, -30, 0, 30, 60, 90])
+@pytest.mark.parametrize(("pitch_deg", "box", "solver"), _cases(
+    [-90, -60, -30, 0, 30, 60, 90], ["mechanical", "collision_free"], ["ipopt", "ip"],
+    fast=lambda pitch_deg, box, solver: (box, solver) == ("mechanical", "ip")))
 def test_full_drop_is_optimal_physical_and_collision_free(pitch_deg, box, solver, planar_model):
     problem, s = _solve(planar_model, pitch_deg, box, solver)
     assert s.converged, s.status
@@ -38,9 +51,8 @@ def test_full_drop_is_optimal_physical_and_collision_free(pitch_deg, box, solver
     assert s.min_link_distance >= CLEARANCE - 1e-6, s.closest_links
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("solver", ["ipopt", "ip"])
-@pytest.mark.parametrize("pitch_deg", [-90, 90])
+@pytest.mark.parametrize(("pitch_deg", "solver"), _cases(
+    [-90, 90], ["ipopt", "ip"], fast=lambda pitch_deg, solver: solver == "ip"))
 def test_default_problem_lands_within_5_deg(pitch_deg, solver, planar_model):
     """Collision-free landings from +-90 deg: within 5 deg (the issue asks 4; see the next test)."""
     _, s = _solve(planar_model, pitch_deg, "mechanical", solver)
@@ -50,8 +62,8 @@ def test_default_problem_lands_within_5_deg(pitch_deg, solver, planar_model):
 @pytest.mark.slow
 @pytest.mark.parametrize("pitch_deg", [
     -90,
-    pytest.param(90, marks=pytest.mark.xfail(reason=(
-        "known gap: the default start reaches the +4.39 deg optimum (cost 1555.9); the best of five "
+    pytest.param(90, marks=pytest.mark.xfail(strict=True, reason=(
+        "known gap: the default start reaches the +4.37 deg optimum (cost about 1556); the best of five "
         "random starts (seed 0), the symmetric starts and the mirrored-hind start land +3.55 to +3.61 "
         "(cost 1361.0-1361.5, the next tests; docs/solver.md)"))),
 ])
@@ -69,10 +81,9 @@ def test_multistart_lands_within_4_deg(pitch_deg, planar_model):
     assert abs(np.rad2deg(s.final_pitch)) <= 4.0
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("starts", ["symmetric", "mirrored_hind"])
-@pytest.mark.parametrize("solver", ["ipopt", "ip"])
-@pytest.mark.parametrize("pitch_deg", [-90, 90])
+@pytest.mark.parametrize(("pitch_deg", "solver", "starts"), _cases(
+    [-90, 90], ["ipopt", "ip"], ["symmetric", "mirrored_hind"],
+    fast=lambda pitch_deg, solver, starts: (solver, starts) == ("ip", "mirrored_hind")))
 def test_seed_free_starts_land_within_4_deg(pitch_deg, solver, starts, planar_model):
     """The default start and the three symmetric ones (knees folding the other way: five solves), or the
     mirrored-hind one (the hind knees folding forwards: two solves and two box solves)."""

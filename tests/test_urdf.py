@@ -73,12 +73,18 @@ def _link_inertial(name: str) -> tuple[float, np.ndarray, np.ndarray]:
     return mass, com, inertia
 
 
-def test_boots(make_urdf):
+def test_boots():
     """The boot: 532 g, rotational inertia above the shank's own, COM 15 mm beyond the foot."""
     mass, com, inertia = _link_inertial("fl_boot")
     assert mass == pytest.approx(0.532)
     np.testing.assert_allclose(com, [0.0, 0.0, -0.015])
-    np.testing.assert_allclose(np.diag(inertia), make_urdf.boot_inertia(), rtol=1e-8)
+    # the rolls (two solid cylinders along z at y = +-r) by the textbook formulas, and the boot against
+    # docs/conventions.md's table (4 digits), not against make_urdf's own function
+    m, r, length = 0.200, 0.010605, 0.078
+    transverse = m * (3 * r**2 + length**2) / 12
+    rolls = [2 * (transverse + m * r**2), 2 * transverse, 2 * (m * r**2 / 2 + m * r**2)]
+    np.testing.assert_allclose(rolls, [2.590e-4, 2.140e-4, 6.75e-5], rtol=0, atol=6e-8)
+    np.testing.assert_allclose(np.diag(inertia), [4.380e-4, 3.991e-4, 1.658e-4], rtol=0, atol=6e-8)
     _, _, shank_inertia = _link_inertial("fl_shank")
     assert np.diag(inertia)[:2].min() > 1e-4  # about x and y: 0.44e-3 and 0.40e-3 kg m^2
     assert inertia[1, 1] > shank_inertia[1, 1]
