@@ -32,15 +32,17 @@ from cheetah_ocp.model import DEFAULT_URDF, MINI_CHEETAH, SagittalSpec, load_rob
 #: Link names as reported in a pair: ``(link, link)``, in the geometry's order.
 LinkPair = tuple[str, str]
 
-#: Default joint box of the optimizer [rad], in the order (front_hip, front_knee, hind_hip,
-#: hind_knee): the box that ``tools/derive_joint_box.py`` derives from the URDF's collision
-#: geometry (largest 4D volume free of self-collision that holds the standing pose
-#: (0.778, -1.578) with 0.3 rad on every side, inside the mechanical +-2.6 rad less 0.1 rad,
-#: knees kept bent below -0.2 rad). Its smallest distance between non-adjacent links is
-#: 7.9 mm (certified >= 7.4 mm); ``tests/test_collision.py`` checks >= ``CLEARANCE``.
+#: The collision-free joint box [rad] (``JOINT_BOXES["collision_free"]``, the default cold
+#: start's first stage), in the order (front_hip, front_knee, hind_hip, hind_knee): the box
+#: that ``tools/derive_joint_box.py`` derives from the URDF's collision geometry (largest 4D
+#: volume free of self-collision that holds the standing pose (0.778, -1.578) with 0.3 rad on
+#: every side, inside the mechanical +-2.6 rad less 0.1 rad, knees kept bent below -0.2 rad).
+#: Its smallest distance between non-adjacent links is 7.9 mm (certified >= 7.4 mm);
+#: ``tests/test_collision.py`` checks >= ``CLEARANCE``.
 COLLISION_FREE_LOWER: tuple[float, float, float, float] = (-2.5, -2.5, 0.45, -2.46)
 COLLISION_FREE_UPPER: tuple[float, float, float, float] = (1.11, -1.1, 2.5, -0.2)
-#: Clearance that the default box keeps between non-adjacent links everywhere [m].
+#: Clearance between non-adjacent links [m]: the collision-free box keeps it everywhere, the
+#: self-collision constraint at every node.
 CLEARANCE = 0.005
 
 

@@ -46,11 +46,11 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from cheetah_ocp.checks import check_count, check_positive
+from cheetah_ocp.checks import check_count, check_flags, check_nonnegative, check_positive
 from cheetah_ocp.codegen import compiled_mapaccums
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.guesses import REPAIR_MARGIN, check_clear_start, check_repair_depth, checked_guess, repaired
-from cheetah_ocp.ocp_functions import OcpFunctions, horizon_map, ocp_functions, upper_triangle
+from cheetah_ocp.ocp_functions import OcpFunctions, check_functions, horizon_map, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
 from cheetah_ocp.trajectory import Solution, evaluate
@@ -151,6 +151,9 @@ class DDPOptions:
             raise SolverError("barrier weights must satisfy 0 < mu_final <= mu_init, mu_warm")
         if not 0 < self.mu_factor < 1:
             raise SolverError(f"mu_factor must be in (0, 1), got {self.mu_factor}")
+        check_positive(reg_factor=self.reg_factor)
+        check_nonnegative(armijo=self.armijo, accept_increase=self.accept_increase)
+        check_flags(verbose=self.verbose)
         if not (self.reg_min <= self.reg_max and self.reg_factor > 1 and self.alpha_min <= 1
                 and 0 <= self.armijo < 1 and 0 <= self.accept_increase < np.inf):
             # each failed backward pass multiplies the regularisation until it passes reg_max; the
@@ -458,7 +461,7 @@ def solve_ddp(
             in self-collision are moved toward x0 (``options.repair_depth``).
         functions: the stage functions of this problem (``ocp_functions(problem)`` or
             ``build_ocp_functions(problem, ...)``; built and compiled once per process when
-            None).
+            None); those of another problem's dynamics, weights or clearance are refused.
         compiled: compile to C (cached on disk) the DDP's own sweeps and, when they
             are built here, the stage functions.
 
@@ -468,12 +471,14 @@ def solve_ddp(
         the final barrier weight. ``stats`` holds the time breakdown [s] and counters.
 
     Raises:
-        SolverError: the guess has the wrong shape or non-finite values, x0 violates the
+        SolverError: functions of another problem, the guess has the wrong shape or non-finite values
+            (or ``bound_push`` is half a joint range or more), x0 violates the
             self-collision constraint (its margins must be positive), or the guess does
             with ``repair_depth=None``.
     """
     if functions is None:
         functions = ocp_functions(problem, compiled)
+    check_functions(problem, functions)
     nu = problem.nu
     if guess is None:
         xs, us = problem.cold_start_guess()
@@ -482,6 +487,9 @@ def solve_ddp(
         xs, us = checked_guess(problem, guess)
         mu = options.mu_warm
         lim, push = problem.limits, options.bound_push
+        if not 2 * push < np.min(lim.joint_upper - lim.joint_lower):
+            raise SolverError(f"bound_push {push!r} rad must be below half the narrowest joint range, "
+                              f"{np.min(lim.joint_upper - lim.joint_lower) / 2:.3g} rad")
         xs[:, JOINT_ANGLES] = np.clip(xs[:, JOINT_ANGLES], lim.joint_lower + push, lim.joint_upper - push)
     xs[0] = problem.x0
     us = np.clip(us, -problem.limits.torque, problem.limits.torque)

@@ -12,6 +12,10 @@ refuse in collision) or a solution's.
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import json
+import numbers
 import time
 from dataclasses import dataclass
 from typing import Literal, get_args
@@ -51,6 +55,8 @@ class BoxStart:
         iterations: the solver's iterations.
         solve_time: the solver's wall time [s].
         cost: the cost of (xs, us).
+        solved_for: ``box_start_key`` of the drop and options it was solved for: the solvers
+            take it only for that drop and those options.
         details: the interior point's final KKT errors and barrier weight, time per part
             [s] (``timings_s``) and counters, or None.
     """
@@ -62,6 +68,7 @@ class BoxStart:
     iterations: int
     solve_time: float
     cost: float
+    solved_for: str
     details: dict | None = None
 
     @property
@@ -77,29 +84,56 @@ class BoxStart:
         return stats if self.details is None else {**stats, **self.details}
 
 
-def check_box_start(problem: Problem, box_start: BoxStart | None, guess: Guess | None, start: str) -> None:
+def box_start_key(problem: Problem, options: object) -> str:
+    """What a ``BoxStart`` of a drop is solved for: the problem (with its model's numbers and x0), the options.
+
+    A digest of ``Problem.structure_fingerprint``, x0, the options' type (the solver) and
+    every option, as ``BoxStart.solved_for`` holds it.
+    """
+    spec = {"problem": problem.structure_fingerprint(), "x0": np.asarray(problem.x0, dtype=float).tolist(),
+            "solver": type(options).__name__, "options": dataclasses.asdict(options)}
+    return hashlib.sha256(json.dumps(spec, sort_keys=True, default=repr).encode()).hexdigest()[:16]
+
+
+def check_box_start(problem: Problem, box_start: BoxStart | None, guess: Guess | None, options: object) -> None:
     """Refuse a solver's ``box_start`` where the solve would not start from it, or of another drop (a SolverError).
 
     It starts only a solve without a guess whose option ``start`` is ``"collision_free_box"``,
-    and it must be of the problem: its shapes the horizon's, its first state x0 (within 1e-6).
+    and it must be of the problem: its shapes the horizon's, its first state x0 (within 1e-6),
+    and solved for this problem with these options (``box_start_key``): the result counts its
+    iterations and time, and reports it as its first stage.
     """
     if box_start is None:
         return
-    if guess is not None or start != "collision_free_box":
+    if guess is not None or options.start != "collision_free_box":
         raise SolverError("box_start starts only a cold start with start='collision_free_box' (no guess)")
     xs, _ = checked_guess(problem, (box_start.xs, box_start.us))
     if not np.allclose(xs[0], problem.x0, rtol=0.0, atol=1e-6):  # Ipopt's x0 is a constraint, met to its tolerance
         raise SolverError("box_start is of another drop: its first state is not the problem's x0")
+    if box_start.solved_for != box_start_key(problem, options):
+        raise SolverError("box_start was solved for another problem, solver or options "
+                          "(collision_free_box_start with this problem and these options gives one)")
 
 
 def checked_guess(problem: Problem, guess: Guess) -> Guess:
     """Float copies of a guess's states (N+1, 10) [rad, rad/s] and pair torques (N, 4) [N m].
 
     Raises:
-        SolverError: wrong shapes, or non-finite values.
+        SolverError: not two arrays of real numbers, wrong shapes, or non-finite values.
     """
     N, nx, nu = problem.N, problem.nx, problem.nu
-    xs, us = (np.array(a, dtype=float) for a in guess)
+    if not isinstance(guess, (tuple, list)) or len(guess) != 2:
+        raise SolverError("warm start must be two arrays, the states and the pair torques")
+    arrays = []
+    for name, a in zip(("states", "torques"), guess, strict=True):
+        try:
+            array = np.asarray(a)
+        except ValueError as exc:  # ragged nested sequences
+            raise SolverError(f"warm start {name} are not an array: {exc}") from None
+        if array.dtype.kind not in "biuf":  # complex, strings, objects
+            raise SolverError(f"warm start {name} must be real numbers, got dtype {array.dtype}")
+        arrays.append(np.array(array, dtype=float))
+    xs, us = arrays
     if xs.shape != (N + 1, nx) or us.shape != (N, nu):
         raise SolverError(f"warm start must be xs ({N + 1}, {nx}) and us ({N}, {nu}), "
                           f"got {xs.shape} and {us.shape}")
@@ -141,9 +175,10 @@ def check_clear_start(problem: Problem, functions: OcpFunctions, strict: bool = 
 
 
 def check_repair_depth(depth: float | None) -> None:
-    """Refuse a solver option ``repair_depth`` [m] that is neither None nor >= 0 (a SolverError)."""
-    if depth is not None and not depth >= 0:
-        raise SolverError(f"repair_depth must be >= 0 [m] or None, got {depth}")
+    """Refuse a solver option ``repair_depth`` [m] that is neither None nor a finite number >= 0 (a SolverError)."""
+    if depth is not None and not (isinstance(depth, numbers.Real) and not isinstance(depth, bool)
+                                  and 0 <= depth < np.inf):
+        raise SolverError(f"repair_depth must be >= 0 [m] or None, got {depth!r}")
 
 
 def repaired_guess(problem: Problem, guess: Guess, depth: float | None,

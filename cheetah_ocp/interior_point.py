@@ -64,13 +64,14 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from cheetah_ocp.checks import check_count, check_positive
+from cheetah_ocp.checks import check_count, check_flags, check_nonnegative, check_positive
 from cheetah_ocp.codegen import compiled_mapaccums, made_parts
 from cheetah_ocp.dynamics import MIDPOINT_TABLEAU, explicit_rk_derivatives, rk4
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.guesses import (
     BoxStart,
     Start,
+    box_start_key,
     check_box_start,
     check_clear_start,
     check_repair_depth,
@@ -241,15 +242,15 @@ class InteriorPointOptions:
     def __post_init__(self) -> None:
         if self.hessian not in ("midpoint", "exact", "gauss_newton"):
             raise SolverError(f"unknown hessian '{self.hessian}' (expected midpoint, exact or gauss_newton)")
-        if not self.curvature_distance >= 0:
-            raise SolverError(f"curvature_distance must be >= 0, got {self.curvature_distance}")
-        if not self.curvature_reuse >= 0:
-            raise SolverError(f"curvature_reuse must be >= 0, got {self.curvature_reuse}")
+        check_nonnegative(curvature_distance=self.curvature_distance, curvature_reuse=self.curvature_reuse,
+                          dual_floor=self.dual_floor)
+        check_flags(verbose=self.verbose)
         check_start(self.start)
         check_positive(mu_init=self.mu_init, mu_warm=self.mu_warm, mu_box_start=self.mu_box_start, tol=self.tol,
                        box_start_tol=self.box_start_tol, screen_mu=self.screen_mu, bound_push=self.bound_push,
                        cost_scale=self.cost_scale)
-        if not (0 < self.mu_factor < 1 and self.mu_superlinear > 1):
+        check_positive(mu_factor=self.mu_factor, mu_superlinear=self.mu_superlinear)
+        if not (self.mu_factor < 1 < self.mu_superlinear):
             raise SolverError(f"mu_factor must be in (0, 1) and mu_superlinear > 1, got {self.mu_factor} and "
                               f"{self.mu_superlinear}")
         check_count("max_iter", self.max_iter)
@@ -258,11 +259,9 @@ class InteriorPointOptions:
         if self.exact_after is not None:
             check_count("exact_after", self.exact_after, 1)
         check_positive(restart_mu=self.restart_mu)
-        if not self.dual_floor >= 0:
-            raise SolverError(f"dual_floor must be >= 0, got {self.dual_floor}")
         check_repair_depth(self.repair_depth)
-        if self.screen_distance is not None and not self.screen_distance > 0:
-            raise SolverError(f"screen_distance must be positive or None, got {self.screen_distance}")
+        if self.screen_distance is not None:
+            check_positive(screen_distance=self.screen_distance)
 
 
 @dataclass
@@ -1188,7 +1187,7 @@ def solve_interior_point(
         if not all(np.all(np.isfinite(d)) for d in duals) or not (np.all(duals[1] > 0) and np.all(duals[2] > 0)):
             raise SolverError("duals must be finite, and the bounds' multipliers positive")
     check_clear_start(problem, functions)
-    check_box_start(problem, box_start, guess, options.start)
+    check_box_start(problem, box_start, guess, options)
     if guess is None:
         xs, us = (np.array(a, dtype=float) for a in problem.cold_start_guess())
         mu = options.mu_init
@@ -1222,7 +1221,7 @@ def collision_free_box_start(problem: Problem, options: InteriorPointOptions = I
     box, outcome, details = _run(inner, dataclasses.replace(options, tol=options.box_start_tol), compiled,
                                  xs, us, options.mu_init)
     return BoxStart(box.xs, box.us, outcome["status"], outcome["converged"], outcome["iterations"],
-                    outcome["solve_time_s"], outcome["cost"], details)
+                    outcome["solve_time_s"], outcome["cost"], box_start_key(problem, options), details)
 
 
 def _run(problem: Problem, options: InteriorPointOptions, compiled: bool, xs: np.ndarray, us: np.ndarray,

@@ -23,6 +23,7 @@ import numpy as np
 from cheetah_ocp.codegen import Groups, made_parts
 from cheetah_ocp.collision_constraints import CollisionConstraints
 from cheetah_ocp.dynamics import RK4_TABLEAU, FallingCatDynamics, explicit_rk_derivatives, falling_cat_dynamics, rk4
+from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.problem import Problem
 
 T = TypeVar("T")
@@ -46,6 +47,7 @@ class OcpFunctions:
         running_hess: constant Hessian of ``running`` w.r.t. z, (nz, nz).
         terminal_hess: constant Hessian of ``terminal``, (nx, nx).
         x_des: the desired state (nx,).
+        built_for: ``Problem.stage_fingerprint`` of the problems they serve.
         collision: ``joints (4) -> margins (nc)``, the self-collision lower bounds less
             the clearance [m], to keep >= 0; None when the problem has no such constraint.
         collision_graph: the same margins, never compiled (differentiable by CasADi; built
@@ -70,6 +72,7 @@ class OcpFunctions:
     running_hess: np.ndarray
     terminal_hess: np.ndarray
     x_des: np.ndarray
+    built_for: str
     #: name -> the symbolic graph (``dynamics``, ``step_graph``, ``collision_graph``), built once
     graphs: Callable[[str], Any] = field(repr=False)
     collision: ca.Function | None = None
@@ -123,6 +126,17 @@ class OcpFunctions:
     def terminal_grad(self, x: np.ndarray) -> np.ndarray:
         """Gradient of the terminal cost, (nx,)."""
         return self.terminal_hess @ (x - self.x_des)
+
+
+def check_functions(problem: Problem, functions: OcpFunctions) -> None:
+    """Refuse stage functions built for another problem's dynamics, weights, desired state or clearance.
+
+    Raises:
+        SolverError: ``functions.built_for`` is not ``problem.stage_fingerprint()``.
+    """
+    if functions.built_for != problem.stage_fingerprint():
+        raise SolverError("functions were built for another problem (its model, dt, weights, desired state "
+                          "or self-collision clearance differ): ocp_functions(problem) builds this one's")
 
 
 def horizon_map(function: ca.Function, n: int, threads: int) -> ca.Function:
@@ -193,6 +207,7 @@ def build_ocp_functions(problem: Problem, compiled: bool = True) -> OcpFunctions
         running_hess=np.diag(2.0 * problem.dt * np.concatenate([w.Q, w.R])),
         terminal_hess=np.diag(2.0 * w.Qf),
         x_des=np.asarray(problem.x_des),
+        built_for=problem.stage_fingerprint(),
         graphs=graphs,
         **collision,
     )

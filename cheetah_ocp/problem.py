@@ -152,6 +152,8 @@ class Limits:
         if clearance is not None and (isinstance(clearance, bool) or not isinstance(clearance, numbers.Real)
                                       or not 0.0 <= clearance < 0.1):
             raise ProblemError(f"limits.self_collision_clearance must be None or in [0, 0.1) m, got {clearance!r}")
+        if clearance is not None:  # an int or a numpy scalar would hash and serialise otherwise than its float
+            object.__setattr__(self, "self_collision_clearance", float(clearance))
 
     @classmethod
     def for_model(cls, model: PlanarModel, box: JointBox = DEFAULT_BOX) -> Limits:
@@ -336,6 +338,16 @@ class Problem:
         dynamics, in the process and on disk.
         """
         return _digest({**self._model_spec(), "dynamics_sha256": self.model.dynamics_sha256, "dt": self.dt})
+
+    def stage_fingerprint(self) -> str:
+        """Hash of what the stage functions (``ocp_functions``) are built from.
+
+        The dynamics (``dynamics_fingerprint``), the weights, the desired state and the
+        self-collision clearance: not the horizon, the joint box, the torque bounds or x0.
+        """
+        return _digest({"dynamics": self.dynamics_fingerprint(), "x_des": self.x_des.tolist(),
+                        "weights": self.to_dict()["weights"],
+                        "clearance": self.limits.self_collision_clearance})
 
     def structure_fingerprint(self) -> str:
         """``fingerprint`` with the model's numbers: what the solvers built for a problem are kept by.

@@ -22,12 +22,13 @@ from typing import Literal, get_args
 import casadi as ca
 import numpy as np
 
-from cheetah_ocp.checks import check_count, check_positive
+from cheetah_ocp.checks import check_count, check_flags, check_positive
 from cheetah_ocp.codegen import compiled_library, compiler
 from cheetah_ocp.exceptions import SolverError, SolverFailedError
 from cheetah_ocp.guesses import (
     BoxStart,
     Start,
+    box_start_key,
     check_box_start,
     check_clear_start,
     check_repair_depth,
@@ -35,7 +36,7 @@ from cheetah_ocp.guesses import (
     checked_guess,
     repaired_guess,
 )
-from cheetah_ocp.ocp_functions import OcpFunctions, horizon_map, ocp_functions, upper_triangle
+from cheetah_ocp.ocp_functions import OcpFunctions, check_functions, horizon_map, ocp_functions, upper_triangle
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.trajectory import Solution, evaluate
 
@@ -86,8 +87,14 @@ class ShootingOptions:
         check_positive(tol=self.tol)
         check_count("max_iter", self.max_iter, maximum=2**31 - 1)  # the backends take a 32-bit integer
         check_count("threads", self.threads, 1)
+        check_flags(verbose=self.verbose)
         if not isinstance(self.extra, dict):
             raise SolverError(f"extra must be a dict of solver options, got {type(self.extra).__name__}")
+        for key, value in self.extra.items():
+            if key in ("tol", "max_iter"):
+                raise SolverError(f"extra['{key}']: set {key} by its own field (stats['options'] reports it)")
+            if not isinstance(key, str) or not isinstance(value, str | int | float):  # bool is an int
+                raise SolverError(f"extra must map option names to strings or numbers, got {key!r}: {value!r}")
 
 
 @dataclass(frozen=True)
@@ -149,6 +156,7 @@ class ShootingNLP:
         self.problem = problem
         self._compiled = compiled
         self.functions = functions if functions is not None else ocp_functions(problem, compiled)
+        check_functions(problem, self.functions)
         fns = self.functions
         nx, nu, N = problem.nx, problem.nu, problem.N
         nz, nc = nx + nu, fns.nc
@@ -336,7 +344,7 @@ class ShootingNLP:
             options: backend and tolerances.
             guess: states (N+1, 10) and inputs (N, 4) to start from;
                 ``Problem.cold_start_guess`` when None.
-            duals: (lam_g, lam_x) of an earlier solve, for an Ipopt warm start.
+            duals: (lam_g, lam_x) of an earlier solve, for an Ipopt warm start (refused with FATROP).
 
         Returns:
             The raw result; ``converged`` is True only when the backend met ``tol``: Ipopt's
@@ -359,6 +367,8 @@ class ShootingNLP:
                               f"got {[np.shape(d) for d in duals]}")
         if duals is not None and not all(np.all(np.isfinite(d)) for d in duals):
             raise SolverError("duals must be finite")
+        if duals is not None and options.backend != "ipopt":
+            raise SolverError(f"{options.backend} takes no multipliers (duals): only Ipopt's warm start does")
         check_clear_start(self.problem, self.functions, x0=x0)
         w0 = np.clip(self.pack(np.asarray(xs, float), np.asarray(us, float)), self.lbw, self.ubw)
         args = {"x0": w0, "p": x0, "lbx": self.lbw, "ubx": self.ubw, "lbg": self.lbg, "ubg": self.ubg}
@@ -439,7 +449,7 @@ def collision_free_box_start(problem: Problem, options: ShootingOptions = Shooti
         return None
     first = shooting_nlp(inner, compiled=compiled, threads=options.threads).solve(inner.x0, options)
     return BoxStart(first.xs, first.us, first.status, first.converged, first.iterations, first.solve_time,
-                    first.cost)
+                    first.cost, box_start_key(problem, options))
 
 
 def solve_shooting(
@@ -460,7 +470,7 @@ def solve_shooting(
             ``options.start`` says (its iterations and time are counted in the result's).
             Its first state is set to x0 and its nodes in deep self-collision are moved
             toward x0 (``options.repair_depth``; with None the guess is used as it is).
-        duals: ``(lam_g, lam_x)``, ``Solution.duals`` of a neighbouring solve.
+        duals: ``(lam_g, lam_x)``, ``Solution.duals`` of a neighbouring Ipopt solve (Ipopt only: FATROP refuses them).
         compiled: compile the stage functions to C (cached on disk).
         box_start: the first stage of the cold start (``collision_free_box_start`` with these
             options), when already solved: the solve starts from it instead of solving it
@@ -477,7 +487,7 @@ def solve_shooting(
     """
     stats: dict = {}
     iterations, solve_time = 0, 0.0
-    check_box_start(problem, box_start, guess, options.start)
+    check_box_start(problem, box_start, guess, options)
     if guess is not None and options.repair_depth is not None:
         guess, stats["repaired_nodes"], solve_time = repaired_guess(problem, guess, options.repair_depth, compiled)
     if guess is None and options.start == "collision_free_box" and box_start is None:

@@ -34,7 +34,7 @@ def solve(problem: Problem, options: SolverOptions, guess: tuple[np.ndarray, np.
         options: ``ShootingOptions`` (Ipopt, FATROP), ``InteriorPointOptions`` or ``DDPOptions``.
         guess: states (N+1, 10) [rad, rad/s] and pair torques (N, 4) [N m] to start from;
             the solver's cold start when None.
-        duals: ``Solution.duals`` of an earlier solve of the same solver (not DDP's).
+        duals: ``Solution.duals`` of an earlier solve of the same solver (Ipopt's or the IP's; not FATROP's or DDP's).
         compiled: compile the stage functions (cached on disk).
         box_start: the first stage of the cold start, already solved (``collision_free_box_start``
             with the same options; not for DDP).

@@ -18,7 +18,7 @@ from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.ocp_functions import build_ocp_functions
 from cheetah_ocp.problem import Limits, Problem, standing_state
 from cheetah_ocp.riccati import riccati_stage
-from cheetah_ocp.shooting import solve_shooting
+from cheetah_ocp.shooting import ShootingNLP, solve_shooting
 
 
 @pytest.fixture(scope="module")
@@ -281,6 +281,10 @@ def test_warm_starts(problem, functions, ipopt, ddp):
     ({"max_iter": float("nan")}, "max_iter must be an integer >= 0"),
     ({"box_qp_iter": -1}, "box_qp_iter must be an integer >= 0"),
     ({"threads": 0}, "threads must be an integer >= 1"),
+    ({"reg_factor": float("inf")}, "reg_factor must be a positive finite number"),
+    ({"reg_min": True}, "reg_min must be a positive finite number"),
+    ({"accept_increase": True}, "accept_increase must be a finite number >= 0"),
+    ({"verbose": "x"}, "verbose must be True or False"),
 ])
 def test_bad_options_are_refused(options, message):
     with pytest.raises(SolverError, match=message):
@@ -288,5 +292,23 @@ def test_bad_options_are_refused(options, message):
 
 
 def test_bad_guesses_are_refused(problem, functions):
-    with pytest.raises(SolverError):
+    with pytest.raises(SolverError, match="warm start must be xs"):
         solve_ddp(problem, guess=(np.zeros((3, 10)), np.zeros((2, 4))), functions=functions, compiled=False)
+    with pytest.raises(SolverError, match="bound_push 10 rad must be below half the narrowest joint range"):
+        solve_ddp(problem, DDPOptions(bound_push=10), guess=problem.cold_start_guess(), functions=functions,
+                  compiled=False)
+
+
+def test_functions_of_another_problem_are_refused(problem, functions):
+    """The stage functions of a problem with other weights would solve and report another cost: refused."""
+    heavier = dataclasses.replace(problem, weights=dataclasses.replace(problem.weights, Q=10 * problem.weights.Q))
+    assert heavier.fingerprint() != problem.fingerprint()
+    for other in (heavier, dataclasses.replace(problem, limits=Limits.for_model(problem.model))):  # + clearance
+        with pytest.raises(SolverError, match="functions were built for another problem"):
+            solve_ddp(other, functions=functions, compiled=False)
+        with pytest.raises(SolverError, match="functions were built for another problem"):
+            ShootingNLP(other, functions=functions)
+    # the horizon, the joint box and x0 are not in the stage functions
+    longer = dataclasses.replace(problem, horizon=2 * problem.horizon, limits=dataclasses.replace(
+        problem.limits, joint_upper=problem.limits.joint_upper - 0.1)).with_initial_pitch(1.0)
+    assert solve_ddp(longer, DDPOptions(max_iter=1), functions=functions, compiled=False).iterations == 1

@@ -131,6 +131,12 @@ def test_bad_guesses_are_refused(problem):
     assert copied.dtype == float
     copied, _ = checked_guess(problem, (xs, us))
     assert not np.shares_memory(copied, xs)  # the caller's arrays are never changed
+    for guess, message in [((xs,), "two arrays"), ((xs, us, us), "two arrays"), (xs, "two arrays"),
+                           ((xs, [[0.0], [0.0, 1.0]]), "torques are not an array"),
+                           ((xs + 0j, us), "states must be real numbers, got dtype complex128"),
+                           ((xs.astype(str), us), "states must be real numbers")]:
+        with pytest.raises(SolverError, match=message):
+            checked_guess(problem, guess)
 
 
 @pytest.mark.parametrize("depth", [-0.01, float("nan")])

@@ -3,9 +3,11 @@ honest reports, input checks and the command line.
 
 Every problem here has dt = 1 ms, so one compiled stage library (cached in
 ``~/.cache/cheetah_ocp``; building it, the collision and the sweep libraries took a first run
-80 s on 2 cores) serves them all, and they are short (N = 50 or 60): each solve
-takes a fraction of a second once compiled. The tolerances were set about 10x looser
-than the differences measured on this machine (quoted next to each).
+80 s on 2 cores) serves them all, and most are short (N = 50 or 60, a few N = 4): each
+solve takes a fraction of a second once compiled. The feasibility step's test solves three
+full-size drops (N = 500, a few seconds), as the line-search failure it rescues happens
+there. The tolerances were set about 10x looser than the differences measured on this
+machine (quoted next to each).
 """
 
 import dataclasses
@@ -770,23 +772,32 @@ def test_bad_duals_are_refused(easy, ip):
 
 @pytest.mark.parametrize(("options", "message"), [
     ({"hessian": "bogus"}, "unknown hessian 'bogus'"),
-    ({"curvature_distance": -1.0}, "curvature_distance must be >= 0"),
-    ({"curvature_reuse": float("nan")}, "curvature_reuse must be >= 0"),
+    ({"curvature_distance": -1.0}, "curvature_distance must be a finite number >= 0"),
+    ({"curvature_distance": "0.01"}, "curvature_distance must be a finite number >= 0"),
+    ({"curvature_reuse": float("nan")}, "curvature_reuse must be a finite number >= 0"),
+    ({"curvature_reuse": float("inf")}, "curvature_reuse must be a finite number >= 0"),
     ({"start": "x"}, "unknown start 'x'"),
     ({"mu_factor": 1.5}, r"mu_factor must be in \(0, 1\)"),
-    ({"mu_factor": 0.0}, r"mu_factor must be in \(0, 1\)"),
+    ({"mu_factor": 0.0}, "mu_factor must be a positive finite number"),
     ({"mu_superlinear": 1.0}, "mu_superlinear > 1"),
+    ({"mu_superlinear": float("inf")}, "mu_superlinear must be a positive finite number"),
     ({"tol": 0.0}, "tol must be a positive finite number"),
     ({"tol": float("nan")}, "tol must be a positive finite number"),
+    ({"tol": True}, "tol must be a positive finite number"),
     ({"mu_init": -1.0}, "mu_init must be a positive finite number"),
     ({"mu_warm": float("nan")}, "mu_warm must be a positive finite number"),
     ({"mu_box_start": float("inf")}, "mu_box_start must be a positive finite number"),
     ({"box_start_tol": 0.0}, "box_start_tol must be a positive finite number"),
     ({"screen_mu": float("nan")}, "screen_mu must be a positive finite number"),
     ({"bound_push": 0.0}, "bound_push must be a positive finite number"),
-    ({"screen_distance": 0.0}, "screen_distance must be positive or None"),
-    ({"screen_distance": float("nan")}, "screen_distance must be positive or None"),
-    ({"dual_floor": -0.1}, "dual_floor must be >= 0"),
+    ({"screen_distance": 0.0}, "screen_distance must be a positive finite number"),
+    ({"screen_distance": float("inf")}, "screen_distance must be a positive finite number"),
+    ({"dual_floor": -0.1}, "dual_floor must be a finite number >= 0"),
+    ({"dual_floor": float("inf")}, "dual_floor must be a finite number >= 0"),
+    ({"verbose": "no"}, "verbose must be True or False"),
+    ({"repair_depth": True}, "repair_depth must be >= 0"),
+    ({"repair_depth": float("inf")}, "repair_depth must be >= 0"),
+    ({"repair_depth": "0.02"}, "repair_depth must be >= 0"),
     ({"max_iter": -1}, "max_iter must be an integer >= 0"),
     ({"max_iter": float("nan")}, "max_iter must be an integer >= 0"),
     ({"threads": 0}, "threads must be an integer >= 1"),

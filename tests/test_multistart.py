@@ -54,7 +54,9 @@ def test_best_optimum_is_kept(drop):
     runs = best.stats["starts"]
     assert [r["start"] for r in runs] == ["default", "random 1", "random 2"]
     assert best.converged
-    assert best.cost == pytest.approx(min(r["cost"] for r in runs if r["converged"]))
+    # the starts reach the same optimum here (to 1e-8): which is kept is test_the_cheapest_converged_start_is_kept's
+    kept = min((r for r in runs if r["converged"]), key=lambda r: r["cost"])
+    assert best.stats["kept_start"] == kept["start"] and best.cost == kept["cost"]
     assert best.min_link_distance >= 0.005 - 1e-6
     assert best.iterations == sum(r["iterations"] for r in runs)  # every solve is counted
     assert best.solve_time == pytest.approx(sum(r["solve_time_s"] for r in runs))
@@ -87,17 +89,19 @@ def test_a_negative_start_count_is_refused_before_any_solve(drop, monkeypatch):
         solve_multistart(drop, starts=-1, compiled=False)
 
 
-def test_a_cheaper_start_that_did_not_converge_is_not_kept(drop, monkeypatch):
-    """The kept optimum is the cheapest converged one, even when a failed start ends lower."""
+@pytest.mark.parametrize("cheaper", [0.8, 1.2])
+def test_the_cheapest_converged_start_is_kept(drop, monkeypatch, cheaper):
+    """The kept optimum is the cheapest converged one (the last start's, or the default's), even when a
+    failed start ends lower."""
     real = solve_multistart(drop, starts=0, compiled=False)
     outcomes = iter([real, dataclasses.replace(real, cost=real.cost / 2, converged=False, status="max_iter"),
-                     dataclasses.replace(real, cost=real.cost * 2)])
+                     dataclasses.replace(real, cost=real.cost * cheaper)])
     monkeypatch.setattr(multistart, "solve", lambda *args, **kwargs: next(outcomes))
     monkeypatch.setattr(multistart, "random_starts",
                         lambda problem, count, *args, **kwargs: [(real.xs, real.us)] * count)
     best = solve_multistart(drop, starts=2, compiled=False)
-    assert best.converged and best.cost == real.cost
-    assert best.stats["kept_start"] == "default"
+    assert best.converged and best.cost == min(real.cost, real.cost * cheaper)
+    assert best.stats["kept_start"] == ("random 2" if cheaper < 1 else "default")
     assert [r["converged"] for r in best.stats["starts"]] == [True, False, True]
 
 
@@ -218,9 +222,8 @@ def test_symmetric_multistart_keeps_the_best(drop):
     assert [r["start"] for r in runs] == ["default", "reflected", "front + reflected hind",
                                           "reflected front + hind", "random 1"]
     assert best.converged
-    assert best.cost == pytest.approx(min(r["cost"] for r in runs if r["converged"]))
-    kept = next(r for r in runs if r["start"] == best.stats["kept_start"])
-    assert kept["cost"] == best.cost and kept["converged"]
+    kept = min((r for r in runs if r["converged"]), key=lambda r: r["cost"])
+    assert best.stats["kept_start"] == kept["start"] and best.cost == kept["cost"]
     opposite = best.stats["opposite_drop"]
     assert opposite["used"] and opposite["converged"]
     # the opposite drop's solve is counted too
@@ -370,5 +373,14 @@ def test_a_box_start_starts_only_the_cold_start_of_its_own_drop(drop):
             solve(drop, dataclasses.replace(options, start="rest"), box_start=box, compiled=False)
         with pytest.raises(SolverError, match="box_start is of another drop"):
             solve(opposite_drop(drop), options, box_start=box, compiled=False)
+    weaker = dataclasses.replace(drop, limits=dataclasses.replace(drop.limits, torque=0.3 * drop.limits.torque))
+    ipopt_box = collision_free_box_start(drop, ShootingOptions(), compiled=False)
+    for problem, options, given in [(weaker, InteriorPointOptions(), box),  # another problem, the same x0
+                                    (drop, InteriorPointOptions(), ipopt_box),  # another solver's
+                                    (drop, InteriorPointOptions(tol=1e-6), box),  # other options
+                                    (drop, ShootingOptions(tol=1e-6), ipopt_box)]:
+        with pytest.raises(SolverError, match="box_start was solved for another problem, solver or options"):
+            solve(problem, options, box_start=given, compiled=False)
+    assert solve(drop, ShootingOptions(), box_start=ipopt_box, compiled=False).converged
     with pytest.raises(SolverError, match="no box start"):
         solve(drop, DDPOptions(), box_start=box, compiled=False)

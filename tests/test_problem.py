@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import re
 
@@ -133,3 +134,15 @@ def test_malformed_fields_get_one_line_errors(planar_model, kwargs, message):
 def test_numpy_scalars_are_accepted_as_seconds(planar_model):
     problem = Problem(model=planar_model, horizon=np.float32(0.5), dt=np.int64(1) / 1000)
     assert problem.N == 500 and type(problem.horizon) is float
+
+
+@pytest.mark.parametrize("clearance", [0, np.float32(0.005), np.int64(0)])
+def test_a_clearance_of_another_number_type_is_its_float(planar_model, clearance):
+    """An int or numpy clearance is stored as the float it is: the same fingerprint, and it round-trips."""
+    limits = Limits.for_model(planar_model)
+    given = Problem(model=planar_model, limits=dataclasses.replace(limits, self_collision_clearance=clearance))
+    as_float = Problem(model=planar_model, limits=dataclasses.replace(
+        limits, self_collision_clearance=float(clearance)))
+    assert type(given.limits.self_collision_clearance) is float
+    assert given.fingerprint() == as_float.fingerprint()
+    assert problem_from_dict(given.to_dict()).fingerprint() == given.fingerprint()

@@ -96,7 +96,8 @@ def test_warm_start_converges_quickly(small_problem, solution):
 
 
 def test_fatrop_agrees_with_ipopt(small_problem):
-    """On the collision-free box (FATROP does not take the self-collision constraint)."""
+    """On the collision-free box, without the self-collision constraint (with it:
+    ``test_collision_constraints.py::test_fatrop_agrees_with_ipopt_on_the_constraint``)."""
     boxed = dataclasses.replace(small_problem, limits=Limits.for_model(small_problem.model, "collision_free"))
     ipopt = solve_shooting(boxed, compiled=False)
     fatrop = solve_shooting(boxed, ShootingOptions(backend="fatrop"), compiled=False)
@@ -124,6 +125,9 @@ def test_bad_warm_start_and_backend(small_problem):
         ShootingOptions(backend="snopt")
     with pytest.raises(SolverError, match="duals must be finite"):
         solve_shooting(small_problem, duals=(np.full(656, np.nan), np.zeros(570)), compiled=False)
+    with pytest.raises(SolverError, match="fatrop takes no multipliers"):
+        solve_shooting(small_problem, ShootingOptions(backend="fatrop"), duals=(np.zeros(656), np.zeros(570)),
+                       compiled=False)
 
 
 @pytest.mark.parametrize(("options", "message"), [
@@ -133,6 +137,10 @@ def test_bad_warm_start_and_backend(small_problem):
     ({"max_iter": 2**32}, "max_iter must be an integer from 0 to 2147483647"),
     ({"threads": 0}, "threads must be an integer >= 1"),
     ({"extra": ["tol"]}, "extra must be a dict"),
+    ({"extra": {"tol": 1e-4}}, r"extra\['tol'\]: set tol by its own field"),
+    ({"extra": {"max_iter": 2**40}}, r"extra\['max_iter'\]: set max_iter by its own field"),
+    ({"extra": {"mu_init": [1e-3]}}, "extra must map option names to strings or numbers"),
+    ({"verbose": 1}, "verbose must be True or False"),
 ])
 def test_bad_options_are_refused(options, message):
     with pytest.raises(SolverError, match=message):
