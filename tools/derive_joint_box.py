@@ -1,4 +1,4 @@
-"""Derive the default joint box of the optimizer: the largest box free of self-collision.
+"""Derive the collision-free joint box (``JOINT_BOXES["collision_free"]``): the largest box free of self-collision.
 
 The box is [hip_lo, hip_hi] x [knee_lo, knee_hi] per leg pair (front and hind may
 differ), in the sagittal joint angles of ``cheetah_ocp.model`` [rad]. Steps:
