@@ -192,6 +192,17 @@ def _solve(problem: Problem, options: SolverOptions, compiled: bool, starts: int
     return solve(problem, options, guess=guess, duals=duals, compiled=compiled)
 
 
+def json_report(solution: Solution) -> dict:
+    """The ``--json`` object: ``Solution.report()`` and what the solve started from.
+
+    For a multi-start, every start's summary (``starts``: name, cost, converged, status, final
+    pitch [deg], iterations, solve time [s]) and the name of the kept one (``kept_start``);
+    with ``--guess``, the file and whether its multipliers were used (``guess``).
+    """
+    return {**solution.report(), **{key: solution.stats[key] for key in ("starts", "kept_start", "guess")
+                                    if key in solution.stats}}
+
+
 def human_report(solution: Solution) -> str:
     """A few lines for people: status, time, final pitch, torques and joint margins."""
     r = solution.report()
@@ -333,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if args.json:
-        print(to_json(solution.report()))
+        print(to_json(json_report(solution)))
     elif not args.quiet:
         print(human_report(solution))
     return 0 if solution.converged else 1

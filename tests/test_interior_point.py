@@ -863,6 +863,10 @@ def test_cli_multistart_with_ip(capsys):
     report = json.loads(capsys.readouterr().out)
     assert report["converged"] is True and report["solver"] == "ip"
     assert report["min_link_distance_m"] >= CLEARANCE - 1e-5
+    assert [run["start"] for run in report["starts"]] == ["default", "random 1", "random 2"]
+    converged = [run for run in report["starts"] if run["converged"]]
+    assert report["kept_start"] == min(converged, key=lambda run: run["cost"])["start"]
+    assert report["cost"] == min(run["cost"] for run in converged)
 
 
 def test_feasibility_step_rescues_a_failed_line_search(planar_model):

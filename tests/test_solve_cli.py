@@ -7,7 +7,9 @@ import sys
 import numpy as np
 import pytest
 
+import cheetah_ocp.solve
 from cheetah_ocp.solve import main
+from cheetah_ocp.solvers import solve
 from cheetah_ocp.trajectory import load_solution
 
 FAST = ["--horizon", "0.04", "--no-compile"]
@@ -43,8 +45,13 @@ def test_human_output_in_degrees(capsys):
 def test_multistart_reports_every_start(tmp_path, capsys):
     out = tmp_path / "best.npz"
     assert main(["--pitch", "40", *FAST, "--starts", "2", "--json", "--out", str(out)]) == 0
-    assert json.loads(capsys.readouterr().out)["converged"]
-    assert len(load_solution(out).stats["starts"]) == 3
+    report = json.loads(capsys.readouterr().out)
+    assert report["converged"]
+    assert [run["start"] for run in report["starts"]] == ["default", "random 1", "random 2"]
+    assert report["starts"] == load_solution(out).stats["starts"]
+    kept = next(run for run in report["starts"] if run["start"] == report["kept_start"])
+    assert kept["converged"] and kept["cost"] == report["cost"]
+    assert "guess" not in report
 
 
 def test_human_output_lists_the_starts_and_marks_the_kept_one(capsys):
@@ -144,7 +151,9 @@ def slow(handle, **arrays):
     print("writing", flush=True)
     time.sleep(120)
 numpy.savez = slow
+import cheetah_ocp.solve
 from cheetah_ocp.solve import main
+from cheetah_ocp.solvers import solve
 raise SystemExit(main(sys.argv[1:]))
 """
 
@@ -245,6 +254,7 @@ def test_guess_from_a_trajectory_file(tmp_path, capsys):
     assert main(["--pitch", "30", *FAST, "--json", "--guess", str(neighbour)]) == 0
     warm = json.loads(capsys.readouterr().out)
     assert warm["converged"] and warm["iterations"] < cold["iterations"]
+    assert warm["guess"]["file"] == str(neighbour) and "guess" not in cold
     assert warm["cost"] == pytest.approx(cold["cost"], rel=1e-6)
     assert main(["--pitch", "30", "--horizon", "0.05", "--no-compile", "--guess", str(neighbour)]) == 2
     err = capsys.readouterr().err
@@ -255,14 +265,22 @@ def test_guess_from_a_trajectory_file(tmp_path, capsys):
     assert "--guess: not with --starts, --symmetric or --mirrored-hind" in capsys.readouterr().err
 
 
-def test_guess_file_multipliers_start_the_same_solver(tmp_path, capsys):
+def test_guess_file_multipliers_start_the_same_solver(tmp_path, capsys, monkeypatch):
     """``--guess``: a file's multipliers start a solve of the solver that found it on the same problem
     (but for the drop); another solver, or another problem, takes its states and torques alone."""
     neighbour, alone = tmp_path / "25.npz", tmp_path / "25_alone.npz"
+    passed = []
+
+    def spy(problem, options, guess=None, duals=None, compiled=True):
+        passed.append(duals)
+        return solve(problem, options, guess=guess, duals=duals, compiled=compiled)
+
     assert main(["--pitch", "25", *FAST, "--solver", "ip", "--out", str(neighbour), "--quiet"]) == 0
     with np.load(neighbour) as data:
         assert {"duals_0", "duals_1", "duals_2"} <= set(data.files)
         np.savez(alone, **{key: data[key] for key in data.files if not key.startswith("duals_")})
+        saved = tuple(data[f"duals_{i}"] for i in range(3))
+    monkeypatch.setattr(cheetah_ocp.solve, "solve", spy)
     runs = {}
     for name, source, solver, box in (("ip", neighbour, "ip", "mechanical"), ("ip alone", alone, "ip", "mechanical"),
                                       ("ipopt", neighbour, "ipopt", "mechanical"),
@@ -275,6 +293,8 @@ def test_guess_file_multipliers_start_the_same_solver(tmp_path, capsys):
         assert f"started from {source} (states, torques and multipliers)" in shown if name == "ip" else \
             f"started from {source} (states and torques; no multipliers of this solver and problem)" in shown
     assert [runs[name].stats["guess"]["multipliers"] for name in runs] == [True, False, False, False]
+    assert passed[1:] == [None, None, None]  # in the order of runs: ip, ip alone, ipopt, ip other box
+    assert len(passed[0]) == 3 and all(np.array_equal(a, b) for a, b in zip(passed[0], saved, strict=True))
     assert runs["ip"].stats["guess"]["file"] == str(neighbour)
     assert runs["ip"].cost == pytest.approx(runs["ip alone"].cost, rel=1e-6)
     assert runs["ip"].iterations <= runs["ip alone"].iterations  # measured 5 and 5 on this 40-interval drop
