@@ -108,6 +108,8 @@ class RawResult:
         iterations: iteration count; solve_time: wall time of the solve [s].
         lam_g, lam_x: multipliers, for warm starts.
         timings: wall time [s] spent in each NLP function and in the backend itself.
+        backend_options: the options given to the backend besides ``tol`` and ``max_iter``:
+            ``ShootingOptions.extra``, and with multipliers Ipopt's warm-start options.
     """
 
     xs: np.ndarray
@@ -120,6 +122,7 @@ class RawResult:
     lam_g: np.ndarray
     lam_x: np.ndarray
     timings: dict[str, float]
+    backend_options: dict[str, str | int | float]
 
 
 def _sparse_from_triplets(nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarray, values: ca.MX) -> ca.MX:
@@ -403,6 +406,7 @@ class ShootingNLP:
             lam_g=np.asarray(out["lam_g"]).ravel(),
             lam_x=np.asarray(out["lam_x"]).ravel(),
             timings=_timings(stats, elapsed),
+            backend_options=dict(solver_options.extra),
         )
 
 
@@ -479,7 +483,9 @@ def solve_shooting(
 
     Returns:
         The ``Solution``; ``converged`` is False when the backend did not succeed.
-        ``stats["repaired_nodes"]``: how many of the guess's nodes were repaired.
+        ``stats["repaired_nodes"]``: how many of the guess's nodes were repaired;
+        ``stats["backend_options"]``: the backend's options besides ``tol`` and ``max_iter``
+        (with multipliers, Ipopt's warm-start options).
 
     Raises:
         SolverError: a guess, duals or box start of the wrong shape or values, or x0 in collision.
@@ -498,7 +504,7 @@ def solve_shooting(
         stats["start"] = box_start.stats
     nlp = shooting_nlp(problem, compiled=compiled, threads=options.threads)
     raw = nlp.solve(problem.x0, options, guess=guess, duals=duals)
-    stats["timings_s"] = raw.timings
+    stats["timings_s"], stats["backend_options"] = raw.timings, raw.backend_options
     return evaluate(
         problem, raw.xs, raw.us, nlp.functions.step,
         cost=raw.cost, status=raw.status, converged=raw.converged, iterations=iterations + raw.iterations,

@@ -93,6 +93,8 @@ def test_warm_start_converges_quickly(small_problem, solution):
     assert warm.converged and cold.converged
     assert warm.iterations < cold.iterations
     assert warm.cost == pytest.approx(cold.cost, rel=1e-6)
+    assert warm.stats["backend_options"]["warm_start_init_point"] == "yes"  # recorded, as Ipopt was given
+    assert cold.stats["backend_options"] == {}
 
 
 def test_fatrop_agrees_with_ipopt(small_problem):
