@@ -70,12 +70,12 @@ def test_ddp_agrees_with_ipopt(problem, functions, ipopt, hessian, task_cost):
     assert solution.converged and solution.status == "converged" and solution.solver == "ddp"
     assert _stopping_rule_met(solution)
     assert solution.cost == pytest.approx(task_cost(problem, solution.xs, solution.us))  # barrier excluded
-    assert abs(solution.cost - ipopt.cost) <= 5e-3 * ipopt.cost
+    assert solution.cost == pytest.approx(ipopt.cost, rel=1e-6)
     assert np.abs(solution.xs - ipopt.xs).max() < 0.03  # rad, rad/s
     assert np.abs(solution.us - ipopt.us).max() < 0.01 * problem.limits.torque.max()
     assert abs(solution.final_pitch - ipopt.final_pitch) < np.deg2rad(0.1)
     assert solution.max_constraint_violation < 1e-6
-    assert np.abs(solution.us).max() <= problem.limits.torque.max()
+    assert np.all(np.abs(solution.us) <= problem.limits.torque)  # each pair's own limit
     json.dumps(solution.stats)
     assert {"time_derivatives_s", "time_backward_s", "time_forward_s", "time_model_s"} <= set(solution.stats)
 
@@ -102,7 +102,7 @@ def test_barrier_keeps_joints_inside(planar_model):
     assert knee[-1] >= upper - 1e-3  # pressed against the bound at the end
     assert solution.joint_limit_margin() > -1e-6
     reference = solve_shooting(boxed, compiled=False)
-    assert abs(solution.cost - reference.cost) <= 5e-3 * reference.cost
+    assert solution.cost == pytest.approx(reference.cost, rel=1e-6)
 
 
 def test_step_derivatives_match_finite_differences(problem, functions):
@@ -248,22 +248,20 @@ def test_bad_start_is_reported_honestly(problem, functions, ipopt):
     for hessian in ("gauss_newton", "exact"):
         solution = solve_ddp(problem, DDPOptions(hessian=hessian, max_iter=300), guess=(xs, us),
                              functions=functions, compiled=False)
-        assert solution.converged == _stopping_rule_met(solution)
-        assert solution.converged == (solution.status == "converged")
-        if solution.converged:
-            assert solution.max_constraint_violation < 1e-6
-            assert np.isfinite(solution.cost)
+        assert solution.converged and _stopping_rule_met(solution) and solution.status == "converged"
+        assert solution.max_constraint_violation < 1e-6
+        assert solution.cost == pytest.approx(ipopt.cost, rel=1e-6)  # measured 55 and 50 iterations
 
 
 def test_warm_starts(problem, functions, ipopt, ddp):
     from_ipopt = solve_ddp(problem, guess=(ipopt.xs, ipopt.us), functions=functions, compiled=False)
     assert from_ipopt.converged and from_ipopt.iterations <= 15
-    assert from_ipopt.cost == pytest.approx(ipopt.cost, rel=1e-4)
+    assert from_ipopt.cost == pytest.approx(ipopt.cost, rel=1e-6)
 
     neighbour = solve_ddp(problem.with_initial_pitch(np.deg2rad(85.0)), functions=functions, compiled=False)
     warm = solve_ddp(problem, guess=(neighbour.xs, neighbour.us), functions=functions, compiled=False)
     assert warm.converged and warm.xs[0] == pytest.approx(problem.x0)
-    assert warm.cost == pytest.approx(ddp.cost, rel=5e-3)
+    assert warm.cost == pytest.approx(ddp.cost, rel=1e-6)
     assert warm.iterations < ddp.iterations
 
 

@@ -42,6 +42,9 @@ def _solve(model, pitch_deg, box, solver="ipopt"):
 def test_full_drop_is_optimal_physical_and_collision_free(pitch_deg, box, solver, planar_model):
     problem, s = _solve(planar_model, pitch_deg, box, solver)
     assert s.converged, s.status
+    if solver == "ip":  # its KKT conditions, as it measured them at the end (Ipopt's: Solve_Succeeded)
+        tol = InteriorPointOptions().tol
+        assert max(s.stats["stationarity"], s.stats["primal"], s.stats["complementarity"]) <= tol
     lim = problem.limits
     assert np.all(np.abs(s.us) <= lim.torque + 1e-6)
     assert np.all(s.xs[:, 2:6] >= lim.joint_lower - 1e-6) and np.all(s.xs[:, 2:6] <= lim.joint_upper + 1e-6)

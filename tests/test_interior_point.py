@@ -583,7 +583,7 @@ def test_warm_start_from_a_neighbouring_drop_in_the_box(boxed, ip):
     assert warm.cost == pytest.approx(cold.cost, rel=1e-7)  # measured rel 7.4e-9
     # With the neighbour's multipliers too.
     with_duals = solve_interior_point(boxed, guess=(neighbour.xs, neighbour.us), duals=neighbour.duals)
-    assert with_duals.converged and with_duals.iterations <= warm.iterations  # measured 11 against 14
+    assert with_duals.converged and with_duals.iterations < warm.iterations  # measured 11 against 14
     assert with_duals.cost == pytest.approx(cold.cost, rel=1e-7)
 
 
@@ -872,8 +872,9 @@ def test_cli_multistart_with_ip(capsys):
 def test_feasibility_step_rescues_a_failed_line_search(planar_model):
     """Full size (N = 500): the +90 deg drop warm-started from the 85 deg optimum as it is (not
     shifted, no multipliers). Without the feasibility step its line search failed after 7
-    iterations (cost 1338.06, infeasible); with it, one such step and convergence to the
-    optimum of the cold start (measured: 39 iterations, cost 1556.10 against 1555.72). With every
+    iterations (cost 1338.06, infeasible); with it, one such step and convergence to an
+    optimum next to the cold start's (measured: 39 iterations, cost 1556.10 against 1555.72,
+    relative 2.4e-4). With every
     node's margins evaluated: screening far nodes out takes another path, which needs no such step."""
     problem = Problem(model=planar_model).with_initial_pitch(np.deg2rad(90.0))
     neighbour = solve_interior_point(problem.with_initial_pitch(np.deg2rad(85.0)))
@@ -881,5 +882,5 @@ def test_feasibility_step_rescues_a_failed_line_search(planar_model):
                                 guess=(neighbour.xs, neighbour.us))
     assert neighbour.converged and warm.converged, warm.status
     assert warm.stats["feasibility_steps"] >= 1
-    assert warm.cost == pytest.approx(solve_interior_point(problem).cost, rel=1e-3)
+    assert warm.cost == pytest.approx(solve_interior_point(problem).cost, rel=5e-4)
     assert warm.min_link_distance >= CLEARANCE - 1e-5

@@ -22,7 +22,7 @@ from cheetah_ocp.multistart import (
     symmetric_starts,
 )
 from cheetah_ocp.ocp_functions import build_ocp_functions
-from cheetah_ocp.problem import STANDING_JOINTS, Limits, Problem
+from cheetah_ocp.problem import Limits, Problem
 from cheetah_ocp.shooting import ShootingOptions
 from cheetah_ocp.solvers import collision_free_box_start, solve
 
@@ -185,10 +185,15 @@ def test_symmetric_starts_fold_the_knees_the_other_way(drop):
         np.testing.assert_array_equal(xs[0], drop.x0)
         np.testing.assert_array_equal(xs[1:], expected[name][0][1:])
         np.testing.assert_array_equal(us, expected[name][1])
-    # the reflected start: at the drop's pitch and rate, the standing pose reflected (knees forwards)
-    xs_r = expected["reflected"][0]
-    np.testing.assert_allclose(xs_r[0, :2], drop.x0[:2], atol=1e-12)
-    np.testing.assert_allclose(xs_r[0, 2:6], -np.array(STANDING_JOINTS)[[2, 3, 0, 1]])
+    # The starts the code built, by sign: the opposite optimum bends its knees backwards (negative),
+    # so the reflected pairs fold them forwards, the pairs kept from the default start backwards.
+    built = {name: xs for name, (xs, _), _ in starts}
+    assert np.all(opposite.xs[:, [3, 5]] < 0) and np.all(default.xs[:, [3, 5]] < 0)
+    assert np.all(built["reflected"][1:, [3, 5]] > 0)
+    assert np.all(built["front + reflected hind"][1:, 3] < 0) and np.all(built["front + reflected hind"][1:, 5] > 0)
+    assert np.all(built["reflected front + hind"][1:, 3] > 0) and np.all(built["reflected front + hind"][1:, 5] < 0)
+    # and the reflected pitch is the drop's: the opposite drop's pitch and rate, negated
+    np.testing.assert_allclose(built["reflected"][1:, :2], -opposite.xs[1:, :2], atol=0)
 
 
 def test_infeasible_nodes_of_the_symmetric_starts_are_the_default_optimum(drop):

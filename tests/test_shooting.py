@@ -7,6 +7,7 @@ import pytest
 from cheetah_ocp.exceptions import SolverError, SolverFailedError, TrajectoryFileError
 from cheetah_ocp.problem import Limits, Problem, standing_state
 from cheetah_ocp.shooting import ShootingNLP, ShootingOptions, shooting_nlp, solve_shooting
+from cheetah_ocp.simulation import rollout
 from cheetah_ocp.solvers import solve
 from cheetah_ocp.trajectory import load_solution, save_solution
 
@@ -200,16 +201,22 @@ def test_npz_errors(tmp_path):
 
 
 def test_full_state_is_a_free_fall(solution, small_problem):
-    """The lifted root trajectory makes the COM fall with g from rest."""
+    """The lifted 7-DoF trajectory is what Pinocchio's own dynamics do: the optimal torques
+    rolled out through ``pinocchio.aba`` from its first state give its root path (x, z and
+    their rates), and along that independent rollout the COM falls with g from rest."""
     import pinocchio as pin
 
     model = small_problem.model.model
     data = model.createData()
+    q_sim, v_sim = rollout(small_problem.model, solution.q[0], solution.v[0], solution.us, small_problem.dt)
+    np.testing.assert_allclose(q_sim[:, :2], solution.q[:, :2], atol=1e-9)
+    np.testing.assert_allclose(v_sim[:, :2], solution.v[:, :2], atol=1e-7)
+    assert np.ptp(solution.q[:, 1]) > 1e-3  # the root does move (it falls 7.8 mm in 40 ms)
     t = solution.t
-    for k in (0, len(t) // 2, len(t) - 1):
-        com = pin.centerOfMass(model, data, solution.q[k], solution.v[k])
+    for k in range(len(t)):
+        com = pin.centerOfMass(model, data, q_sim[k], v_sim[k])
         np.testing.assert_allclose(com[[0, 2]], [0.0, -0.5 * 9.81 * t[k] ** 2], atol=1e-9)
-        np.testing.assert_allclose(data.vcom[0][[0, 2]], [0.0, -9.81 * t[k]], atol=1e-9)
+        np.testing.assert_allclose(data.vcom[0][[0, 2]], [0.0, -9.81 * t[k]], atol=1e-8)
 
 
 def test_options_the_backend_refuses_are_a_solver_error(planar_model):

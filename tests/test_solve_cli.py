@@ -33,6 +33,18 @@ def test_json_report_and_files(tmp_path, capsys):
     solution = load_solution(out)
     assert np.rad2deg(solution.xs[0, 0]) == pytest.approx(30.0)
     assert plot.stat().st_size > 10_000
+    # The report's numbers are the trajectory's, computed here from the file's arrays.
+    with np.load(out) as data:
+        x, u = data["x"], data["u"]
+    lim = solution.problem.limits
+    np.testing.assert_allclose(report["max_motor_torque_nm"], np.abs(u / 2).max(axis=0), rtol=1e-12)
+    assert np.all(np.array(report["max_motor_torque_nm"]) <= np.array(report["motor_torque_limit_nm"]) + 1e-6)
+    assert report["joint_limit_margin_rad"] == pytest.approx(
+        min((x[:, 2:6] - lim.joint_lower).min(), (lim.joint_upper - x[:, 2:6]).min()), abs=1e-12)
+    assert report["final_pitch_deg"] == pytest.approx(np.rad2deg(x[-1, 0]), abs=1e-9)
+    assert report["initial_pitch_deg"] == pytest.approx(30.0)
+    assert 0 <= report["resimulation_gap_deg"] <= 0.01 and 0 <= report["angular_momentum_drift"] <= 1e-6
+    assert report["cost"] == pytest.approx(solution.cost) and report["iterations"] == solution.iterations
 
 
 def test_human_output_in_degrees(capsys):
