@@ -289,9 +289,7 @@ def test_bad_options_are_refused(options, message):
         DDPOptions(**options)
 
 
-def test_bad_guesses_are_refused(problem, functions):
-    with pytest.raises(SolverError, match="warm start must be xs"):
-        solve_ddp(problem, guess=(np.zeros((3, 10)), np.zeros((2, 4))), functions=functions, compiled=False)
+def test_a_bound_push_of_half_a_joint_range_is_refused(problem, functions):
     with pytest.raises(SolverError, match="bound_push 10 rad must be below half the narrowest joint range"):
         solve_ddp(problem, DDPOptions(bound_push=10), guess=problem.cold_start_guess(), functions=functions,
                   compiled=False)

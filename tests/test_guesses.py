@@ -119,6 +119,23 @@ def test_without_the_constraint_only_the_box_is_checked(planar_model):
     assert count >= 1 and np.array_equal(fixed[60], problem.x0)  # the front hip at 2.7 rad
 
 
+@pytest.mark.parametrize("options", [InteriorPointOptions(), ShootingOptions(), ShootingOptions(backend="fatrop"),
+                                     DDPOptions()], ids=["ip", "ipopt", "fatrop", "ddp"])
+def test_every_solver_refuses_bad_guesses(problem, options):
+    """Each solver's public entry checks a guess before it solves: shape, NaN, inf."""
+    xs, us = problem.cold_start_guess()
+    nan_us, inf_xs = us.copy(), xs.copy()
+    nan_us[7, 2], inf_xs[5, 1] = np.nan, np.inf
+    for guess, message in [
+        ((np.zeros((3, 10)), us), r"warm start must be xs \(101, 10\) and us \(100, 4\), got \(3, 10\)"),
+        ((xs, np.zeros((100, 3))), r"got \(101, 10\) and \(100, 3\)"),
+        ((xs, nan_us), "warm start holds non-finite values"),
+        ((inf_xs, us), "warm start holds non-finite values"),
+    ]:
+        with pytest.raises(SolverError, match=message):
+            solve(problem, options, guess=guess, compiled=False)
+
+
 def test_bad_guesses_are_refused(problem):
     xs, us = problem.cold_start_guess()
     with pytest.raises(SolverError, match=r"warm start must be xs \(101, 10\) and us \(100, 4\), got \(3, 10\)"):

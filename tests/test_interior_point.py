@@ -741,22 +741,6 @@ def test_max_iter_is_reported_honestly(boxed, boots):
 
 # --- 7. input checks ---------------------------------------------------------------------------
 
-def test_bad_guesses_are_refused(easy):
-    xs, us = easy.cold_start_guess()
-    with pytest.raises(SolverError, match=r"warm start must be xs \(51, 10\) and us \(50, 4\), got \(3, 10\)"):
-        solve_interior_point(easy, guess=(np.zeros((3, 10)), us))
-    with pytest.raises(SolverError, match=r"got \(51, 10\) and \(50, 3\)"):
-        solve_interior_point(easy, guess=(xs, np.zeros((50, 3))))
-    bad = us.copy()
-    bad[7, 2] = np.nan
-    with pytest.raises(SolverError, match="warm start holds non-finite values"):
-        solve_interior_point(easy, guess=(xs, bad))
-    bad = xs.copy()
-    bad[5, 1] = np.inf
-    with pytest.raises(SolverError, match="warm start holds non-finite values"):
-        solve_interior_point(easy, guess=(bad, us))
-
-
 def test_bad_duals_are_refused(easy, ip):
     duals = ip["easy"].duals
     assert [d.shape for d in duals] == [(50, 10), (50, 8), (50, 8)]  # no margins in the box

@@ -118,10 +118,6 @@ def test_not_converged_is_reported(small_problem, tmp_path):
 
 
 def test_bad_warm_start_and_backend(small_problem):
-    with pytest.raises(SolverError, match=r"warm start must be xs \(41, 10\) and us \(40, 4\)"):
-        solve_shooting(small_problem, guess=(np.zeros((3, 10)), np.zeros((2, 4))), compiled=False)
-    with pytest.raises(SolverError, match="warm start holds non-finite values"):
-        solve_shooting(small_problem, guess=(np.full((41, 10), np.nan), np.zeros((40, 4))), compiled=False)
     with pytest.raises(SolverError, match=r"duals must be lam_g \(656,\)"):
         solve_shooting(small_problem, duals=(np.zeros(3), np.zeros(3)), compiled=False)
     with pytest.raises(SolverError, match="unknown backend 'snopt'"):
