@@ -157,8 +157,12 @@ def evaluate(problem: Problem, xs: np.ndarray, us: np.ndarray, step: ca.Function
             solve_time, solver, stats.
 
     Returns:
-        The ``Solution``.
+        The ``Solution``; when the trajectory is not finite (a diverged solve, whose backend
+        may report any cost), its cost and link distance are NaN.
     """
+    finite = bool(np.all(np.isfinite(xs)) and np.all(np.isfinite(us)))
+    if not finite:
+        report = {**report, "cost": float("nan")}
     N = problem.N
     x_next = np.asarray(step.map(N)(xs[:-1].T, us.T)).T
     gaps = np.abs(x_next - xs[1:]).max(initial=0.0)
@@ -172,7 +176,8 @@ def evaluate(problem: Problem, xs: np.ndarray, us: np.ndarray, step: ca.Function
     gap = np.rad2deg(np.abs(q_sim[:, 2:] - q[:, 2:]).max())
     momentum = total_angular_momentum(problem.model, q, v)
     checker = collision_checker(problem.model.urdf)
-    closest = min((checker.closest_pair(x[JOINT_ANGLES]) for x in xs), key=lambda pair: pair[1])
+    closest = (min((checker.closest_pair(x[JOINT_ANGLES]) for x in xs), key=lambda pair: pair[1]) if finite
+               else (("", ""), float("nan")))  # not measured
     return Solution(
         problem=problem, xs=xs, us=us, q=q, v=v,
         max_constraint_violation=float(max(gaps, bound, x0_gap)),
@@ -452,15 +457,23 @@ def _read(path: Path, archive: zipfile.ZipFile, key: str) -> np.ndarray:
         return np.lib.format.read_array(member, allow_pickle=False)
 
 
+#: Most characters a file's meta may hold: a multi-start's is some 6000.
+_META_LIMIT = 1_000_000
+
+
 def _read_meta(path: Path, archive: zipfile.ZipFile) -> dict:
     """The JSON object held by the ``meta`` array of ``path``.
 
     Raises:
-        TrajectoryFileError: ``meta`` is not a string, not JSON, or not a JSON object.
+        TrajectoryFileError: ``meta`` is not a string, longer than ``_META_LIMIT``, not
+            JSON, or not a JSON object.
     """
     dtype, shape = _header(path, archive, "meta")
     if dtype.kind != "U" or shape != ():
         raise TrajectoryFileError(f"{path}: 'meta' has dtype {dtype} and shape {shape}, expected a JSON string")
+    if dtype.itemsize // 4 > _META_LIMIT:  # read from a few compressed bytes, it would fill the memory
+        raise TrajectoryFileError(f"{path}: 'meta' announces {dtype.itemsize // 4} characters, more than the "
+                                  f"{_META_LIMIT} a trajectory file's meta may hold")
     try:
         value = json.loads(str(_read(path, archive, "meta")))
     except (ValueError, RecursionError) as exc:  # JSONDecodeError; an integer of over 4300 digits; deep nesting

@@ -16,7 +16,7 @@ from cheetah_ocp.model import DEFAULT_URDF, load_planar_model
 from cheetah_ocp.plotting import plot_solution
 from cheetah_ocp.problem import Problem
 from cheetah_ocp.shooting import solve_shooting
-from cheetah_ocp.trajectory import load_solution, save_solution
+from cheetah_ocp.trajectory import evaluate, load_solution, save_solution
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -181,6 +181,8 @@ MALFORMED = {
                                  "'x' announces 8000000000000 bytes, its member holds 80"),
     "x header without data": (_header_only("x", "<f8", (11, 10)), "'x' announces 880 bytes, its member holds 0"),
     "meta header announcing 4 TB": (_header_only("meta", "<U1", (10**12,)), "'meta' announces 4000000000000"),
+    "meta of a million and one characters": (_header_only("meta", "<U1000001", (), bytes(4_000_004)),
+                                             "'meta' announces 1000001 characters, more than the 1000000"),
     "multipliers too many": (lambda p, a, m: _with(p, a, duals_0=np.zeros(1101)),
                              "'duals_0' has shape (1101,), more than 1100 multipliers (100 a node)"),
 }
@@ -290,6 +292,24 @@ def test_non_finite_report_round_trips_as_nan(solution, tmp_path):
     loaded = load_solution(path)
     assert math.isnan(loaded.cost) and math.isnan(loaded.resimulation_gap_deg) and not loaded.converged
     assert loaded.max_constraint_violation == solution.max_constraint_violation
+
+
+def test_a_trajectory_that_is_not_finite_has_no_cost(solution):
+    """A diverged backend may report any cost (Ipopt's Invalid_Number_Detected: 0.0), and coal takes no
+    infinite angles: ``evaluate`` reports NaN for both."""
+    from cheetah_ocp.ocp_functions import ocp_functions
+
+    xs = solution.xs.copy()
+    xs[5, 3] = np.inf
+    step = ocp_functions(solution.problem, compiled=False).step
+    with np.errstate(all="ignore"):
+        diverged = evaluate(solution.problem, xs, solution.us, step, cost=0.0, status="Invalid_Number_Detected",
+                            converged=False, iterations=3, solve_time=0.1, solver="ipopt", stats={})
+        kept = evaluate(solution.problem, solution.xs, solution.us, step, cost=solution.cost, status="x",
+                        converged=True, iterations=3, solve_time=0.1, solver="ipopt", stats={})
+    assert math.isnan(diverged.cost) and kept.cost == solution.cost
+    assert math.isnan(diverged.min_link_distance) and diverged.closest_links == ("", "")  # not measured
+    assert kept.min_link_distance == pytest.approx(solution.min_link_distance, abs=1e-6)  # coal: to about 1e-9
 
 
 def _read_only_directory(tmp_path):
