@@ -27,5 +27,9 @@ class SolverError(CheetahOcpError):
     """A solver was asked for something it cannot do (unknown backend, bad warm start)."""
 
 
+class GuessError(SolverError):
+    """A warm start's guess or multipliers cannot start a solve (shapes, types, values)."""
+
+
 class SolverFailedError(CheetahOcpError):
     """A solver ran on a valid problem but ended without a solution (its backend raised an error)."""

@@ -22,7 +22,7 @@ from typing import Literal, get_args
 
 import numpy as np
 
-from cheetah_ocp.exceptions import SolverError
+from cheetah_ocp.exceptions import GuessError, SolverError
 from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.trajectory import Solution
@@ -115,30 +115,41 @@ def check_box_start(problem: Problem, box_start: BoxStart | None, guess: Guess |
                           "(collision_free_box_start with this problem and these options gives one)")
 
 
+#: Largest magnitude of a guess's values (angles [rad], rates [rad/s], torques [N m]): past it
+#: a guess is no motion of this robot (its optimal rates stay below 100 rad/s, its torques
+#: below 52 N m), and its numbers would overflow the solvers' arithmetic.
+GUESS_LIMIT = 1e4
+
+
 def checked_guess(problem: Problem, guess: Guess) -> Guess:
     """Float copies of a guess's states (N+1, 10) [rad, rad/s] and pair torques (N, 4) [N m].
 
     Raises:
-        SolverError: not two arrays of real numbers, wrong shapes, or non-finite values.
+        GuessError: not two arrays of real numbers, wrong shapes, non-finite values, or
+            values above ``GUESS_LIMIT`` in magnitude.
     """
     N, nx, nu = problem.N, problem.nx, problem.nu
     if not isinstance(guess, (tuple, list)) or len(guess) != 2:
-        raise SolverError("warm start must be two arrays, the states and the pair torques")
+        raise GuessError("warm start must be two arrays, the states and the pair torques")
     arrays = []
     for name, a in zip(("states", "torques"), guess, strict=True):
         try:
             array = np.asarray(a)
         except ValueError as exc:  # ragged nested sequences
-            raise SolverError(f"warm start {name} are not an array: {exc}") from None
+            raise GuessError(f"warm start {name} are not an array: {exc}") from None
         if array.dtype.kind not in "biuf":  # complex, strings, objects
-            raise SolverError(f"warm start {name} must be real numbers, got dtype {array.dtype}")
+            raise GuessError(f"warm start {name} must be real numbers, got dtype {array.dtype}")
         arrays.append(np.array(array, dtype=float))
     xs, us = arrays
     if xs.shape != (N + 1, nx) or us.shape != (N, nu):
-        raise SolverError(f"warm start must be xs ({N + 1}, {nx}) and us ({N}, {nu}), "
+        raise GuessError(f"warm start must be xs ({N + 1}, {nx}) and us ({N}, {nu}), "
                           f"got {xs.shape} and {us.shape}")
     if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
-        raise SolverError("warm start holds non-finite values")
+        raise GuessError("warm start holds non-finite values")
+    largest = max(np.abs(xs).max(), np.abs(us).max())
+    if largest > GUESS_LIMIT:
+        raise GuessError(f"warm start holds {largest:.3g} in magnitude, above {GUESS_LIMIT:g} (rad, rad/s, N m): "
+                          "not a motion of this robot")
     return xs, us
 
 

@@ -67,7 +67,7 @@ import numpy as np
 from cheetah_ocp.checks import check_count, check_flags, check_nonnegative, check_positive
 from cheetah_ocp.codegen import compiled_mapaccums, made_parts
 from cheetah_ocp.dynamics import MIDPOINT_TABLEAU, explicit_rk_derivatives, rk4
-from cheetah_ocp.exceptions import SolverError
+from cheetah_ocp.exceptions import GuessError, SolverError
 from cheetah_ocp.guesses import (
     BoxStart,
     Start,
@@ -1182,10 +1182,10 @@ def solve_interior_point(
     if duals is not None:
         shapes = [(N, nx), (N, 2 * nu), (N, 2 * nu + functions.nc)]
         if len(duals) != 3 or [np.shape(d) for d in duals] != shapes:
-            raise SolverError(f"duals must be three arrays of shapes {shapes} (Solution.duals of an "
+            raise GuessError(f"duals must be three arrays of shapes {shapes} (Solution.duals of an "
                               f"interior-point solve), got {[np.shape(d) for d in duals]}")
         if not all(np.all(np.isfinite(d)) for d in duals) or not (np.all(duals[1] > 0) and np.all(duals[2] > 0)):
-            raise SolverError("duals must be finite, and the bounds' multipliers positive")
+            raise GuessError("duals must be finite, and the bounds' multipliers positive")
     check_clear_start(problem, functions)
     check_box_start(problem, box_start, guess, options)
     if guess is None:

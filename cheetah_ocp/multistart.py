@@ -302,6 +302,7 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
         check_symmetric_box(problem)
     if mirrored_hind:
         check_mirrored_hind(problem)
+    randoms = random_starts(problem, starts, seed, compiled=compiled)  # drawn before any solve: they may fail
     # The interior point starts a guess at mu_warm, meant for a neighbour's optimum; these
     # starts are none: they start at mu_init (measured on the +90 deg drop, seed 0: at a small
     # weight, 1e-3, two of four random starts ended in line-search failures; at mu_init none did).
@@ -347,7 +348,7 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
         for name, guess, count in symmetric_starts(problem, default, opposite, compiled) if used else []:
             solutions.append(solve(problem, start_options, guess=guess, compiled=compiled))
             summary.append({**_run_summary(name, solutions[-1]), "repaired_nodes": count})
-    for i, guess in enumerate(random_starts(problem, starts, seed, compiled=compiled), start=1):
+    for i, guess in enumerate(randoms, start=1):
         solutions.append(solve(problem, start_options, guess=guess, compiled=compiled))
         summary.append(_run_summary(f"random {i}", solutions[-1]))
     converged = [k for k, s in enumerate(solutions) if s.converged]

@@ -71,6 +71,9 @@ DEFAULT_BOX: JointBox = "mechanical"
 #: Most RK4 intervals a problem may have (horizon / dt), 100 times the default 500
 #: (500 000 ran out of memory while Ipopt's NLP was built, on a 24 GiB machine).
 MAX_INTERVALS = 50_000
+#: Largest initial pitch or joint rate a problem takes [rad/s]: 25 times the hips' 40 rad/s, 160
+#: turns a second of the trunk (the command line takes 3600 deg/s, 63 rad/s).
+MAX_RATE = 1e3
 
 
 def _vector(name: str, value, size: int) -> np.ndarray:
@@ -191,7 +194,8 @@ class Problem:
         model: the sagittal model (variant, URDF, armature).
         horizon: duration T [s].
         dt: RK4 step [s]; must divide the horizon, in at most ``MAX_INTERVALS`` steps.
-        x0: initial state (10,) [rad, rad/s]; pitch within [-pi, pi], joints in the box.
+        x0: initial state (10,) [rad, rad/s]; pitch within [-pi, pi], joints in the box, rates
+            within ``MAX_RATE``.
         x_des: desired state (10,) [rad, rad/s], the state order of ``STATE_NAMES``.
         weights: cost weights.
         limits: joint and torque bounds.
@@ -232,6 +236,11 @@ class Problem:
             raise ProblemError(f"weights must be a Weights, got {type(self.weights).__name__}")
         if abs(self.x0[0]) > math.pi:
             raise ProblemError(f"initial pitch {self.x0[0]:.4g} rad is outside [-pi, pi]")
+        rates = np.r_[1, 6:10]  # the pitch rate and the joint rates
+        fastest = int(rates[np.argmax(np.abs(self.x0[rates]))])
+        if abs(self.x0[fastest]) > MAX_RATE:
+            raise ProblemError(f"initial {STATE_NAMES[fastest]} {self.x0[fastest]:.4g} rad/s is outside "
+                               f"+-{MAX_RATE:g} rad/s")
         joints = self.x0[JOINT_ANGLES]
         outside = (joints < self.limits.joint_lower - 1e-12) | (joints > self.limits.joint_upper + 1e-12)
         if np.any(outside):

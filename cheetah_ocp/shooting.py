@@ -24,7 +24,7 @@ import numpy as np
 
 from cheetah_ocp.checks import check_count, check_flags, check_positive
 from cheetah_ocp.codegen import compiled_library, compiler
-from cheetah_ocp.exceptions import SolverError, SolverFailedError
+from cheetah_ocp.exceptions import GuessError, SolverError, SolverFailedError
 from cheetah_ocp.guesses import (
     BoxStart,
     Start,
@@ -366,12 +366,12 @@ class ShootingNLP:
                                else self.problem.with_initial_state(x0).cold_start_guess())
         if duals is not None and (len(duals) != 2 or np.shape(duals[0]) != (self._ng,)
                                   or np.shape(duals[1]) != (self._nw,)):
-            raise SolverError(f"duals must be lam_g ({self._ng},) and lam_x ({self._nw},), "
+            raise GuessError(f"duals must be lam_g ({self._ng},) and lam_x ({self._nw},), "
                               f"got {[np.shape(d) for d in duals]}")
         if duals is not None and not all(np.all(np.isfinite(d)) for d in duals):
-            raise SolverError("duals must be finite")
+            raise GuessError("duals must be finite")
         if duals is not None and options.backend != "ipopt":
-            raise SolverError(f"{options.backend} takes no multipliers (duals): only Ipopt's warm start does")
+            raise GuessError(f"{options.backend} takes no multipliers (duals): only Ipopt's warm start does")
         check_clear_start(self.problem, self.functions, x0=x0)
         w0 = np.clip(self.pack(np.asarray(xs, float), np.asarray(us, float)), self.lbw, self.ubw)
         args = {"x0": w0, "p": x0, "lbx": self.lbw, "ubx": self.ubw, "lbg": self.lbg, "ubg": self.ubg}

@@ -151,7 +151,9 @@ def test_bad_guesses_are_refused(problem):
     for guess, message in [((xs,), "two arrays"), ((xs, us, us), "two arrays"), (xs, "two arrays"),
                            ((xs, [[0.0], [0.0, 1.0]]), "torques are not an array"),
                            ((xs + 0j, us), "states must be real numbers, got dtype complex128"),
-                           ((xs.astype(str), us), "states must be real numbers")]:
+                           ((xs.astype(str), us), "states must be real numbers"),
+                           ((xs + 1e20, us), r"warm start holds 1e\+20 in magnitude, above 10000"),
+                           ((xs, np.full_like(us, -np.finfo(float).max)), "above 10000")]:
         with pytest.raises(SolverError, match=message):
             checked_guess(problem, guess)
 

@@ -221,10 +221,19 @@ def test_options_the_backend_refuses_are_a_solver_error(planar_model):
         solve_shooting(problem, ShootingOptions(extra={"bogus_option": 1}), compiled=False)
 
 
-def test_a_backend_that_raises_is_a_solver_failed_error(planar_model):
-    """FATROP raises inside CasADi on a state it cannot evaluate (a pitch rate of 1e300 rad/s): no
-    solution comes back, and the error says so in one line."""
-    problem = Problem(model=planar_model, horizon=0.02, dt=0.002, x0=standing_state(0.5, 1e300))
+def test_a_backend_that_raises_is_a_solver_failed_error(planar_model, monkeypatch):
+    """A backend that raises inside CasADi (FATROP did on a pitch rate of 1e300 rad/s, which a Problem
+    now refuses): no solution comes back, and the error says so in one line, the backend's reason last."""
+    problem = Problem(model=planar_model, horizon=0.02, dt=0.002, x0=standing_state(0.5))
+
+    def raising(self, options):
+        def call(**args):
+            raise RuntimeError(".../casadi/core/function.cpp:1432: Error in Function::call for 'solver' "
+                               "[FatropInterface]\n\n  .../fatrop_interface.cpp:300: An exception was raised.\n")
+        return call
+
+    monkeypatch.setattr(ShootingNLP, "solver", raising)
     with pytest.raises(SolverFailedError, match="fatrop raised an error, no solution") as info:
         solve_shooting(problem, ShootingOptions(backend="fatrop", start="rest"), compiled=False)
+    assert str(info.value).endswith(": .../fatrop_interface.cpp:300: An exception was raised.")
     assert "\n" not in str(info.value)
