@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from cheetah_ocp.ddp import DDPOptions
-from cheetah_ocp.exceptions import CheetahOcpError, SolverFailedError
+from cheetah_ocp.exceptions import CheetahOcpError, GuessError, SolverFailedError
 from cheetah_ocp.files import to_json
 from cheetah_ocp.guesses import shifted
 from cheetah_ocp.interior_point import InteriorPointOptions
@@ -42,14 +42,17 @@ SOLVERS = ("ipopt", "fatrop", "ddp", "ip")
 MAX_PITCH_RATE_DEG_S = 3600.0
 #: Largest iteration cap the command line takes (CasADi passes Ipopt's as a 32-bit integer: 2**32 wraps to 0).
 MAX_ITER = 100_000
+#: Most random starts the command line takes (each is a solve of 1-10 s at full size).
+MAX_STARTS = 100
 #: Options that take a number, which may be negative ("--pitch -1e2").
 _NUMERIC = ("--pitch", "--pitch-rate", "--horizon", "--dt", "--starts", "--max-iter")
-#: Signals that end the command line through ``SystemExit``, which cleans up (SIGHUP is not on Windows).
-_TERMINATING = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name))
+#: Signals that end the command line through ``SystemExit`` while it writes, which cleans up (SIGHUP is
+#: not on Windows).
+_TERMINATING = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP", "SIGINT") if hasattr(signal, name))
 _EXIT_CODES = ("exit codes: 0 converged; 1 not converged (a file written says so; one line says why when a "
                "file cannot be written or holds no finite trajectory) or the solver raised; 2 bad input, or a "
-               "converged solve's output file that cannot be written; 128 + N on signal N (SIGTERM, SIGHUP) "
-               "while writing")
+               "converged solve's output file that cannot be written; 128 + N on signal N (SIGTERM, SIGHUP, "
+               "SIGINT: Ctrl-C), which ends a solve at once and leaves no file")
 
 
 class _InputError(Exception):
@@ -145,7 +148,7 @@ def _check_writable(path: Path | None, flag: str, suffix: str) -> None:
     if path is None:
         return
     if path.suffix != suffix:
-        raise _InputError(f"{flag} {path}: the file name must end in {suffix}")
+        raise _InputError(f"{flag} {path}: the file name must end in {suffix}, after a name (NAME{suffix})")
     try:
         if path.is_dir():  # raises OSError for a name too long
             raise _InputError(f"{flag} {path}: is a directory")
@@ -243,17 +246,20 @@ def _collision_text(solution: Solution) -> str:
 
 
 @contextmanager
-def _exit_on_termination() -> Iterator[None]:
-    """Within the block, SIGTERM and SIGHUP (where the system has them) raise ``SystemExit(128 + signal)``.
+def _signals(signums: tuple[int, ...], handler: object) -> Iterator[None]:
+    """Within the block, the signals (those not ignored) go to ``handler``.
 
-    Python's default for them ends the process at once, leaving the temporary file of an
-    ``atomic_write`` under way; ``SystemExit`` removes it. Only the main thread may set
-    signal handlers: in another, the block runs as it is.
+    While the output files are written: ``_exit``, which raises ``SystemExit(128 + signal)``:
+    the system's default would end the process at once, leaving the temporary file of an
+    ``atomic_write`` under way, and Python's for SIGINT prints a traceback; ``SystemExit``
+    removes the file. While a solve runs: ``signal.SIG_DFL``, which ends it at once (CasADi
+    catches Python's KeyboardInterrupt and Ipopt goes on); nothing is written yet. Only the
+    main thread may set signal handlers: in another, the block runs as it is.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = {signum: signal.signal(signum, _exit) for signum in _TERMINATING
+    previous = {signum: signal.signal(signum, handler) for signum in signums
                 if signal.getsignal(signum) is not signal.SIG_IGN}  # as nohup leaves SIGHUP: ignored still
     try:
         yield
@@ -269,8 +275,9 @@ def _exit(signum: int, frame: object) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code (0 converged, 1 not or the solver raised, 2 bad input or output).
 
-    While the output files are written, SIGTERM and SIGHUP raise ``SystemExit(128 + signal
-    number)``, which leaves no temporary file behind.
+    While the output files are written, SIGTERM, SIGHUP and SIGINT raise ``SystemExit(128 +
+    signal number)``, which leaves no temporary file behind; while a solve runs, SIGINT ends
+    the process at once, as SIGTERM does (nothing is written yet).
     """
     try:
         args = build_parser().parse_args(_attach_negative_values(sys.argv[1:] if argv is None else argv))
@@ -283,8 +290,8 @@ def main(argv: list[str] | None = None) -> int:
             raise _InputError(f"unknown --solver '{args.solver}' (expected one of: {', '.join(SOLVERS)})")
         if args.model not in VARIANTS:
             raise _InputError(f"unknown --model '{args.model}' (expected one of: {', '.join(VARIANTS)})")
-        if args.starts < 0 or (args.starts and args.solver == "ddp"):
-            raise _InputError(f"--starts {args.starts}: must be >= 0, and 0 with --solver ddp")
+        if not 0 <= args.starts <= MAX_STARTS or (args.starts and args.solver == "ddp"):
+            raise _InputError(f"--starts {args.starts}: must be from 0 to {MAX_STARTS}, and 0 with --solver ddp")
         for flag, given in (("--symmetric", args.symmetric), ("--mirrored-hind", args.mirrored_hind)):
             if given and args.solver == "ddp":
                 raise _InputError(f"{flag}: not with --solver ddp (it takes no multi-start)")
@@ -312,25 +319,31 @@ def main(argv: list[str] | None = None) -> int:
         guess, duals = (None, None) if args.guess is None else _guess(args.guess, problem, args.solver)
         options = _options(args)
     except (_InputError, CheetahOcpError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        _error(exc)
         return 2
 
     try:
-        solution = _solve(problem, options, compiled=not args.no_compile, starts=args.starts,
-                          symmetric=args.symmetric, mirrored_hind=args.mirrored_hind, guess=guess, duals=duals)
+        # Ctrl-C ends a solve at once: CasADi catches Python's KeyboardInterrupt and Ipopt goes on.
+        with _signals((signal.SIGINT,), signal.SIG_DFL):
+            solution = _solve(problem, options, compiled=not args.no_compile, starts=args.starts,
+                              symmetric=args.symmetric, mirrored_hind=args.mirrored_hind, guess=guess, duals=duals)
         if args.guess is not None:
             solution = dataclasses.replace(solution, stats={
-                **solution.stats, "guess": {"file": str(args.guess), "multipliers": duals is not None}})
+                **solution.stats, "guess": {"file": _text(args.guess), "multipliers": duals is not None}})
     except SolverFailedError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        _error(exc)
         return 1
-    except CheetahOcpError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except GuessError as exc:  # the --guess file's trajectory or multipliers
+        _error(f"--guess {args.guess}: {exc}")
         return 2
+    except CheetahOcpError as exc:
+        _error(exc)
+        return 2
+    failure, code = None, 0 if solution.converged else 1
     try:
         # Not during the solve: CasADi catches an exception raised in a signal handler while
         # Ipopt runs, and goes on (a SIGTERM was ignored for 80 s); no output is being written then.
-        with _exit_on_termination():
+        with _signals(_TERMINATING, _exit):
             if args.out is not None:
                 save_solution(solution, args.out)
             if args.plot is not None:
@@ -338,16 +351,26 @@ def main(argv: list[str] | None = None) -> int:
 
                 plot_solution(solution, args.plot)
     except CheetahOcpError as exc:  # a diverged solve's trajectory, not finite, is refused too
-        if not solution.converged:
-            print(f"error: {exc} (the solve did not converge: {solution.status})", file=sys.stderr)
-            return 1
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    if args.json:
+        failure = f"{exc} (the solve did not converge: {solution.status})" if not solution.converged else exc
+        code = 1 if not solution.converged else 2
+    if args.json:  # the solve's report, whether or not its files could be written
         print(to_json(json_report(solution)))
     elif not args.quiet:
         print(human_report(solution))
-    return 0 if solution.converged else 1
+    if failure is not None:
+        _error(failure)
+    return code
+
+
+def _error(message: object) -> None:
+    r"""Print ``error: message`` on stderr, on one line (a newline in a file name is shown as ``\n``)."""
+    text = str(message).replace("\r", "\\r").replace("\n", "\\n")
+    print(f"error: {text}", file=sys.stderr)
+
+
+def _text(path: Path) -> str:
+    r"""A path as text that strict JSON takes: bytes the file system's encoding does not decode as ``\xNN``."""
+    return os.fsencode(path).decode("utf-8", "backslashreplace")
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@ import json
 import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -149,6 +150,8 @@ def test_a_diverged_solve_is_not_written_and_exits_1_with_one_line(monkeypatch, 
     captured = capsys.readouterr()
     assert captured.err == (f"error: {out}: not written: 'x' holds non-finite values "
                             "(the solve did not converge: Diverging_Iterates)\n")
+    report = json.loads(captured.out, parse_constant=_refuse)  # the report is printed all the same
+    assert report["status"] == "Diverging_Iterates" and report["converged"] is False
     assert list(tmp_path.iterdir()) == []
 
 
@@ -170,10 +173,10 @@ raise SystemExit(main(sys.argv[1:]))
 """
 
 
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP])
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
 def test_a_signal_while_writing_leaves_no_temporary_file(signum, tmp_path):
-    """SIGTERM or SIGHUP during the write ends the CLI with 128 + the signal's number, and neither the
-    file nor its temporary file is left."""
+    """SIGTERM, SIGHUP or SIGINT (Ctrl-C) during the write ends the CLI with 128 + the signal's number,
+    no traceback, and neither the file nor its temporary file is left."""
     out = tmp_path / "drop.npz"
     with subprocess.Popen([sys.executable, "-c", _SLOW_WRITE, "--pitch", "30", *FAST, "--quiet", "--out", str(out)],
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as process:
@@ -182,6 +185,38 @@ def test_a_signal_while_writing_leaves_no_temporary_file(signum, tmp_path):
             assert [p.name.startswith(".cheetah_ocp-") for p in tmp_path.iterdir()] == [True]
             process.send_signal(signum)
             assert process.wait(timeout=60) == 128 + signum
+        finally:
+            process.kill()
+        assert "Traceback" not in process.stderr.read()
+    assert list(tmp_path.iterdir()) == []
+
+
+#: Runs the CLI, saying when its solve begins.
+_SAYS_SOLVING = """
+import sys
+import cheetah_ocp.solve
+solve = cheetah_ocp.solve.solve
+def solving(*args, **kwargs):
+    print("solving", flush=True)
+    return solve(*args, **kwargs)
+cheetah_ocp.solve.solve = solving
+raise SystemExit(cheetah_ocp.solve.main(sys.argv[1:]))
+"""
+
+
+def test_ctrl_c_ends_an_ipopt_solve_at_once(tmp_path):
+    """SIGINT during an Ipopt solve (full size, 7-10 s) ends the CLI at once, by the signal, with no
+    traceback and no file (CasADi would catch Python's KeyboardInterrupt, and Ipopt go on)."""
+    out = tmp_path / "drop.npz"
+    with subprocess.Popen([sys.executable, "-c", _SAYS_SOLVING, "--pitch", "90", "--quiet", "--out", str(out)],
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as process:
+        try:
+            assert process.stdout.readline() == "solving\n"
+            time.sleep(1.0)  # into Ipopt's iterations
+            sent = time.perf_counter()
+            process.send_signal(signal.SIGINT)
+            assert process.wait(timeout=60) == -signal.SIGINT
+            assert time.perf_counter() - sent < 2.0
         finally:
             process.kill()
         assert "Traceback" not in process.stderr.read()
@@ -220,7 +255,7 @@ def test_help_states_units_defaults_and_exit_codes(capsys):
     (["--pitch", "10", "--solver", "snopt"], "unknown --solver 'snopt'"),
     (["--pitch", "10", "--model", "toy"], "unknown --model 'toy'"),
     (["--pitch", "10", "--box", "huge"], "unknown --box 'huge'"),
-    (["--pitch", "10", "--starts", "-1"], "--starts -1: must be >= 0"),
+    (["--pitch", "10", "--starts", "-1"], "--starts -1: must be from 0 to 100"),
     (["--pitch", "10", "--starts", "2", "--solver", "ddp"], "0 with --solver ddp"),
     (["--pitch", "10", "--symmetric", "--solver", "ddp"], "--symmetric: not with --solver ddp"),
     (["--pitch", "10", "--symmetric", "--box", "paper"], "symmetric starts need a joint box"),
@@ -232,6 +267,10 @@ def test_help_states_units_defaults_and_exit_codes(capsys):
     (["--pitch", "10", "--out", "/tmp"], "must end in .npz"),
     (["--pitch", "10", "--out", "drop.txt"], "must end in .npz"),
     (["--pitch", "10", "--plot", "drop.pdf"], "must end in .png"),
+    (["--pitch", "10", "--out", ".npz"], "must end in .npz, after a name (NAME.npz)"),
+    (["--pitch", "10", "--out", "no\ndir/x.npz"], r"--out no\ndir/x.npz: cannot write there"),
+    (["--pitch", "10", "--guess", "no\nfile.npz"], r"no\nfile.npz"),
+    (["--pitch", "10", "--starts", "101"], "--starts 101: must be from 0 to 100"),
     (["--pitch", "-inf"], "must be finite"),
     (["--pitch", "-1e400"], "must be finite"),
     (["--pitch", "-180.0001"], "--pitch -180.0001 deg is outside"),
