@@ -389,3 +389,18 @@ def test_a_box_start_starts_only_the_cold_start_of_its_own_drop(drop):
     assert solve(drop, ShootingOptions(), box_start=ipopt_box, compiled=False).converged
     with pytest.raises(SolverError, match="no box start"):
         solve(drop, DDPOptions(), box_start=box, compiled=False)
+
+
+def test_random_starts_that_cannot_be_drawn_fail_before_any_solve(drop, monkeypatch):
+    """Too many random starts for the draws: refused before a solve or a box solve runs."""
+    solved = []
+
+    def refuse(problem, count, seed, compiled):
+        raise SolverError(f"only 5 of {count} random starts kept the joint box")
+
+    monkeypatch.setattr(multistart, "solve", lambda *args, **kwargs: solved.append(args))
+    monkeypatch.setattr(multistart, "collision_free_box_start", lambda *args, **kwargs: solved.append(args))
+    monkeypatch.setattr(multistart, "random_starts", refuse)
+    with pytest.raises(SolverError, match="only 5 of 6 random starts"):
+        solve_multistart(drop, 6, mirrored_hind=True, compiled=False)
+    assert solved == []
