@@ -38,7 +38,8 @@ def test_named_boxes_contain_the_standing_pose(planar_model):
     ({"x0": np.zeros(9)}, "x0 must have 10 entries"),
     ({"x0": np.full(10, np.nan)}, "x0 must be finite"),
     ({"x0": np.array([4.0, 0, *STANDING_JOINTS, 0, 0, 0, 0])}, "outside [-pi, pi]"),
-    ({"x0": np.array([0.5, 1e300, *STANDING_JOINTS, 0, 0, 0, 0])}, "initial pitch_rate 1e.300 rad/s is outside .-1000 rad/s"),
+    ({"x0": np.array([0.5, 1e300, *STANDING_JOINTS, 0, 0, 0, 0])},
+     "initial pitch_rate 1e.300 rad/s is outside .-1000 rad/s"),
     ({"x0": np.array([0.5, 0, *STANDING_JOINTS, 0, 0, -1001, 0])}, "initial hind_hip_rate -1001 rad/s is outside"),
     ({"x0": np.array([0.0, 0, 2.65, -1.578, 0.778, -1.578, 0, 0, 0, 0])}, "outside the joint limits: front_hip"),
 ])
