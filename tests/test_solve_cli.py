@@ -173,13 +173,21 @@ raise SystemExit(main(sys.argv[1:]))
 """
 
 
+def _as_in_a_terminal() -> None:
+    """SIGINT and SIGHUP as in a terminal: a job started in the background by a script (as CI may
+    run the tests) inherits SIGINT ignored, and an ignored signal stays ignored (as nohup's SIGHUP)."""
+    for signum in (signal.SIGINT, signal.SIGHUP):
+        signal.signal(signum, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
 def test_a_signal_while_writing_leaves_no_temporary_file(signum, tmp_path):
     """SIGTERM, SIGHUP or SIGINT (Ctrl-C) during the write ends the CLI with 128 + the signal's number,
     no traceback, and neither the file nor its temporary file is left."""
     out = tmp_path / "drop.npz"
     with subprocess.Popen([sys.executable, "-c", _SLOW_WRITE, "--pitch", "30", *FAST, "--quiet", "--out", str(out)],
-                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as process:
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                          preexec_fn=_as_in_a_terminal) as process:
         try:
             assert process.stdout.readline() == "writing\n"
             assert [p.name.startswith(".cheetah_ocp-") for p in tmp_path.iterdir()] == [True]
@@ -209,7 +217,8 @@ def test_ctrl_c_ends_an_ipopt_solve_at_once(tmp_path):
     traceback and no file (CasADi would catch Python's KeyboardInterrupt, and Ipopt go on)."""
     out = tmp_path / "drop.npz"
     with subprocess.Popen([sys.executable, "-c", _SAYS_SOLVING, "--pitch", "90", "--quiet", "--out", str(out)],
-                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as process:
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                          preexec_fn=_as_in_a_terminal) as process:
         try:
             assert process.stdout.readline() == "solving\n"
             time.sleep(1.0)  # into Ipopt's iterations
