@@ -117,7 +117,7 @@ def riccati_stage(nx: int, nu: int, box_iter: int | None, line_steps: int = 10) 
             ``V`` by its Schur complement (``V_xx = Q_xx - Q_ux' H^-1 Q_ux``, the
             regularised problem's value function), with the symmetric products
             computed once: 6.8k instructions a stage (10, 4) against 10.6k
-            before (9.6k for the stage with a box).
+            before (16.0k for the stage with DDP's 6 box-QP iterations, 9.6k with none).
         line_steps: step lengths tried in each iteration's projected line search.
     """
     nz = nx + nu
