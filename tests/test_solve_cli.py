@@ -358,3 +358,17 @@ def test_guess_file_multipliers_start_the_same_solver(tmp_path, capsys, monkeypa
     assert runs["ip"].stats["guess"]["file"] == str(neighbour)
     assert runs["ip"].cost == pytest.approx(runs["ip alone"].cost, rel=1e-6)
     assert runs["ip"].iterations <= runs["ip alone"].iterations  # measured 5 and 5 on this 40-interval drop
+
+
+def test_a_guess_file_of_absurd_values_is_refused_naming_the_file(tmp_path, capsys):
+    """A trajectory file whose states are finite but 1e20: no solve, one line naming the file, exit 2."""
+    neighbour, absurd = tmp_path / "25.npz", tmp_path / "absurd.npz"
+    assert main(["--pitch", "25", *FAST, "--out", str(neighbour), "--quiet"]) == 0
+    with np.load(neighbour) as data:
+        arrays = {key: data[key] for key in data.files}
+    np.savez(absurd, **{**arrays, "x": arrays["x"] + 1e20, "q": arrays["q"] + 1e20})
+    assert main(["--pitch", "30", *FAST, "--guess", str(absurd), "--json"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err == (f"error: --guess {absurd}: warm start holds 1e+20 in magnitude, above 10000 "
+                            "(rad, rad/s, N m): not a motion of this robot\n")
