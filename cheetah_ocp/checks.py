@@ -12,21 +12,22 @@ import numbers
 from cheetah_ocp.exceptions import CheetahOcpError, SolverError
 
 
-def _is_real(value: object) -> bool:
+def is_real(value: object) -> bool:
+    """Whether a value is a real number (numpy's included; True and False are not)."""
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 def check_positive(error: type[CheetahOcpError] = SolverError, **values: float) -> None:
     """Raise ``error`` unless every value is a finite number > 0 (named by its keyword; True is not one)."""
     for name, value in values.items():
-        if not (_is_real(value) and math.isfinite(value) and value > 0):
+        if not (is_real(value) and math.isfinite(value) and value > 0):
             raise error(f"{name} must be a positive finite number, got {value!r}")
 
 
 def check_nonnegative(error: type[CheetahOcpError] = SolverError, **values: float) -> None:
     """Raise ``error`` unless every value is a finite number >= 0 (named by its keyword)."""
     for name, value in values.items():
-        if not (_is_real(value) and math.isfinite(value) and value >= 0):
+        if not (is_real(value) and math.isfinite(value) and value >= 0):
             raise error(f"{name} must be a finite number >= 0, got {value!r}")
 
 

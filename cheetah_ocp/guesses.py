@@ -15,13 +15,13 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import numbers
 import time
 from dataclasses import dataclass
 from typing import Literal, get_args
 
 import numpy as np
 
+from cheetah_ocp.checks import is_real
 from cheetah_ocp.exceptions import GuessError, SolverError
 from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
@@ -187,8 +187,7 @@ def check_clear_start(problem: Problem, functions: OcpFunctions, strict: bool = 
 
 def check_repair_depth(depth: float | None) -> None:
     """Refuse a solver option ``repair_depth`` [m] that is neither None nor a finite number >= 0 (a SolverError)."""
-    if depth is not None and not (isinstance(depth, numbers.Real) and not isinstance(depth, bool)
-                                  and 0 <= depth < np.inf):
+    if depth is not None and not (is_real(depth) and 0 <= depth < np.inf):
         raise SolverError(f"repair_depth must be >= 0 [m] or None, got {depth!r}")
 
 

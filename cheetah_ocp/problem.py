@@ -15,13 +15,12 @@ import dataclasses
 import hashlib
 import json
 import math
-import numbers
 from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 
-from cheetah_ocp.checks import is_json_number
+from cheetah_ocp.checks import is_json_number, is_real
 from cheetah_ocp.collision import CLEARANCE, COLLISION_FREE_LOWER, COLLISION_FREE_UPPER
 from cheetah_ocp.exceptions import ProblemError
 from cheetah_ocp.model import PlanarModel, load_planar_model
@@ -152,8 +151,7 @@ class Limits:
         if np.any(self.torque <= 0):
             raise ProblemError(f"limits.torque must be positive, got {self.torque.tolist()}")
         clearance = self.self_collision_clearance
-        if clearance is not None and (isinstance(clearance, bool) or not isinstance(clearance, numbers.Real)
-                                      or not 0.0 <= clearance < 0.1):
+        if clearance is not None and not (is_real(clearance) and 0.0 <= clearance < 0.1):
             raise ProblemError(f"limits.self_collision_clearance must be None or in [0, 0.1) m, got {clearance!r}")
         if clearance is not None:  # an int or a numpy scalar would hash and serialise otherwise than its float
             object.__setattr__(self, "self_collision_clearance", float(clearance))
@@ -217,8 +215,7 @@ class Problem:
                                f"{self.model.n_joints}")
         for name in ("horizon", "dt"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) \
-                    or value <= 0:
+            if not (is_real(value) and math.isfinite(value) and value > 0):
                 raise ProblemError(f"{name} must be a positive finite number of seconds, got {value!r}")
             object.__setattr__(self, name, float(value))
         steps = self.horizon / self.dt
@@ -236,7 +233,7 @@ class Problem:
             raise ProblemError(f"weights must be a Weights, got {type(self.weights).__name__}")
         if abs(self.x0[0]) > math.pi:
             raise ProblemError(f"initial pitch {self.x0[0]:.4g} rad is outside [-pi, pi]")
-        rates = np.r_[1, 6:10]  # the pitch rate and the joint rates
+        rates = np.r_[1, np.arange(self.nx)[JOINT_RATES]]  # the pitch rate and the joint rates
         fastest = int(rates[np.argmax(np.abs(self.x0[rates]))])
         if abs(self.x0[fastest]) > MAX_RATE:
             raise ProblemError(f"initial {STATE_NAMES[fastest]} {self.x0[fastest]:.4g} rad/s is outside "

@@ -351,8 +351,8 @@ def main(argv: list[str] | None = None) -> int:
 
                 plot_solution(solution, args.plot)
     except CheetahOcpError as exc:  # a diverged solve's trajectory, not finite, is refused too
-        failure = f"{exc} (the solve did not converge: {solution.status})" if not solution.converged else exc
-        code = 1 if not solution.converged else 2
+        failure, code = ((exc, 2) if solution.converged else
+                         (f"{exc} (the solve did not converge: {solution.status})", 1))
     if args.json:  # the solve's report, whether or not its files could be written
         print(to_json(json_report(solution)))
     elif not args.quiet:
