@@ -160,7 +160,7 @@ def main() -> None:
     print("\nwhere DDP's time goes [s] (solve time = these + line-search merit and bookkeeping):")
     for name, pitch, kind, solution in breakdown:
         s = solution.stats
-        parts = ", ".join(f"{part} {s[f'time_{part}_s']:.2f}" for part in BREAKDOWN)
+        parts = ", ".join(f"{part} {s['timings_s'][part]:.2f}" for part in BREAKDOWN)
         print(f"  {name} {pitch:+.0f} {kind}: total {solution.solve_time:.2f}; {parts}; "
               f"{s['backward_passes']} backward passes, {s['rollouts']} rollouts, "
               f"{s['gauss_newton_fallbacks']} Gauss-Newton fallbacks; status {solution.status}")

@@ -5,7 +5,16 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from cheetah_ocp.exceptions import CheetahOcpError, ModelError, ProblemError, SolverError, TrajectoryFileError
+from cheetah_ocp.exceptions import (
+    CheetahOcpError,
+    GuessError,
+    ModelError,
+    OutputFileError,
+    ProblemError,
+    SolverError,
+    SolverFailedError,
+    TrajectoryFileError,
+)
 
 __version__ = "0.1.0"
 
@@ -35,15 +44,18 @@ _LAZY = {
 __all__ = [
     "CheetahOcpError",
     "DDPOptions",
+    "GuessError",
     "InteriorPointOptions",
     "Limits",
     "ModelError",
+    "OutputFileError",
     "PlanarModel",
     "Problem",
     "ProblemError",
     "ShootingOptions",
     "Solution",
     "SolverError",
+    "SolverFailedError",
     "TrajectoryFileError",
     "Weights",
     "__version__",

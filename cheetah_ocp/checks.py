@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import math
 import numbers
+from typing import get_args
+
+import numpy as np
 
 from cheetah_ocp.exceptions import CheetahOcpError, SolverError
 
@@ -38,6 +41,13 @@ def check_flags(error: type[CheetahOcpError] = SolverError, **values: bool) -> N
             raise error(f"{name} must be True or False, got {value!r}")
 
 
+def check_choice(name: str, value: object, choices: object, error: type[CheetahOcpError] = SolverError) -> None:
+    """Refuse a ``value`` that is not one of a ``Literal`` type's ``choices`` (``error`` naming them)."""
+    allowed = get_args(choices)
+    if not isinstance(value, str) or value not in allowed:
+        raise error(f"unknown {name} {value!r} (expected {', '.join(allowed[:-1])} or {allowed[-1]})")
+
+
 def check_count(name: str, value: int, minimum: int = 0, error: type[CheetahOcpError] = SolverError,
                 maximum: int | None = None) -> None:
     """Raise ``error`` unless value is an integer >= minimum (and <= maximum when given)."""
@@ -45,6 +55,35 @@ def check_count(name: str, value: int, minimum: int = 0, error: type[CheetahOcpE
             or (maximum is not None and value > maximum)):
         bounds = f">= {minimum}" if maximum is None else f"from {minimum} to {maximum}"
         raise error(f"{name} must be an integer {bounds}, got {value!r}")
+
+
+def _shape_text(shape: tuple[int | None, ...]) -> str:
+    """A shape as numpy prints it, None as N: ``(N, 4)``, ``(656,)``."""
+    sizes = ["N" if size is None else str(size) for size in shape]
+    return f"({', '.join(sizes)}{',' if len(sizes) == 1 else ''})"
+
+
+def checked_array(name: str, value: object, shape: tuple[int | None, ...],
+                  error: type[CheetahOcpError] = SolverError) -> np.ndarray:
+    """A float copy of an array of finite real numbers of ``shape`` (None: any size), or ``error`` naming the problem.
+
+    Refused: what numpy cannot make an array of (nested sequences of unequal lengths), other
+    dtypes than integer and float (strings, which numpy would parse, complex numbers, whose
+    imaginary part it would drop, bools, objects), another shape, NaN or inf.
+    """
+    try:
+        array = np.asarray(value)
+    except ValueError:  # ragged nested sequences
+        raise error(f"{name} must be an array of shape {_shape_text(shape)}, "
+                    "got nested sequences of unequal lengths") from None
+    if array.dtype.kind not in "iuf":
+        raise error(f"{name} must be real numbers, got dtype {array.dtype}")
+    if array.ndim != len(shape) or any(want not in (None, got) for want, got in zip(shape, array.shape, strict=True)):
+        raise error(f"{name} must have shape {_shape_text(shape)}, got {array.shape}")
+    array = np.array(array, dtype=float)
+    if not np.all(np.isfinite(array)):
+        raise error(f"{name} must be finite, got {np.count_nonzero(~np.isfinite(array))} non-finite values")
+    return array
 
 
 def is_json_number(value: object) -> bool:

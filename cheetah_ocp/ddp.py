@@ -39,6 +39,7 @@ so neither Python nor CasADi's virtual machine runs per stage. ``stats`` reports
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from typing import Literal
@@ -46,7 +47,7 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from cheetah_ocp.checks import check_count, check_flags, check_nonnegative, check_positive
+from cheetah_ocp.checks import check_choice, check_count, check_flags, check_nonnegative, check_positive
 from cheetah_ocp.codegen import compiled_mapaccums
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.guesses import REPAIR_MARGIN, check_clear_start, check_repair_depth, checked_guess, repaired
@@ -55,7 +56,7 @@ from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
 from cheetah_ocp.trajectory import Solution, evaluate
 
-Hessian = Literal["gauss_newton", "exact"]
+DDPHessian = Literal["gauss_newton", "exact"]
 
 #: A guess's nodes with self-collision margins below zero (but not deep) are moved toward x0
 #: until their margins are at least this [m]: the log barrier needs them positive.
@@ -125,7 +126,7 @@ class DDPOptions:
     mu_kappa: float | None = None
     barrier_delta: float = 1e-2
     bound_push: float = 1e-5
-    hessian: Hessian = "gauss_newton"
+    hessian: DDPHessian = "gauss_newton"
     reg_init: float = 1e-2
     reg_min: float = 1e-9
     reg_max: float = 1e6
@@ -140,8 +141,7 @@ class DDPOptions:
 
     def __post_init__(self) -> None:
         check_repair_depth(self.repair_depth)
-        if self.hessian not in ("gauss_newton", "exact"):
-            raise SolverError(f"unknown hessian '{self.hessian}' (expected gauss_newton or exact)")
+        check_choice("hessian", self.hessian, DDPHessian)
         check_positive(tol=self.tol, defect_tol=self.defect_tol, mu_init=self.mu_init, mu_warm=self.mu_warm,
                        mu_final=self.mu_final, barrier_delta=self.barrier_delta, bound_push=self.bound_push,
                        reg_init=self.reg_init, reg_min=self.reg_min, reg_max=self.reg_max, alpha_min=self.alpha_min)
@@ -468,14 +468,18 @@ def solve_ddp(
     Returns:
         The ``Solution``: ``cost`` is the task cost without the barrier; ``converged``
         is True only when the expected decrease and the gaps met the tolerances at
-        the final barrier weight. ``stats`` holds the time breakdown [s] and counters.
+        the final barrier weight. ``stats`` holds the time per part [s] (``timings_s``: ``derivatives``,
+        ``backward``, ``forward``, ``model``) and counters.
 
     Raises:
         SolverError: functions of another problem, the guess has the wrong shape or non-finite values
             (or ``bound_push`` is half a joint range or more), x0 violates the
             self-collision constraint (its margins must be positive), or the guess does
-            with ``repair_depth=None``.
+            with ``repair_depth=None``, or the problem bounds the joint speeds (``Limits.joint_speed``:
+            Ipopt and FATROP take them).
     """
+    if problem.limits.joint_speed is not None:
+        raise SolverError("DDP takes no joint speed limits (limits.joint_speed); solve with Ipopt or FATROP")
     if functions is None:
         functions = ocp_functions(problem, compiled)
     check_functions(problem, functions)
@@ -582,6 +586,7 @@ def solve_ddp(
     solve_time = time.perf_counter() - start
 
     stats = {
+        "options": dataclasses.asdict(options),
         "hessian": options.hessian,
         "mu": mu,
         "regularisation": reg,
@@ -591,12 +596,12 @@ def solve_ddp(
         "barrier": float(merit - it.task),
         "last_alpha": float(alpha),
         "box_qp_residual": float(box_residual),
-        **{f"time_{name}_s": float(value) for name, value in solver.timers.items()},
+        "timings_s": {name: float(value) for name, value in solver.timers.items()},
         **{name: int(value) for name, value in solver.counts.items()},
         **({} if repaired_nodes is None else {"repaired_nodes": repaired_nodes}),
     }
     return evaluate(
-        problem, it.xs, it.us, functions.step,
+        problem, it.xs, it.us, functions,
         cost=it.task, status=status, converged=converged, iterations=iterations,
         solve_time=solve_time, solver="ddp", stats=stats,
     )

@@ -16,12 +16,13 @@ import dataclasses
 import hashlib
 import json
 import time
+from collections.abc import Collection
 from dataclasses import dataclass
-from typing import Literal, get_args
+from typing import Literal
 
 import numpy as np
 
-from cheetah_ocp.checks import is_real
+from cheetah_ocp.checks import check_choice, checked_array, is_real
 from cheetah_ocp.exceptions import GuessError, SolverError
 from cheetah_ocp.ocp_functions import OcpFunctions, ocp_functions
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
@@ -153,6 +154,34 @@ def checked_guess(problem: Problem, guess: Guess) -> Guess:
     return xs, us
 
 
+def checked_duals(duals: object, shapes: dict[str, tuple[int, ...]], solver: str,
+                  positive: Collection[str] = ()) -> tuple[np.ndarray, ...]:
+    """Float copies of a warm start's multipliers (``Solution.duals`` of an earlier solve of ``solver``).
+
+    Args:
+        duals: one array per entry of ``shapes``, in its order.
+        shapes: each array's name and shape.
+        solver: the solver they are of, for the messages (``"Ipopt"``).
+        positive: the names of the arrays that must be positive (multipliers of bounds).
+
+    Raises:
+        GuessError: not a tuple or list of ``len(shapes)`` arrays; an array not of real numbers,
+            of another shape, not finite, or (of ``positive``) not positive.
+    """
+    listing = ", ".join(f"{name} {shape}" for name, shape in shapes.items())
+    if not isinstance(duals, (tuple, list)) or len(duals) != len(shapes):
+        got = f"{len(duals)} arrays" if isinstance(duals, (tuple, list)) else type(duals).__name__
+        raise GuessError(f"duals must be {len(shapes)} arrays, {listing} ({solver}'s Solution.duals), got {got}")
+    arrays = []
+    for i, ((name, shape), value) in enumerate(zip(shapes.items(), duals, strict=True)):
+        array = checked_array(f"duals[{i}] ({name})", value, shape, GuessError)
+        if name in positive and not np.all(array > 0):
+            raise GuessError(f"duals[{i}] ({name}) must be positive (multipliers of bounds), "
+                             f"got minimum {array.min():.3g}")
+        arrays.append(array)
+    return tuple(arrays)
+
+
 def shifted(problem: Problem, other: Solution) -> np.ndarray:
     """Another drop's solution states (N+1, 10) moved by the change of x0 [rad, rad/s].
 
@@ -165,8 +194,7 @@ def shifted(problem: Problem, other: Solution) -> np.ndarray:
 
 def check_start(start: str) -> None:
     """Refuse a solver option ``start`` that is not a ``Start`` (a SolverError)."""
-    if start not in get_args(Start):
-        raise SolverError(f"unknown start '{start}' (expected {' or '.join(get_args(Start))})")
+    check_choice("start", start, Start)
 
 
 def check_clear_start(problem: Problem, functions: OcpFunctions, strict: bool = False,

@@ -64,10 +64,10 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from cheetah_ocp.checks import check_count, check_flags, check_nonnegative, check_positive
+from cheetah_ocp.checks import check_choice, check_count, check_flags, check_nonnegative, check_positive
 from cheetah_ocp.codegen import compiled_mapaccums, made_parts
 from cheetah_ocp.dynamics import MIDPOINT_TABLEAU, explicit_rk_derivatives, rk4
-from cheetah_ocp.exceptions import GuessError, SolverError
+from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.guesses import (
     BoxStart,
     Start,
@@ -76,6 +76,7 @@ from cheetah_ocp.guesses import (
     check_clear_start,
     check_repair_depth,
     check_start,
+    checked_duals,
     repaired_guess,
 )
 from cheetah_ocp.ocp_functions import OcpFunctions, horizon_map, ocp_functions, upper_entries, upper_triangle
@@ -83,7 +84,7 @@ from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
 from cheetah_ocp.trajectory import Solution, evaluate
 
-Hessian = Literal["midpoint", "exact", "gauss_newton"]
+IPHessian = Literal["midpoint", "exact", "gauss_newton"]
 
 
 @dataclass(frozen=True)
@@ -215,7 +216,7 @@ class InteriorPointOptions:
             but the hardware model's +90 deg cold solve took 127 iterations against 107.
     """
 
-    hessian: Hessian = "midpoint"
+    hessian: IPHessian = "midpoint"
     curvature_distance: float = 0.01
     curvature_reuse: float = 0.01
     tol: float = 1e-8
@@ -240,8 +241,7 @@ class InteriorPointOptions:
     exact_after: int | None = 100
 
     def __post_init__(self) -> None:
-        if self.hessian not in ("midpoint", "exact", "gauss_newton"):
-            raise SolverError(f"unknown hessian '{self.hessian}' (expected midpoint, exact or gauss_newton)")
+        check_choice("hessian", self.hessian, IPHessian)
         check_nonnegative(curvature_distance=self.curvature_distance, curvature_reuse=self.curvature_reuse,
                           dual_floor=self.dual_floor)
         check_flags(verbose=self.verbose)
@@ -368,7 +368,7 @@ class _Evaluator:
             self._on_nodes: dict[tuple, Buffered] = {}
         self.riccati, self.model = buffered_sweeps(*_sweeps(nx, nu, N, compiled), nx, nu, N)
 
-    def dynamics(self, xs: np.ndarray, us: np.ndarray, nu: np.ndarray, hessian: Hessian,
+    def dynamics(self, xs: np.ndarray, us: np.ndarray, nu: np.ndarray, hessian: IPHessian,
                  rk4_jacobian: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """RK4 steps (N, nx), the Newton system's Jacobians transposed (N, nz, nx), RK4's adjoint, the curvature.
 
@@ -489,7 +489,7 @@ class _InteriorPoint:
         self.N, self.nx, self.nu, self.nc = problem.N, problem.nx, problem.nu, functions.nc
         self.nz = self.nx + self.nu
         self.ev = _Evaluator(problem, functions, options, compiled)
-        self.hessian: Hessian = options.hessian  # the run's (reset by _solver); exact_after may switch it
+        self.hessian: IPHessian = options.hessian  # the run's (reset by _solver); exact_after may switch it
         lim = problem.limits
         self.torque = lim.torque
         self.q_lower, self.q_upper = lim.joint_lower, lim.joint_upper
@@ -1169,23 +1169,21 @@ def solve_interior_point(
 
     Raises:
         SolverError: the guess, the duals or the box start have the wrong shape or values,
-            or x0 violates the self-collision constraint.
+            or x0 violates the self-collision constraint, or the problem bounds the joint speeds
+            (``Limits.joint_speed``: Ipopt and FATROP take them).
     """
+    _check_supported(problem)
     N, nx, nu = problem.N, problem.nx, problem.nu
     functions = ocp_functions(problem, compiled)
-    stats: dict = {"hessian": options.hessian}
+    stats: dict = {"options": dataclasses.asdict(options), "hessian": options.hessian}
     iterations, solve_time, mu = 0, 0.0, options.mu_warm
     if guess is not None:
         (xs, us), count, solve_time = repaired_guess(problem, guess, options.repair_depth, compiled)
         if options.repair_depth is not None:
             stats["repaired_nodes"] = count
     if duals is not None:
-        shapes = [(N, nx), (N, 2 * nu), (N, 2 * nu + functions.nc)]
-        if len(duals) != 3 or [np.shape(d) for d in duals] != shapes:
-            raise GuessError(f"duals must be three arrays of shapes {shapes} (Solution.duals of an "
-                              f"interior-point solve), got {[np.shape(d) for d in duals]}")
-        if not all(np.all(np.isfinite(d)) for d in duals) or not (np.all(duals[1] > 0) and np.all(duals[2] > 0)):
-            raise GuessError("duals must be finite, and the bounds' multipliers positive")
+        shapes = {"gaps": (N, nx), "torque bounds": (N, 2 * nu), "joint bounds and margins": (N, 2 * nu + functions.nc)}
+        duals = checked_duals(duals, shapes, "the interior point", positive=list(shapes)[1:])
     check_clear_start(problem, functions)
     check_box_start(problem, box_start, guess, options)
     if guess is None:
@@ -1199,7 +1197,7 @@ def solve_interior_point(
             stats["start"] = box_start.stats
     p, outcome, details = _run(problem, options, compiled, xs, us, mu, duals)
     stats.update(details)
-    return evaluate(problem, p.xs, p.us, functions.step, cost=outcome["cost"], status=outcome["status"],
+    return evaluate(problem, p.xs, p.us, functions, cost=outcome["cost"], status=outcome["status"],
                     converged=outcome["converged"], iterations=iterations + outcome["iterations"],
                     solve_time=solve_time + outcome["solve_time_s"], solver="ip", stats=stats,
                     duals=(p.nu_dyn, p.lam_u, p.lam_q))
@@ -1212,8 +1210,9 @@ def collision_free_box_start(problem: Problem, options: InteriorPointOptions = I
     ``Problem.in_collision_free_box`` solved from rest (``Problem.cold_start_guess``) at
     ``mu_init`` to ``box_start_tol``; its iterate is only a start, not evaluated as a
     ``Solution``. None when the problem has no such box (no self-collision constraint, or
-    x0 outside the box).
+    x0 outside the box). A SolverError for a problem that bounds the joint speeds.
     """
+    _check_supported(problem)
     inner = problem.in_collision_free_box()
     if inner is None:
         return None
@@ -1222,6 +1221,13 @@ def collision_free_box_start(problem: Problem, options: InteriorPointOptions = I
                                  xs, us, options.mu_init)
     return BoxStart(box.xs, box.us, outcome["status"], outcome["converged"], outcome["iterations"],
                     outcome["solve_time_s"], outcome["cost"], box_start_key(problem, options), details)
+
+
+def _check_supported(problem: Problem) -> None:
+    """Refuse a problem that bounds the joint speeds (a SolverError): Ipopt and FATROP take those."""
+    if problem.limits.joint_speed is not None:
+        raise SolverError("the interior point takes no joint speed limits (limits.joint_speed); "
+                          "solve with Ipopt or FATROP")
 
 
 def _run(problem: Problem, options: InteriorPointOptions, compiled: bool, xs: np.ndarray, us: np.ndarray,

@@ -21,7 +21,7 @@ import dataclasses
 
 import numpy as np
 
-from cheetah_ocp.checks import check_count
+from cheetah_ocp.checks import check_count, check_flags, is_real
 from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.guesses import BoxStart, Guess, repaired
@@ -75,7 +75,7 @@ def opposite_drop(problem: Problem) -> Problem:
 
 
 def check_symmetric_box(problem: Problem, what: str = "symmetric starts") -> None:
-    """Refuse joint or torque bounds that ``reflected`` does not map onto themselves (a SolverError naming them).
+    """Refuse joint, torque or speed bounds that ``reflected`` does not map onto themselves (a SolverError naming them).
 
     The symmetric starts fold the knees the other way; in a box that allows one way only
     (``paper``: knees <= -0.4 rad; ``collision_free``) every node of them would be
@@ -87,9 +87,10 @@ def check_symmetric_box(problem: Problem, what: str = "symmetric starts") -> Non
         raise SolverError(f"{what} need a joint box that the front-to-back reflection maps onto "
                           f"itself (the mechanical box); this one is {np.round(lim.joint_lower, 3).tolist()} to "
                           f"{np.round(lim.joint_upper, 3).tolist()} rad")
-    if not np.allclose(lim.torque, lim.torque[_REFLECTED_PAIRS]):
-        raise SolverError(f"{what} need the same torque bounds on the front and hind pairs, got "
-                          f"{np.round(lim.torque, 3).tolist()} N m")
+    for name, bound, unit in (("torque", lim.torque, "N m"), ("joint speed", lim.joint_speed, "rad/s")):
+        if bound is not None and not np.allclose(bound, bound[_REFLECTED_PAIRS]):
+            raise SolverError(f"{what} need the same {name} bounds on the front and hind pairs, got "
+                              f"{np.round(bound, 3).tolist()} {unit}")
 
 
 def symmetric_starts(problem: Problem, default: Solution, opposite: Solution,
@@ -210,17 +211,18 @@ def random_starts(problem: Problem, count: int, seed: int = 0, clearance: float 
         ``count`` pairs of states (N+1, 10) [rad, rad/s] and pair torques (N, 4) [N m].
 
     Raises:
-        SolverError: fewer than ``count`` acceptable rollouts in ``max_draws``, a negative
-            ``count`` or ``max_draws``, a ``clearance`` not in [0, 0.1) m, or a
-            ``torque_fraction`` outside (0, 1/3].
+        SolverError: fewer than ``count`` acceptable rollouts in ``max_draws``, a ``count``,
+            ``seed`` or ``max_draws`` not an integer >= 0, a ``clearance`` not a number in
+            [0, 0.1) m, or a ``torque_fraction`` not a number in (0, 1/3].
     """
     check_count("count", count)
+    check_count("seed", seed)
     check_count("max_draws", max_draws)
-    if not 0.0 <= clearance < 0.1:
+    if not (is_real(clearance) and 0.0 <= clearance < 0.1):
         raise SolverError(f"clearance must be in [0, 0.1) m, got {clearance!r}")
-    if not 0.0 < torque_fraction <= 1.0 / 3.0:
+    if not (is_real(torque_fraction) and 0.0 < torque_fraction <= 1.0 / 3.0):
         raise SolverError(f"torque_fraction must be in (0, 1/3] (three sinusoids stay within the bounds), "
-                          f"got {torque_fraction}")
+                          f"got {torque_fraction!r}")
     rng = np.random.default_rng(seed)
     rollout = ocp_functions(problem, compiled).step.mapaccum(problem.N)
     checker = collision_checker(problem.model.urdf)
@@ -292,12 +294,18 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
         opposite drop's box solve, with ``used``, whether the mirrored-hind start was solved.
 
     Raises:
-        SolverError: a negative ``starts``, ``symmetric`` with a joint box the reflection
-            does not map onto itself (``check_symmetric_box``), ``mirrored_hind`` with a
-            drop ``check_mirrored_hind`` refuses, or as ``random_starts`` and ``solve`` raise.
+        SolverError: ``starts`` or ``seed`` not an integer >= 0, options of another type,
+            ``symmetric`` or ``mirrored_hind`` not True or False, ``symmetric`` with a joint
+            box the reflection does not map onto itself (``check_symmetric_box``),
+            ``mirrored_hind`` with a drop ``check_mirrored_hind`` refuses, or as
+            ``random_starts`` and ``solve`` raise; all but ``solve``'s before any solve.
     """
     check_count("starts", starts)
+    check_count("seed", seed)
     options = options if options is not None else ShootingOptions()
+    if not isinstance(options, MultistartOptions):
+        raise SolverError(f"options must be ShootingOptions or InteriorPointOptions, got {type(options).__name__}")
+    check_flags(symmetric=symmetric, mirrored_hind=mirrored_hind)
     if symmetric:
         check_symmetric_box(problem)
     if mirrored_hind:

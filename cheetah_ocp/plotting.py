@@ -1,4 +1,4 @@
-"""Plots of a solution: pitch, joints and torques against their limits, angular momentum, self-collision."""
+"""Plots of a solution: pitch, joints, torques and joint speeds against their limits, momentum, self-collision."""
 
 from __future__ import annotations
 
@@ -19,12 +19,13 @@ if TYPE_CHECKING:  # matplotlib is imported when a figure is made
 
 
 def solution_figure(solution: Solution) -> Figure:
-    """A matplotlib Figure of five panels against time [s] (degrees, per-motor torques).
+    """A matplotlib Figure of six panels against time [s] (degrees, per-motor torques).
 
-    The panels, on a 2 x 3 grid whose last cell is empty: pitch; joint angles with
-    their bounds; motor torques with their bounds [N m]; centroidal angular momentum
-    of trunk, legs and their sum [kg m²/s]; the smallest distance between links
-    (coal) with the clearance kept [mm]. Built without pyplot, so it neither changes
+    The panels, on a 2 x 3 grid: pitch; joint angles with their bounds; motor torques
+    with their bounds [N m]; centroidal angular momentum of trunk, legs and their sum
+    [kg m²/s]; the smallest distance between links (coal) with the clearance kept [mm];
+    joint speeds [rad/s] with their limits (``Solution.joint_speed_limits``: dashed when
+    the problem bounds them, dotted when they are the URDF's, not bounded). Built without pyplot, so it neither changes
     matplotlib's backend nor stays open; in Jupyter, after ``%matplotlib inline``, a cell
     whose value it is shows it.
     """
@@ -77,10 +78,19 @@ def solution_figure(solution: Solution) -> Figure:
     ax.set(ylabel="smallest distance between links [mm]")
     ax.legend(fontsize=8)
 
-    for ax in axes.flat[:5]:
+    ax = axes[1, 2]
+    style = "--" if lim.joint_speed is not None else ":"
+    for i, (name, limit) in enumerate(zip(names, solution.joint_speed_limits(), strict=True)):
+        ax.plot(t, solution.xs[:, 6 + i], color=colors[i], label=name)
+        for bound in (-limit, limit):
+            ax.axhline(bound, ls=style, lw=0.8, color=colors[i])
+    ax.set(ylabel="joint speed [rad/s]", title="limits " + ("bounded" if lim.joint_speed is not None
+                                                            else "of the URDF, not bounded"))
+    ax.legend(fontsize=8)
+
+    for ax in axes.flat:
         ax.set(xlabel="time [s]")
         ax.tick_params(labelbottom=True)
-    axes[1, 2].axis("off")
     return fig
 
 

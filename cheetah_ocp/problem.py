@@ -20,7 +20,7 @@ from typing import Literal
 
 import numpy as np
 
-from cheetah_ocp.checks import is_json_number, is_real
+from cheetah_ocp.checks import checked_array, is_json_number, is_real
 from cheetah_ocp.collision import CLEARANCE, COLLISION_FREE_LOWER, COLLISION_FREE_UPPER
 from cheetah_ocp.exceptions import ProblemError
 from cheetah_ocp.model import PlanarModel, load_planar_model
@@ -75,16 +75,9 @@ MAX_INTERVALS = 50_000
 MAX_RATE = 1e3
 
 
-def _vector(name: str, value, size: int) -> np.ndarray:
-    """A read-only float vector of ``size`` entries, or a ProblemError naming what is wrong."""
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ProblemError(f"{name} must be {size} numbers, got {value!r}") from None
-    if array.shape != (size,):
-        raise ProblemError(f"{name} must have {size} entries (shape ({size},)), got shape {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise ProblemError(f"{name} must be finite, got {array.tolist()}")
+def _vector(name: str, value: object, size: int) -> np.ndarray:
+    """A read-only float vector of ``size`` finite real numbers (``checks.checked_array``), or a ProblemError."""
+    array = checked_array(name, value, (size,), ProblemError)
     array.setflags(write=False)
     return array
 
@@ -128,7 +121,7 @@ class Weights:
 
 @dataclass(frozen=True, eq=False)
 class Limits:
-    """Joint-angle bounds [rad], pair-torque bounds [N m] and the self-collision constraint.
+    """Joint-angle bounds [rad], pair-torque bounds [N m], joint speed bounds and the self-collision constraint.
 
     Attributes:
         joint_lower, joint_upper: joint-angle bounds, each (4,) [rad].
@@ -136,12 +129,17 @@ class Limits:
         self_collision_clearance: when set, every node of the trajectory keeps at least
             this distance between non-adjacent links [m], through the smooth lower bounds
             of ``collision_constraints``; None leaves self-collision to the joint box.
+        joint_speed: when set, bounds (4,) [rad/s] on the joint rates' magnitudes at every
+            node (``for_model(..., speed_limits=True)``: the URDF's, hip 40 and knee 26
+            rad/s); None (the paper's problem) bounds no speed. Ipopt and FATROP take it;
+            the interior point and DDP refuse it.
     """
 
     joint_lower: np.ndarray
     joint_upper: np.ndarray
     torque: np.ndarray
     self_collision_clearance: float | None = None
+    joint_speed: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         for name in ("joint_lower", "joint_upper", "torque"):
@@ -155,15 +153,20 @@ class Limits:
             raise ProblemError(f"limits.self_collision_clearance must be None or in [0, 0.1) m, got {clearance!r}")
         if clearance is not None:  # an int or a numpy scalar would hash and serialise otherwise than its float
             object.__setattr__(self, "self_collision_clearance", float(clearance))
+        if self.joint_speed is not None:
+            object.__setattr__(self, "joint_speed", _vector("limits.joint_speed", self.joint_speed, NU))
+            if np.any(self.joint_speed <= 0):
+                raise ProblemError(f"limits.joint_speed must be positive, got {self.joint_speed.tolist()}")
 
     @classmethod
-    def for_model(cls, model: PlanarModel, box: JointBox = DEFAULT_BOX) -> Limits:
-        """Limits of a named joint box and the model's pair torque bounds.
+    def for_model(cls, model: PlanarModel, box: JointBox = DEFAULT_BOX, speed_limits: bool = False) -> Limits:
+        """Limits of a named joint box and the model's pair torque bounds, and with ``speed_limits`` its speeds.
 
         The box is clipped to the model's mechanical range; pair torque bounds are
         twice the per-motor bound [N m]. Boxes that are not free of self-collision on
         their own (see ``JOINT_BOXES``) come with the self-collision constraint at
-        ``CLEARANCE``.
+        ``CLEARANCE``. ``speed_limits`` bounds the joint rates by the model's joint speed
+        limits (``PlanarModel.velocity_limit``, the URDF's) [rad/s].
         """
         if box not in JOINT_BOXES:
             raise ProblemError(f"unknown joint box '{box}' (expected one of: {', '.join(JOINT_BOXES)})")
@@ -172,7 +175,7 @@ class Limits:
         upper = np.minimum(box_upper, model.joint_upper)
         clearance = None if box in SELF_COLLISION_FREE_BOXES else CLEARANCE
         return cls(joint_lower=lower, joint_upper=upper, torque=model.pair_torque_limit,
-                   self_collision_clearance=clearance)
+                   self_collision_clearance=clearance, joint_speed=model.velocity_limit if speed_limits else None)
 
 
 def standing_state(pitch: float = 0.0, pitch_rate: float = 0.0) -> np.ndarray:
@@ -229,6 +232,7 @@ class Problem:
             object.__setattr__(self, "limits", Limits.for_model(self.model))
         if not isinstance(self.limits, Limits):
             raise ProblemError(f"limits must be a Limits or None, got {type(self.limits).__name__}")
+        self._check_limits_within_the_model()
         if not isinstance(self.weights, Weights):
             raise ProblemError(f"weights must be a Weights, got {type(self.weights).__name__}")
         if abs(self.x0[0]) > math.pi:
@@ -243,6 +247,25 @@ class Problem:
         if np.any(outside):
             names = [STATE_NAMES[2 + i] for i in np.flatnonzero(outside)]
             raise ProblemError(f"initial joint angles outside the joint limits: {', '.join(names)}")
+        if self.limits.joint_speed is not None:
+            fast = np.flatnonzero(np.abs(self.x0[JOINT_RATES]) > self.limits.joint_speed + 1e-12)
+            if fast.size:
+                names = [STATE_NAMES[JOINT_RATES.start + i] for i in fast]
+                raise ProblemError(f"initial joint rates beyond the joint speed limits: {', '.join(names)}")
+
+    def _check_limits_within_the_model(self) -> None:
+        """Refuse bounds beyond what the model's joints and motors allow (its URDF's): a ProblemError."""
+        lim, model = self.limits, self.model
+        bounds = [("joint_lower", lim.joint_lower < model.joint_lower, lim.joint_lower, model.joint_lower, "rad"),
+                  ("joint_upper", lim.joint_upper > model.joint_upper, lim.joint_upper, model.joint_upper, "rad"),
+                  ("torque", lim.torque > model.pair_torque_limit, lim.torque, model.pair_torque_limit, "N m")]
+        if lim.joint_speed is not None:
+            bounds.append(("joint_speed", lim.joint_speed > model.velocity_limit, lim.joint_speed,
+                           model.velocity_limit, "rad/s"))
+        for name, past, ours, theirs, unit in bounds:
+            if np.any(past):
+                raise ProblemError(f"limits.{name} {np.round(ours, 4).tolist()} {unit} is beyond the model's "
+                                   f"{np.round(theirs, 4).tolist()} (its URDF's joint range, pair torques and speeds)")
 
     @property
     def N(self) -> int:
@@ -322,7 +345,10 @@ class Problem:
             "limits": {"joint_lower_rad": self.limits.joint_lower.tolist(),
                        "joint_upper_rad": self.limits.joint_upper.tolist(),
                        "pair_torque_nm": self.limits.torque.tolist(),
-                       "self_collision_clearance_m": self.limits.self_collision_clearance},
+                       "self_collision_clearance_m": self.limits.self_collision_clearance,
+                       # only when set: the problems without it keep their fingerprints and files
+                       **({} if self.limits.joint_speed is None else
+                          {"joint_speed_rad_s": self.limits.joint_speed.tolist()})},
         }
 
     def fingerprint(self) -> str:
@@ -402,7 +428,7 @@ def problem_from_dict(spec: dict, model: PlanarModel | None = None) -> Problem:
     Raises:
         ProblemError: a field is missing or invalid: every field it reads is required,
             ``limits.self_collision_clearance_m`` (null: no constraint) and ``model.urdf``
-            (a file name) too.
+            (a file name) too, but ``limits.joint_speed_rad_s`` (absent: no speed bound).
     """
     try:
         if model is None:
@@ -427,7 +453,9 @@ def problem_from_dict(spec: dict, model: PlanarModel | None = None) -> Problem:
                           joint_upper=_numbers(limits["joint_upper_rad"], "joint_upper_rad"),
                           torque=_numbers(limits["pair_torque_nm"], "pair_torque_nm"),
                           self_collision_clearance=None if clearance is None else _real(
-                              limits, "self_collision_clearance_m")),
+                              limits, "self_collision_clearance_m"),
+                          joint_speed=(_numbers(limits["joint_speed_rad_s"], "joint_speed_rad_s")
+                                       if "joint_speed_rad_s" in limits else None)),
         )
     except (KeyError, TypeError, ValueError, OverflowError) as exc:  # OverflowError: an integer beyond float
         raise ProblemError(f"problem description lacks or garbles field {exc}") from None

@@ -13,16 +13,17 @@ Function, mapped over the horizon: the graph is one step long, whatever N.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal, get_args
+from typing import Literal
 
 import casadi as ca
 import numpy as np
 
-from cheetah_ocp.checks import check_count, check_flags, check_positive
+from cheetah_ocp.checks import check_choice, check_count, check_flags, check_positive
 from cheetah_ocp.codegen import compiled_library, compiler
 from cheetah_ocp.exceptions import GuessError, SolverError, SolverFailedError
 from cheetah_ocp.guesses import (
@@ -33,6 +34,7 @@ from cheetah_ocp.guesses import (
     check_clear_start,
     check_repair_depth,
     check_start,
+    checked_duals,
     checked_guess,
     repaired_guess,
 )
@@ -81,8 +83,7 @@ class ShootingOptions:
 
     def __post_init__(self) -> None:
         check_repair_depth(self.repair_depth)
-        if self.backend not in get_args(Backend):
-            raise SolverError(f"unknown backend '{self.backend}' (expected {' or '.join(get_args(Backend))})")
+        check_choice("backend", self.backend, Backend)
         check_start(self.start)
         check_positive(tol=self.tol)
         check_count("max_iter", self.max_iter, maximum=2**31 - 1)  # the backends take a 32-bit integer
@@ -265,8 +266,9 @@ class ShootingNLP:
                              "calc_lam_p": False, "no_nlp_grad": True}
 
         lim = problem.limits
-        lb_stage = np.concatenate([np.full(2, -np.inf), lim.joint_lower, np.full(4, -np.inf), -lim.torque])
-        ub_stage = np.concatenate([np.full(2, np.inf), lim.joint_upper, np.full(4, np.inf), lim.torque])
+        speed = np.full(4, np.inf) if lim.joint_speed is None else lim.joint_speed
+        lb_stage = np.concatenate([np.full(2, -np.inf), lim.joint_lower, -speed, -lim.torque])
+        ub_stage = np.concatenate([np.full(2, np.inf), lim.joint_upper, speed, lim.torque])
         self.lbw = np.concatenate([np.tile(lb_stage, N), lb_stage[:nx]])
         self.ubw = np.concatenate([np.tile(ub_stage, N), ub_stage[:nx]])
         self._equality = np.ones(self._ng, bool)
@@ -364,12 +366,8 @@ class ShootingNLP:
             raise SolverError(f"x0 must be {self.problem.nx} finite numbers, got shape {x0.shape}")
         xs, us = checked_guess(self.problem, guess if guess is not None
                                else self.problem.with_initial_state(x0).cold_start_guess())
-        if duals is not None and (len(duals) != 2 or np.shape(duals[0]) != (self._ng,)
-                                  or np.shape(duals[1]) != (self._nw,)):
-            raise GuessError(f"duals must be lam_g ({self._ng},) and lam_x ({self._nw},), "
-                              f"got {[np.shape(d) for d in duals]}")
-        if duals is not None and not all(np.all(np.isfinite(d)) for d in duals):
-            raise GuessError("duals must be finite")
+        if duals is not None:
+            duals = checked_duals(duals, {"lam_g": (self._ng,), "lam_x": (self._nw,)}, "Ipopt")
         if duals is not None and options.backend != "ipopt":
             raise GuessError(f"{options.backend} takes no multipliers (duals): only Ipopt's warm start does")
         check_clear_start(self.problem, self.functions, x0=x0)
@@ -491,7 +489,7 @@ def solve_shooting(
         SolverError: a guess, duals or box start of the wrong shape or values, or x0 in collision.
         SolverFailedError: the backend raised an error and returned no solution.
     """
-    stats: dict = {}
+    stats: dict = {"options": dataclasses.asdict(options)}
     iterations, solve_time = 0, 0.0
     check_box_start(problem, box_start, guess, options)
     if guess is not None and options.repair_depth is not None:
@@ -506,7 +504,7 @@ def solve_shooting(
     raw = nlp.solve(problem.x0, options, guess=guess, duals=duals)
     stats["timings_s"], stats["backend_options"] = raw.timings, raw.backend_options
     return evaluate(
-        problem, raw.xs, raw.us, nlp.functions.step,
+        problem, raw.xs, raw.us, nlp.functions,
         cost=raw.cost, status=raw.status, converged=raw.converged, iterations=iterations + raw.iterations,
         solve_time=solve_time + raw.solve_time, solver=options.backend, stats=stats, duals=(raw.lam_g, raw.lam_x),
     )

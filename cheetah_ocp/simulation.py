@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from cheetah_ocp.checks import check_positive, checked_array
+from cheetah_ocp.exceptions import ProblemError
 from cheetah_ocp.model import PlanarModel
 
 
@@ -56,15 +58,25 @@ def rollout(model: PlanarModel, q0: np.ndarray, v0: np.ndarray, us: np.ndarray,
     Args:
         model: the sagittal model.
         q0, v0: initial configuration and velocity (7,) [m, rad, m/s, rad/s].
-        us: pair torques (N, 4) [N m].
+        us: pair torques (N, 4) [N m], one column per sagittal joint (the root is unactuated).
         dt: step [s].
 
     Returns:
         q (N+1, 7) and v (N+1, 7).
+
+    Raises:
+        ProblemError: model is not a PlanarModel; q0, v0 or us not finite real numbers of
+            those shapes (nq, nv and n_joints of the model); dt not a positive finite number.
     """
+    if not isinstance(model, PlanarModel):
+        raise ProblemError(f"model must be a PlanarModel, got {type(model).__name__}")
     m, data = model.model, model.model.createData()
     nv = m.nv
-    n_root = nv - us.shape[1]
+    n_root = nv - model.n_joints
+    q0 = checked_array("q0", q0, (m.nq,), ProblemError)
+    v0 = checked_array("v0", v0, (nv,), ProblemError)
+    us = checked_array("us", us, (None, model.n_joints), ProblemError)
+    check_positive(ProblemError, dt=dt)
 
     def deriv(q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return v, pin.aba(m, data, q, v, tau)

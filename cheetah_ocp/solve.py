@@ -122,6 +122,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "in the collision-free box with the hind pair of the opposite drop's, reflected front "
                              "to back (one box solve and one solve more, no seed; ipopt, fatrop and ip; "
                              "the mechanical box only)")
+    parser.add_argument("--speed-limits", action="store_true",
+                        help="bound the joint speeds by the URDF's (hip 40, knee 26 rad/s); without it they are "
+                             "reported, not bounded, as in the paper (ipopt and fatrop only)")
     parser.add_argument("--guess", type=Path,
                         help="start from the states and torques of a trajectory file (FILE.npz, as --out writes, "
                              "of the same horizon and dt: a neighbouring drop's solution, a network's prediction); "
@@ -207,7 +210,7 @@ def json_report(solution: Solution) -> dict:
 
 
 def human_report(solution: Solution) -> str:
-    """A few lines for people: status, time, final pitch, torques and joint margins."""
+    """A few lines for people: status, time, final pitch, torques, joint speeds and joint margins."""
     r = solution.report()
     lines = [
         f"{r['solver']}: {r['status']} ({'converged' if r['converged'] else 'NOT converged'}), "
@@ -218,6 +221,7 @@ def human_report(solution: Solution) -> str:
             f"{name} {tau:.1f}/{lim:.0f}" for name, tau, lim in
             zip(solution.problem.model.joint_names, r["max_motor_torque_nm"], r["motor_torque_limit_nm"],
                 strict=True)),
+        _speed_text(solution.problem.model.joint_names, r),
         f"smallest joint-limit margin: {r['joint_limit_margin_rad']:.2e} rad (negative: past a bound)",
         _collision_text(solution),
         f"checks: constraint violation {r['max_constraint_violation']:.1e}, re-simulation gap "
@@ -234,6 +238,16 @@ def human_report(solution: Solution) -> str:
                   f"{'!' if not run['converged'] else ' '} {run['start']:<24}{run['cost']:>12.2f}"
                   f"{run['final_pitch_deg']:>+9.2f} deg" for run in solution.stats["starts"]]
     return "\n".join(lines)
+
+
+def _speed_text(names: tuple[str, ...], report: dict) -> str:
+    """The joint speeds against their limits [rad/s], those past them marked, and whether they were bounded."""
+    kind = ("bounded" if report["joint_speed_limits_enforced"] else
+            "the URDF's, not bounded: --speed-limits bounds them")
+    return f"max joint speed / limit [rad/s] ({kind}): " + ", ".join(
+        f"{name} {speed:.1f}/{limit:.0f}{' EXCEEDED' if speed > limit * (1 + 1e-6) else ''}"
+        for name, speed, limit in zip(names, report["max_joint_speed_rad_s"], report["joint_speed_limit_rad_s"],
+                                      strict=True))
 
 
 def _collision_text(solution: Solution) -> str:
@@ -299,12 +313,15 @@ def main(argv: list[str] | None = None) -> int:
             raise _InputError(f"--max-iter {args.max_iter}: must be from 0 to {MAX_ITER}")
         if args.box not in JOINT_BOXES:
             raise _InputError(f"unknown --box '{args.box}' (expected one of: {', '.join(JOINT_BOXES)})")
+        if args.speed_limits and args.solver not in ("ipopt", "fatrop"):
+            raise _InputError(f"--speed-limits: not with --solver {args.solver} (ipopt and fatrop bound the "
+                              "joint speeds)")
         _check_writable(args.out, "--out", ".npz")
         _check_writable(args.plot, "--plot", ".png")
         model = load_planar_model(args.model)
         problem = Problem(
             model=model,
-            limits=Limits.for_model(model, args.box),
+            limits=Limits.for_model(model, args.box, speed_limits=args.speed_limits),
             horizon=args.horizon,
             dt=args.dt,
             x0=standing_state(np.deg2rad(args.pitch), np.deg2rad(args.pitch_rate)),

@@ -3,12 +3,11 @@
 ``ShootingOptions`` solve with Ipopt or FATROP (``shooting``), ``InteriorPointOptions``
 with the Riccati interior point (``interior_point``), ``DDPOptions`` by DDP (``ddp``);
 the CLI, the multi-start and the benchmarks call this instead of choosing themselves.
-The options go into the solution's ``stats["options"]`` (and so into a saved file's meta).
+Each solver puts its options into the solution's ``stats["options"]`` (and so into a saved
+file's meta), whether called here or by itself.
 """
 
 from __future__ import annotations
-
-import dataclasses
 
 import numpy as np
 
@@ -43,23 +42,23 @@ def solve(problem: Problem, options: SolverOptions, guess: tuple[np.ndarray, np.
         The solver's ``Solution``, its options in ``stats["options"]``.
 
     Raises:
-        SolverError: options of another type, a bad guess, duals or box start (or duals or a box
-            start for DDP), options the backend refuses.
+        SolverError: a problem that is not a ``Problem``, options of another type, a bad guess,
+            duals or box start (or duals or a box start for DDP), options the backend refuses.
         SolverFailedError: Ipopt or FATROP raised an error and returned no solution.
     """
+    if not isinstance(problem, Problem):
+        raise SolverError(f"problem must be a Problem, got {type(problem).__name__}")
     if isinstance(options, InteriorPointOptions):
-        solution = solve_interior_point(problem, options, guess=guess, duals=duals, compiled=compiled,
-                                        box_start=box_start)
-    elif isinstance(options, DDPOptions):
+        return solve_interior_point(problem, options, guess=guess, duals=duals, compiled=compiled,
+                                    box_start=box_start)
+    if isinstance(options, DDPOptions):
         if duals is not None or box_start is not None:
             raise SolverError("DDP takes no multipliers (duals) and no box start")
-        solution = solve_ddp(problem, options, guess=guess, compiled=compiled)
-    elif isinstance(options, ShootingOptions):
-        solution = solve_shooting(problem, options, guess=guess, duals=duals, compiled=compiled, box_start=box_start)
-    else:
-        raise SolverError(f"options must be ShootingOptions, InteriorPointOptions or DDPOptions, "
-                          f"got {type(options).__name__}")
-    return dataclasses.replace(solution, stats={**solution.stats, "options": dataclasses.asdict(options)})
+        return solve_ddp(problem, options, guess=guess, compiled=compiled)
+    if isinstance(options, ShootingOptions):
+        return solve_shooting(problem, options, guess=guess, duals=duals, compiled=compiled, box_start=box_start)
+    raise SolverError(f"options must be ShootingOptions, InteriorPointOptions or DDPOptions, "
+                      f"got {type(options).__name__}")
 
 
 def collision_free_box_start(problem: Problem, options: ShootingOptions | InteriorPointOptions,

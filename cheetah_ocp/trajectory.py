@@ -26,11 +26,11 @@ from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import CheetahOcpError, TrajectoryFileError
 from cheetah_ocp.files import atomic_write, to_json
 from cheetah_ocp.model import COORDINATES, PlanarModel
-from cheetah_ocp.problem import JOINT_ANGLES, Problem, problem_from_dict
+from cheetah_ocp.problem import JOINT_ANGLES, JOINT_RATES, Problem, problem_from_dict
 from cheetah_ocp.simulation import full_trajectory, rollout, total_angular_momentum
 
 if TYPE_CHECKING:
-    import casadi as ca
+    from cheetah_ocp.ocp_functions import OcpFunctions
 
 FORMAT_VERSION = 1
 
@@ -111,6 +111,15 @@ class Solution:
         """Torque of each motor (N, 4) [N m]: half the pair torque."""
         return self.us / 2.0
 
+    def max_joint_speeds(self) -> np.ndarray:
+        """The largest joint-rate magnitude of each joint (4,) [rad/s]."""
+        return np.abs(self.xs[:, JOINT_RATES]).max(axis=0)
+
+    def joint_speed_limits(self) -> np.ndarray:
+        """The joint speed bounds (4,) [rad/s]: the problem's when it has them, else the model's (the URDF's)."""
+        speed = self.problem.limits.joint_speed
+        return self.problem.model.velocity_limit if speed is None else speed
+
     def joint_limit_margin(self) -> float:
         """Smallest distance of any joint angle to its bound [rad] (negative if violated)."""
         lim = self.problem.limits
@@ -121,8 +130,13 @@ class Solution:
         """The summary as JSON-ready values, each key naming its unit.
 
         Pitch angles and the re-simulation gap in degrees (``_deg``), the joint-limit
-        margin in radians (``joint_limit_margin_rad``), torques per motor [N m], the
-        solve time [s] and the link distance [m].
+        margin in radians (``joint_limit_margin_rad``), torques per motor [N m], joint
+        speeds [rad/s] against the problem's bounds or, where it has none
+        (``joint_speed_limits_enforced`` false), the URDF's, the solve time [s] and the link
+        distance [m]. Without a unit in their names: the cost (the problem's, of
+        rad^2 s, (rad/s)^2 s and (N m)^2 s terms), the largest constraint violation (in the
+        unit of each constraint: rad, rad/s, N m or m) and the angular-momentum drift
+        [kg m^2/s].
         """
         limits = self.problem.limits
         return {
@@ -137,6 +151,9 @@ class Solution:
             "max_motor_torque_nm": np.abs(self.motor_torques).max(axis=0).tolist(),
             "motor_torque_limit_nm": (limits.torque / 2.0).tolist(),
             "joint_limit_margin_rad": self.joint_limit_margin(),
+            "max_joint_speed_rad_s": self.max_joint_speeds().tolist(),
+            "joint_speed_limit_rad_s": self.joint_speed_limits().tolist(),
+            "joint_speed_limits_enforced": limits.joint_speed is not None,
             "max_constraint_violation": self.max_constraint_violation,
             "angular_momentum_drift": self.angular_momentum_drift,
             "resimulation_gap_deg": self.resimulation_gap_deg,
@@ -145,14 +162,20 @@ class Solution:
         }
 
 
-def evaluate(problem: Problem, xs: np.ndarray, us: np.ndarray, step: ca.Function, **report) -> Solution:
+def evaluate(problem: Problem, xs: np.ndarray, us: np.ndarray, functions: OcpFunctions,
+             **report: Any) -> Solution:
     """Check a trajectory against the problem and Pinocchio, and wrap it as a ``Solution``.
+
+    ``max_constraint_violation`` is the largest of: the RK4 gaps, x0's, the joint bounds
+    [rad], the joint speed bounds [rad/s] when the problem has them, the torque bounds
+    [N m] and the self-collision margins [m] when it has them.
 
     Args:
         problem: the problem.
         xs, us: states (N+1, 10) [rad, rad/s] and pair torques (N, 4) [N m].
-        step: the discrete dynamics ``(x, u) -> x_next`` used by the solver, one RK4 step
-            of ``problem.dt`` [s] (a CasADi Function).
+        functions: the solver's stage functions (``ocp_functions(problem)``): the discrete
+            dynamics ``step``, one RK4 step of ``problem.dt`` [s], and the self-collision
+            margins ``collision``.
         **report: the solver's fields: cost, status, converged, iterations,
             solve_time, solver, stats.
 
@@ -164,12 +187,16 @@ def evaluate(problem: Problem, xs: np.ndarray, us: np.ndarray, step: ca.Function
     if not finite:
         report = {**report, "cost": float("nan")}
     N = problem.N
-    x_next = np.asarray(step.map(N)(xs[:-1].T, us.T)).T
+    x_next = np.asarray(functions.step.map(N)(xs[:-1].T, us.T)).T
     gaps = np.abs(x_next - xs[1:]).max(initial=0.0)
     lim = problem.limits
     joints = xs[:, JOINT_ANGLES]
     bound = max(0.0, (lim.joint_lower - joints).max(), (joints - lim.joint_upper).max(),
                 (np.abs(us) - lim.torque).max())
+    if lim.joint_speed is not None:
+        bound = max(bound, (np.abs(xs[:, JOINT_RATES]) - lim.joint_speed).max())
+    if functions.collision is not None:
+        bound = max(bound, -float(np.asarray(functions.collision.map(N + 1)(joints.T)).min()))
     x0_gap = np.abs(xs[0] - problem.x0).max()
     q, v = full_trajectory(problem.model, xs, problem.times)
     q_sim, _ = rollout(problem.model, q[0], v[0], us, problem.dt)

@@ -77,7 +77,7 @@ def test_ddp_agrees_with_ipopt(problem, functions, ipopt, hessian, task_cost):
     assert solution.max_constraint_violation < 1e-6
     assert np.all(np.abs(solution.us) <= problem.limits.torque)  # each pair's own limit
     json.dumps(solution.stats)
-    assert {"time_derivatives_s", "time_backward_s", "time_forward_s", "time_model_s"} <= set(solution.stats)
+    assert {"derivatives", "backward", "forward", "model"} <= set(solution.stats["timings_s"])
 
 
 def test_barrier_keeps_joints_inside(planar_model):
@@ -88,8 +88,8 @@ def test_barrier_keeps_joints_inside(planar_model):
     x_des = standing_state()
     x_des[3] = upper + 0.3
     boxed = dataclasses.replace(base, x_des=x_des)
-    wide = dataclasses.replace(boxed, limits=Limits(joint_lower=base.limits.joint_lower - 2.0,
-                                                    joint_upper=base.limits.joint_upper + 2.0,
+    wide = dataclasses.replace(boxed, limits=Limits(joint_lower=planar_model.joint_lower,  # the mechanical range
+                                                    joint_upper=planar_model.joint_upper,
                                                     torque=base.limits.torque))
     functions = build_ocp_functions(boxed, compiled=False)
     free = solve_ddp(wide, functions=functions, compiled=False)

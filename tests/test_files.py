@@ -301,11 +301,11 @@ def test_a_trajectory_that_is_not_finite_has_no_cost(solution):
 
     xs = solution.xs.copy()
     xs[5, 3] = np.inf
-    step = ocp_functions(solution.problem, compiled=False).step
+    functions = ocp_functions(solution.problem, compiled=False)
     with np.errstate(all="ignore"):
-        diverged = evaluate(solution.problem, xs, solution.us, step, cost=0.0, status="Invalid_Number_Detected",
+        diverged = evaluate(solution.problem, xs, solution.us, functions, cost=0.0, status="Invalid_Number_Detected",
                             converged=False, iterations=3, solve_time=0.1, solver="ipopt", stats={})
-        kept = evaluate(solution.problem, solution.xs, solution.us, step, cost=solution.cost, status="x",
+        kept = evaluate(solution.problem, solution.xs, solution.us, functions, cost=solution.cost, status="x",
                         converged=True, iterations=3, solve_time=0.1, solver="ipopt", stats={})
     assert math.isnan(diverged.cost) and kept.cost == solution.cost
     assert math.isnan(diverged.min_link_distance) and diverged.closest_links == ("", "")  # not measured

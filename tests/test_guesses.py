@@ -9,12 +9,12 @@ import pytest
 
 from cheetah_ocp.collision import CLEARANCE, collision_checker
 from cheetah_ocp.ddp import DDPOptions
-from cheetah_ocp.exceptions import SolverError
-from cheetah_ocp.guesses import checked_guess, repaired, shifted
+from cheetah_ocp.exceptions import GuessError, SolverError
+from cheetah_ocp.guesses import checked_duals, checked_guess, repaired, shifted
 from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.ocp_functions import ocp_functions
 from cheetah_ocp.problem import JOINT_ANGLES, Limits, Problem, standing_state
-from cheetah_ocp.shooting import ShootingOptions
+from cheetah_ocp.shooting import ShootingOptions, shooting_nlp
 from cheetah_ocp.solvers import solve
 
 #: Joint angles (front hip, front knee, hind hip, hind knee) [rad] where the boots overlap:
@@ -156,6 +156,65 @@ def test_bad_guesses_are_refused(problem):
                            ((xs, np.full_like(us, -np.finfo(float).max)), "above 10000")]:
         with pytest.raises(SolverError, match=message):
             checked_guess(problem, guess)
+
+
+@pytest.fixture(scope="module")
+def tiny(planar_model) -> Problem:
+    """20 ms at dt 1 ms (N = 20): refusals build the solvers' functions, they solve nothing."""
+    return Problem(model=planar_model, horizon=0.02)
+
+
+def _dual_shapes(problem: Problem, options) -> list[tuple[int, ...]]:
+    """The shapes of ``Solution.duals`` of the solver the options are of."""
+    if isinstance(options, ShootingOptions):
+        nlp = shooting_nlp(problem, compiled=False)
+        return [nlp.lbg.shape, nlp.lbw.shape]
+    N, nx, nu, nc = problem.N, problem.nx, problem.nu, ocp_functions(problem, compiled=False).nc
+    return [(N, nx), (N, 2 * nu), (N, 2 * nu + nc)]
+
+
+@pytest.mark.parametrize("options", [ShootingOptions(), InteriorPointOptions()], ids=["ipopt", "ip"])
+@pytest.mark.parametrize("case", ["not a sequence", "strings", "ragged", "one too many", "nan"])
+def test_every_solver_refuses_bad_duals_in_one_line(tiny, options, case):
+    """Ipopt's and the interior point's multipliers: a GuessError of one line naming the problem, no numpy error."""
+    shapes = _dual_shapes(tiny, options)
+    good = [np.ones(shape) for shape in shapes]
+    nan = np.ones(shapes[0])
+    nan.flat[3] = np.nan
+    duals, message = {
+        "not a sequence": (5, rf"duals must be {len(shapes)} arrays, .*, got int$"),
+        "strings": ([np.full(shape, "1.0") for shape in shapes],
+                    r"duals\[0\] \(\w+\) must be real numbers, got dtype <U3"),
+        "ragged": ([[[0.0], [0.0, 1.0]], *good[1:]],
+                   rf"duals\[0\] \(\w+\) must be an array of shape \({shapes[0][0]},.*unequal lengths"),
+        "one too many": ([*good, good[0]], rf"duals must be {len(shapes)} arrays, .*, got {len(shapes) + 1} arrays$"),
+        "nan": ([nan, *good[1:]], r"duals\[0\] \(\w+\) must be finite, got 1 non-finite values"),
+    }[case]
+    with pytest.raises(GuessError, match=message) as refused:
+        solve(tiny, options, duals=duals, compiled=False)
+    assert "\n" not in str(refused.value)
+
+
+def test_checked_duals_copies_to_floats_and_names_the_wrong_entry():
+    shapes = {"gaps": (2, 3), "bounds": (2,)}
+    gaps, bounds = [[1, 2, 3], [4, 5, 6]], np.array([0.5, 2.0], dtype=np.float32)
+    checked = checked_duals((gaps, bounds), shapes, "the interior point", positive=["bounds"])
+    assert [d.dtype for d in checked] == [float, float]
+    np.testing.assert_array_equal(checked[0], gaps)
+    assert not np.shares_memory(checked[1], bounds)
+    for duals, message in [
+        ((gaps, np.zeros(3)), r"duals\[1\] \(bounds\) must have shape \(2,\), got \(3,\)"),
+        ((gaps, [0.5, 0.0]), r"duals\[1\] \(bounds\) must be positive \(multipliers of bounds\), got minimum 0"),
+        ((gaps, [0.5, 1j]), r"duals\[1\] \(bounds\) must be real numbers, got dtype complex128"),
+        ((gaps, [0.5, np.inf]), r"duals\[1\] \(bounds\) must be finite"),
+        ((gaps,), r"duals must be 2 arrays, gaps \(2, 3\), bounds \(2,\) \(the interior point's Solution.duals\), "
+                  r"got 1 arrays"),
+        (np.ones((2, 3)), r"got ndarray"),
+    ]:
+        with pytest.raises(GuessError, match=message):
+            checked_duals(duals, shapes, "the interior point", positive=["bounds"])
+    # Without ``positive`` the same signs pass (Ipopt's multipliers have either sign).
+    assert checked_duals((gaps, [-0.5, 0.0]), shapes, "Ipopt")[1].tolist() == [-0.5, 0.0]
 
 
 @pytest.mark.parametrize("depth", [-0.01, float("nan")])

@@ -83,10 +83,33 @@ def test_bad_counts_and_clearances_are_refused(drop, kwargs, message):
         random_starts(drop, compiled=False, **kwargs)
 
 
-def test_a_negative_start_count_is_refused_before_any_solve(drop, monkeypatch):
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"starts": -1}, "starts must be an integer >= 0"),
+    ({"seed": -1}, "seed must be an integer >= 0, got -1"),
+    ({"seed": 0.5}, "seed must be an integer >= 0, got 0.5"),
+    ({"options": DDPOptions()}, "options must be ShootingOptions or InteriorPointOptions, got DDPOptions"),
+    ({"symmetric": "no"}, "symmetric must be True or False, got 'no'"),
+    ({"mirrored_hind": 1}, "mirrored_hind must be True or False, got 1"),
+])
+def test_bad_arguments_are_refused_before_any_draw_or_solve(drop, monkeypatch, kwargs, message):
     monkeypatch.setattr(multistart, "solve", lambda *args, **kwargs: pytest.fail("solved"))
-    with pytest.raises(SolverError, match="starts must be an integer >= 0"):
-        solve_multistart(drop, starts=-1, compiled=False)
+    monkeypatch.setattr(multistart, "random_starts", lambda *args, **kwargs: pytest.fail("drew random starts"))
+    with pytest.raises(SolverError, match=message) as refused:
+        solve_multistart(drop, compiled=False, **kwargs)
+    assert "\n" not in str(refused.value)
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"seed": -1}, "seed must be an integer >= 0, got -1"),
+    ({"clearance": "0.01"}, r"clearance must be in \[0, 0.1\) m, got '0.01'"),
+    ({"torque_fraction": "0.1"}, r"torque_fraction must be in \(0, 1/3\] .*, got '0.1'"),
+    ({"torque_fraction": float("nan")}, r"torque_fraction must be in \(0, 1/3\]"),
+    ({"torque_fraction": True}, r"torque_fraction must be in \(0, 1/3\] .*, got True"),
+])
+def test_random_starts_refuse_bad_arguments_before_any_draw(drop, monkeypatch, kwargs, message):
+    monkeypatch.setattr(multistart, "ocp_functions", lambda *args, **kwargs: pytest.fail("built the rollout"))
+    with pytest.raises(SolverError, match=message):
+        random_starts(drop, 1, compiled=False, **kwargs)
 
 
 @pytest.mark.parametrize("cheaper", [0.8, 1.2])
@@ -243,9 +266,13 @@ def test_symmetric_starts_refuse_a_one_sided_box(drop, box):
         solve_multistart(problem, starts=0, compiled=False, symmetric=True)
 
 
-def test_symmetric_starts_refuse_unequal_torque_bounds(drop):
-    limits = dataclasses.replace(drop.limits, torque=np.array([36.0, 52.0, 30.0, 52.0]))
-    with pytest.raises(SolverError, match="same torque bounds on the front and hind pairs"):
+@pytest.mark.parametrize(("field", "bound", "name"), [
+    ("torque", [36.0, 52.0, 30.0, 52.0], "torque"),
+    ("joint_speed", [40.0, 26.0, 30.0, 26.0], "joint speed"),
+])
+def test_symmetric_starts_refuse_unequal_front_and_hind_bounds(drop, field, bound, name):
+    limits = dataclasses.replace(drop.limits, **{field: np.array(bound)})
+    with pytest.raises(SolverError, match=f"same {name} bounds on the front and hind pairs"):
         solve_multistart(dataclasses.replace(drop, limits=limits), starts=0, compiled=False, symmetric=True)
 
 

@@ -30,7 +30,7 @@ def test_the_landing_notebook_runs_and_its_claims_hold(tmp_path, monkeypatch):
     15 s on a warm compile cache): every solve converges; the kept start is the lowest
     optimum and lands closer to level than the default one; the collision-free box lands
     farthest from level; the warm start needs fewer iterations than the cold one, to about its
-    cost; the file round-trips; the figure has its five panels."""
+    cost; the file round-trips; the figure has its six panels."""
     path = next(p for p in NOTEBOOKS if p.name == "design_a_landing.ipynb")
     monkeypatch.chdir(tmp_path)
     ns = run_notebook(path)
@@ -44,4 +44,4 @@ def test_the_landing_notebook_runs_and_its_claims_hold(tmp_path, monkeypatch):
     assert loaded.converged and np.array_equal(loaded.xs, best.xs) and np.array_equal(loaded.us, best.us)
     assert solution.angular_momentum_drift <= 1e-6 and solution.resimulation_gap_deg <= 0.01
     figure = ns["solution_figure"](solution)
-    assert sum(ax.axison for ax in figure.axes) == 5
+    assert sum(ax.axison for ax in figure.axes) == 6

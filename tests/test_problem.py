@@ -35,8 +35,8 @@ def test_named_boxes_contain_the_standing_pose(planar_model):
     ({"horizon": float("nan")}, "horizon must be a positive finite number"),
     ({"dt": -1e-3}, "dt must be a positive finite number"),
     ({"dt": 3e-3}, "does not divide the horizon"),
-    ({"x0": np.zeros(9)}, "x0 must have 10 entries"),
-    ({"x0": np.full(10, np.nan)}, "x0 must be finite"),
+    ({"x0": np.zeros(9)}, r"x0 must have shape \(10,\), got \(9,\)"),
+    ({"x0": np.full(10, np.nan)}, "x0 must be finite, got 10 non-finite values"),
     ({"x0": np.array([4.0, 0, *STANDING_JOINTS, 0, 0, 0, 0])}, "outside [-pi, pi]"),
     ({"x0": np.array([0.5, 1e300, *STANDING_JOINTS, 0, 0, 0, 0])},
      "initial pitch_rate 1e.300 rad/s is outside .-1000 rad/s"),
@@ -49,7 +49,7 @@ def test_invalid_problems_are_refused(planar_model, kwargs, message):
 
 
 def test_invalid_weights_and_limits():
-    with pytest.raises(ProblemError, match=r"weights\.Q must have 10 entries"):
+    with pytest.raises(ProblemError, match=r"weights\.Q must have shape \(10,\), got \(3,\)"):
         Weights(Q=np.ones(3), R=np.ones(4), Qf=np.ones(10))
     with pytest.raises(ProblemError, match=r"weights\.R must be non-negative"):
         Weights(Q=np.ones(10), R=-np.ones(4), Qf=np.ones(10))
@@ -118,10 +118,10 @@ def test_model_fingerprint_is_the_models_alone(planar_model):
 
 
 @pytest.mark.parametrize(("kwargs", "message"), [
-    ({"x0": np.zeros((2, 5))}, r"x0 must have 10 entries \(shape \(10,\)\), got shape \(2, 5\)"),
-    ({"x0": 0.3}, r"x0 must have 10 entries"),
-    ({"x0": ["a"] * 10}, "x0 must be 10 numbers"),
-    ({"x0": None}, "x0 must have 10 entries"),
+    ({"x0": np.zeros((2, 5))}, r"x0 must have shape \(10,\), got \(2, 5\)"),
+    ({"x0": 0.3}, r"x0 must have shape \(10,\), got \(\)"),
+    ({"x0": ["a"] * 10}, "x0 must be real numbers, got dtype <U1"),
+    ({"x0": None}, "x0 must be real numbers, got dtype object"),
     ({"horizon": True, "dt": True}, "horizon must be a positive finite number"),
     ({"dt": 1e-300}, "from 1 to 50000 are supported"),
     ({"horizon": 1e300, "dt": 1.0}, "from 1 to 50000 are supported"),
@@ -149,3 +149,38 @@ def test_a_clearance_of_another_number_type_is_its_float(planar_model, clearance
     assert type(given.limits.self_collision_clearance) is float
     assert given.fingerprint() == as_float.fingerprint()
     assert problem_from_dict(given.to_dict()).fingerprint() == given.fingerprint()
+
+
+@pytest.mark.parametrize("value", [
+    ["2000"] * 10,  # strings numpy would parse
+    [1 + 0j] * 10,  # complex: numpy would drop the imaginary part with a warning
+    [True] * 10,
+    [None] * 10,
+    [[1.0], 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0],  # ragged
+])
+def test_vectors_take_real_numbers_only(value):
+    with pytest.raises(ProblemError, match=r"weights\.Q must be (real numbers, got dtype|an array of shape \(10,\), "
+                                           r"got nested sequences)"):
+        Weights(Q=value, R=np.ones(4), Qf=np.ones(10))
+
+
+def test_an_initial_pitch_given_as_text_is_refused(planar_model):
+    with pytest.raises(ProblemError, match="x0 must be real numbers, got dtype <U"):
+        Problem(model=planar_model).with_initial_pitch("1.0")
+
+
+@pytest.mark.parametrize(("field", "change", "message"), [
+    ("joint_lower", lambda v: v - 0.1, r"limits\.joint_lower \[-2\.7, .* rad is beyond the model's \[-2\.6"),
+    ("joint_upper", lambda v: v + 0.1, r"limits\.joint_upper \[2\.7, .* rad is beyond the model's \[2\.6"),
+    ("torque", lambda v: 1.5 * v, r"limits\.torque \[54\.0, .* N m is beyond the model's \[36\.0"),
+])
+def test_limits_beyond_the_models_are_refused(planar_model, field, change, message):
+    """The URDF's mechanical joint range and its motors' torques are what the robot can do."""
+    mechanical = Limits(planar_model.joint_lower, planar_model.joint_upper, planar_model.pair_torque_limit)
+    Problem(model=planar_model, limits=mechanical)  # at the model's own bounds: accepted
+    with pytest.raises(ProblemError, match=message):
+        Problem(model=planar_model, limits=dataclasses.replace(mechanical, **{field: change(getattr(mechanical,
+                                                                                                      field))}))
+    faster = Limits.for_model(planar_model, speed_limits=True)
+    with pytest.raises(ProblemError, match=r"limits\.joint_speed \[41\.0, .* rad/s is beyond the model's \[40\.0"):
+        Problem(model=planar_model, limits=dataclasses.replace(faster, joint_speed=faster.joint_speed + 1.0))

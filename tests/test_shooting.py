@@ -118,11 +118,11 @@ def test_not_converged_is_reported(small_problem, tmp_path):
 
 
 def test_bad_warm_start_and_backend(small_problem):
-    with pytest.raises(SolverError, match=r"duals must be lam_g \(656,\)"):
+    with pytest.raises(SolverError, match=r"duals\[0\] \(lam_g\) must have shape \(656,\), got \(3,\)"):
         solve_shooting(small_problem, duals=(np.zeros(3), np.zeros(3)), compiled=False)
     with pytest.raises(SolverError, match="unknown backend 'snopt'"):
         ShootingOptions(backend="snopt")
-    with pytest.raises(SolverError, match="duals must be finite"):
+    with pytest.raises(SolverError, match=r"duals\[0\] \(lam_g\) must be finite"):
         solve_shooting(small_problem, duals=(np.full(656, np.nan), np.zeros(570)), compiled=False)
     with pytest.raises(SolverError, match="fatrop takes no multipliers"):
         solve_shooting(small_problem, ShootingOptions(backend="fatrop"), duals=(np.zeros(656), np.zeros(570)),

@@ -1,0 +1,141 @@
+"""Joint speed limits: the problem's optional bounds, kept by Ipopt and FATROP, refused by the others, reported."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from cheetah_ocp.ddp import DDPOptions
+from cheetah_ocp.exceptions import ProblemError, SolverError
+from cheetah_ocp.interior_point import InteriorPointOptions
+from cheetah_ocp.ocp_functions import ocp_functions
+from cheetah_ocp.problem import JOINT_RATES, Limits, Problem, problem_from_dict, standing_state
+from cheetah_ocp.shooting import ShootingOptions
+from cheetah_ocp.solve import main
+from cheetah_ocp.solvers import solve
+from cheetah_ocp.trajectory import evaluate, load_solution, save_solution
+
+
+@pytest.fixture(scope="module")
+def unbounded(small_problem):
+    """Ipopt's optimum of the 40 ms drop, its joint speeds unbounded."""
+    solution = solve(small_problem, ShootingOptions(), compiled=False)
+    assert solution.converged
+    return solution
+
+
+def _bounded(problem: Problem, speed: np.ndarray) -> Problem:
+    return dataclasses.replace(problem, limits=dataclasses.replace(problem.limits, joint_speed=speed))
+
+
+def test_the_named_limits_are_the_urdfs(planar_model):
+    assert Limits.for_model(planar_model).joint_speed is None  # the paper's problem bounds no speed
+    np.testing.assert_array_equal(Limits.for_model(planar_model, speed_limits=True).joint_speed, [40, 26, 40, 26])
+
+
+@pytest.mark.parametrize(("speed", "message"), [
+    ([40, 26, 40], r"must have shape \(4,\), got \(3,\)"),
+    ([40, 26, np.nan, 26], "must be finite"),
+    ([40, 0, 40, 26], "must be positive"),
+    ([40, -26, 40, 26], "must be positive"),
+    ("fast", "must be real numbers"),
+])
+def test_bad_speed_limits_are_refused(planar_model, speed, message):
+    lim = Limits.for_model(planar_model)
+    with pytest.raises(ProblemError, match=message):
+        dataclasses.replace(lim, joint_speed=speed)
+
+
+def test_an_initial_joint_rate_beyond_its_limit_is_refused(planar_model):
+    x0 = standing_state(0.3)
+    x0[JOINT_RATES.start + 3] = 27.0  # hind knee, limit 26 rad/s
+    with pytest.raises(ProblemError, match="beyond the joint speed limits: hind_knee_rate"):
+        Problem(model=planar_model, limits=Limits.for_model(planar_model, speed_limits=True), x0=x0)
+    Problem(model=planar_model, x0=x0)  # without the bound it is a valid drop
+
+
+def test_speed_limits_round_trip_and_keep_other_fingerprints(small_problem):
+    bounded = _bounded(small_problem, [5.0, 6.0, 7.0, 8.0])
+    assert "joint_speed_rad_s" not in small_problem.to_dict()["limits"]  # older files and keys stay valid
+    assert bounded.fingerprint() != small_problem.fingerprint()
+    assert bounded.structure_fingerprint() != small_problem.structure_fingerprint()
+    again = problem_from_dict(json.loads(json.dumps(bounded.to_dict())), model=small_problem.model)
+    np.testing.assert_array_equal(again.limits.joint_speed, [5, 6, 7, 8])
+    assert problem_from_dict(small_problem.to_dict(), model=small_problem.model).limits.joint_speed is None
+
+
+@pytest.mark.parametrize("backend", ["ipopt", "fatrop"])
+def test_ipopt_and_fatrop_keep_the_speed_bounds(small_problem, unbounded, backend, tmp_path):
+    fastest = unbounded.max_joint_speeds()
+    speed = 0.6 * fastest  # every joint's bound active somewhere
+    problem = _bounded(small_problem, speed)
+    solution = solve(problem, ShootingOptions(backend=backend), compiled=False)
+    assert solution.converged
+    assert np.all(solution.max_joint_speeds() <= speed + 1e-6)
+    assert np.all(solution.max_joint_speeds() >= speed - 1e-4)  # ... and at it: the bound binds
+    assert solution.cost > unbounded.cost
+    assert solution.max_constraint_violation <= 1e-6
+    report = solution.report()
+    assert report["joint_speed_limits_enforced"] is True
+    np.testing.assert_allclose(report["joint_speed_limit_rad_s"], speed)
+    loaded = load_solution(save_solution(solution, tmp_path / "bounded.npz"))
+    np.testing.assert_array_equal(loaded.problem.limits.joint_speed, speed)
+
+
+def test_the_unbounded_report_compares_with_the_urdfs_limits(unbounded):
+    report = unbounded.report()
+    assert report["joint_speed_limits_enforced"] is False
+    assert report["joint_speed_limit_rad_s"] == [40.0, 26.0, 40.0, 26.0]
+    np.testing.assert_array_equal(report["max_joint_speed_rad_s"], np.abs(unbounded.xs[:, 6:]).max(axis=0))
+
+
+@pytest.mark.parametrize("options", [InteriorPointOptions(), DDPOptions()], ids=["ip", "ddp"])
+def test_the_interior_point_and_ddp_refuse_speed_limits(small_problem, options):
+    with pytest.raises(SolverError, match="takes no joint speed limits"):
+        solve(_bounded(small_problem, [40, 26, 40, 26]), options, compiled=False)
+
+
+def test_a_violated_speed_bound_counts_as_a_constraint_violation(small_problem, unbounded):
+    speed = 0.5 * unbounded.max_joint_speeds()
+    functions = ocp_functions(small_problem, compiled=False)
+    solution = evaluate(_bounded(small_problem, speed), unbounded.xs, unbounded.us, functions, cost=0.0,
+                        status="x", converged=False, iterations=0, solve_time=0.0, solver="ipopt", stats={})
+    assert solution.max_constraint_violation == pytest.approx((unbounded.max_joint_speeds() - speed).max())
+
+
+def test_self_collision_counts_as_a_constraint_violation(planar_model):
+    """A robot at rest in self-collision: no gap and no bound violated, but the margins are."""
+    problem = Problem(model=planar_model, horizon=0.01, dt=1e-3)
+    functions = ocp_functions(problem, compiled=False)
+    rng = np.random.default_rng(3)
+    joints = rng.uniform(-2.6, 2.6, size=(400, 4))
+    margins = np.asarray(functions.collision.map(len(joints))(joints.T)).min(axis=0)
+    colliding = joints[np.argmin(margins)]
+    assert margins.min() < -0.01
+    x = np.r_[0.2, 0.0, colliding, np.zeros(4)]
+    problem = problem.with_initial_state(x)
+    solution = evaluate(problem, np.tile(x, (problem.N + 1, 1)), np.zeros((problem.N, 4)), functions, cost=0.0,
+                        status="x", converged=False, iterations=0, solve_time=0.0, solver="ipopt", stats={})
+    assert solution.max_constraint_violation == pytest.approx(-margins.min(), rel=1e-9)
+    assert solution.min_link_distance < 0.0  # coal agrees: the links overlap
+
+
+def test_the_command_line_bounds_and_reports_speeds(capsys):
+    assert main(["--pitch", "30", "--horizon", "0.04", "--no-compile", "--speed-limits", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["joint_speed_limits_enforced"] is True
+    assert all(s <= lim + 1e-6 for s, lim in zip(report["max_joint_speed_rad_s"], report["joint_speed_limit_rad_s"],
+                                                 strict=True))
+    assert main(["--pitch", "30", "--horizon", "0.04", "--no-compile"]) == 0
+    text = capsys.readouterr().out
+    assert "max joint speed / limit [rad/s] (the URDF's, not bounded: --speed-limits bounds them)" in text
+
+
+@pytest.mark.parametrize("solver", ["ip", "ddp"])
+def test_the_command_line_refuses_speed_limits_for_other_solvers(solver, capsys):
+    assert main(["--pitch", "30", "--horizon", "0.04", "--solver", solver, "--speed-limits"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"--speed-limits: not with --solver {solver}" in err
