@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from cheetah_ocp.checks import check_positive, checked_array
+from cheetah_ocp.checks import check_count, check_positive, checked_array
 from cheetah_ocp.exceptions import ProblemError
 from cheetah_ocp.model import PlanarModel
 
@@ -52,7 +52,7 @@ def full_trajectory(model: PlanarModel, xs: np.ndarray, t: np.ndarray,
 
 
 def rollout(model: PlanarModel, q0: np.ndarray, v0: np.ndarray, us: np.ndarray,
-            dt: float) -> tuple[np.ndarray, np.ndarray]:
+            dt: float, substeps: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Integrate the full model with ``pinocchio.aba`` and RK4, torques held per step.
 
     Args:
@@ -60,13 +60,16 @@ def rollout(model: PlanarModel, q0: np.ndarray, v0: np.ndarray, us: np.ndarray,
         q0, v0: initial configuration and velocity (7,) [m, rad, m/s, rad/s].
         us: pair torques (N, 4) [N m], one column per sagittal joint (the root is unactuated).
         dt: step [s].
+        substeps: RK4 steps of ``dt / substeps`` per step, the torque held over them (1: the
+            optimiser's own discretisation; more: closer to the continuous dynamics).
 
     Returns:
-        q (N+1, 7) and v (N+1, 7).
+        q (N+1, 7) and v (N+1, 7), at the N+1 step boundaries.
 
     Raises:
         ProblemError: model is not a PlanarModel; q0, v0 or us not finite real numbers of
-            those shapes (nq, nv and n_joints of the model); dt not a positive finite number.
+            those shapes (nq, nv and n_joints of the model); dt not a positive finite number;
+            substeps not an integer >= 1.
     """
     if not isinstance(model, PlanarModel):
         raise ProblemError(f"model must be a PlanarModel, got {type(model).__name__}")
@@ -77,6 +80,8 @@ def rollout(model: PlanarModel, q0: np.ndarray, v0: np.ndarray, us: np.ndarray,
     v0 = checked_array("v0", v0, (nv,), ProblemError)
     us = checked_array("us", us, (None, model.n_joints), ProblemError)
     check_positive(ProblemError, dt=dt)
+    check_count("substeps", substeps, minimum=1, error=ProblemError)
+    h = dt / substeps
 
     def deriv(q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return v, pin.aba(m, data, q, v, tau)
@@ -86,12 +91,14 @@ def rollout(model: PlanarModel, q0: np.ndarray, v0: np.ndarray, us: np.ndarray,
     for k, u in enumerate(us):
         tau = np.concatenate([np.zeros(n_root), u])
         q, v = qs[k], vs[k]
-        k1q, k1v = deriv(q, v, tau)
-        k2q, k2v = deriv(pin.integrate(m, q, 0.5 * dt * k1q), v + 0.5 * dt * k1v, tau)
-        k3q, k3v = deriv(pin.integrate(m, q, 0.5 * dt * k2q), v + 0.5 * dt * k2v, tau)
-        k4q, k4v = deriv(pin.integrate(m, q, dt * k3q), v + dt * k3v, tau)
-        qs[k + 1] = pin.integrate(m, q, dt / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q))
-        vs[k + 1] = v + dt / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        for _ in range(substeps):
+            k1q, k1v = deriv(q, v, tau)
+            k2q, k2v = deriv(pin.integrate(m, q, 0.5 * h * k1q), v + 0.5 * h * k1v, tau)
+            k3q, k3v = deriv(pin.integrate(m, q, 0.5 * h * k2q), v + 0.5 * h * k2v, tau)
+            k4q, k4v = deriv(pin.integrate(m, q, h * k3q), v + h * k3v, tau)
+            q, v = (pin.integrate(m, q, h / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q)),
+                    v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v))
+        qs[k + 1], vs[k + 1] = q, v
     return qs, vs
 
 

@@ -33,6 +33,9 @@ if TYPE_CHECKING:
     from cheetah_ocp.ocp_functions import OcpFunctions
 
 FORMAT_VERSION = 1
+#: The re-simulation integrates each interval by this many RK4 steps (the optimiser takes one), so that
+#: its gap measures the discretisation too: at +-90 deg about 1e-5 deg, against 1e-11 deg with one step.
+RESIMULATION_SUBSTEPS = 4
 
 #: The arrays of a trajectory file, ``meta`` (a JSON string) last.
 _KEYS = ("t", "q", "v", "x", "u", "meta")
@@ -62,9 +65,11 @@ class Solution:
         cost: objective value; status: the solver's status string.
         converged: the solver reported an optimum; never True for an unconverged run.
         iterations: solver iterations; solve_time: wall time [s]; solver: its name.
-        max_constraint_violation: largest dynamics gap or bound violation.
+        max_constraint_violation: largest dynamics gap, bound or self-collision margin
+            violation (``evaluate``).
         resimulation_gap_deg: largest difference of pitch and joint angles [deg]
-            between xs and the torques rolled out through numeric Pinocchio.
+            between xs and the torques rolled out through numeric Pinocchio, each interval
+            by ``RESIMULATION_SUBSTEPS`` RK4 steps (the discretisation's error included).
         angular_momentum_drift: max |L(t) - L(0)| of the centroidal angular
             momentum along the solution [kg m^2/s].
         min_link_distance: smallest distance between non-adjacent links over the
@@ -199,7 +204,7 @@ def evaluate(problem: Problem, xs: np.ndarray, us: np.ndarray, functions: OcpFun
         bound = max(bound, -float(np.asarray(functions.collision.map(N + 1)(joints.T)).min()))
     x0_gap = np.abs(xs[0] - problem.x0).max()
     q, v = full_trajectory(problem.model, xs, problem.times)
-    q_sim, _ = rollout(problem.model, q[0], v[0], us, problem.dt)
+    q_sim, _ = rollout(problem.model, q[0], v[0], us, problem.dt, RESIMULATION_SUBSTEPS)
     gap = np.rad2deg(np.abs(q_sim[:, 2:] - q[:, 2:]).max())
     momentum = total_angular_momentum(problem.model, q, v)
     checker = collision_checker(problem.model.urdf)

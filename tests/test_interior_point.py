@@ -189,7 +189,7 @@ def test_reported_kkt_errors_and_an_independent_check(name, problems, ip, functi
     np.testing.assert_array_equal(solution.xs[0], problem.x0)
     assert solution.max_constraint_violation < 1e-6
     assert solution.cost == pytest.approx(task_cost(problem, solution.xs, solution.us), rel=1e-12)
-    assert solution.resimulation_gap_deg < 1e-6  # numeric Pinocchio, measured <= 5.5e-8 deg
+    assert solution.resimulation_gap_deg < 1e-6  # numeric Pinocchio at dt / 4: the discretisation included
     if problem.limits.self_collision_clearance is not None:
         assert _margins(fns, solution.xs).min() >= -1e-8
 

@@ -54,3 +54,35 @@ def test_malformed_inputs_are_refused_in_one_line(planar_model, start, change, m
 def test_a_pinocchio_model_is_refused(planar_model, start):
     with pytest.raises(ProblemError, match="model must be a PlanarModel, got Model"):
         rollout(planar_model.model, *start, DT)
+
+
+def test_the_resimulation_gap_measures_the_discretisation(planar_model):
+    """On a coarse grid (dt = 10 ms) the optimum is exact for its own RK4 step, not for the dynamics:
+    one RK4 step per interval reproduces it, the re-simulation's substeps find the error of the
+    discretisation, as a much finer rollout does."""
+    from cheetah_ocp.interior_point import InteriorPointOptions
+    from cheetah_ocp.problem import Limits, Problem
+    from cheetah_ocp.solvers import solve
+    from cheetah_ocp.trajectory import RESIMULATION_SUBSTEPS
+
+    problem = Problem(model=planar_model, horizon=0.1, dt=0.01,
+                      limits=Limits.for_model(planar_model, "collision_free")).with_initial_pitch(1.0)
+    solution = solve(problem, InteriorPointOptions(), compiled=False)
+    assert solution.converged
+
+    def gap(substeps: int) -> float:
+        qs, _ = rollout(planar_model, solution.q[0], solution.v[0], solution.us, problem.dt, substeps)
+        return float(np.rad2deg(np.abs(qs[:, 2:] - solution.q[:, 2:]).max()))
+
+    assert RESIMULATION_SUBSTEPS > 1
+    assert solution.resimulation_gap_deg == pytest.approx(gap(RESIMULATION_SUBSTEPS), rel=1e-12)
+    assert gap(1) < 1e-6  # the optimiser's own discretisation
+    assert solution.resimulation_gap_deg > 1e3 * gap(1)
+    assert solution.resimulation_gap_deg == pytest.approx(gap(32), rel=0.02)  # near the continuous dynamics'
+
+
+@pytest.mark.parametrize("substeps", [0, -1, 1.5, True])
+def test_bad_substeps_are_refused(planar_model, start, substeps):
+    q0, v0, us = start
+    with pytest.raises(ProblemError, match="substeps must be an integer >= 1"):
+        rollout(planar_model, q0, v0, us, DT, substeps)
