@@ -131,26 +131,13 @@ def checked_guess(problem: Problem, guess: Guess) -> Guess:
     """
     N, nx, nu = problem.N, problem.nx, problem.nu
     if not isinstance(guess, (tuple, list)) or len(guess) != 2:
-        raise GuessError("warm start must be two arrays, the states and the pair torques")
-    arrays = []
-    for name, a in zip(("states", "torques"), guess, strict=True):
-        try:
-            array = np.asarray(a)
-        except ValueError as exc:  # ragged nested sequences
-            raise GuessError(f"warm start {name} are not an array: {exc}") from None
-        if array.dtype.kind not in "biuf":  # complex, strings, objects
-            raise GuessError(f"warm start {name} must be real numbers, got dtype {array.dtype}")
-        arrays.append(np.array(array, dtype=float))
-    xs, us = arrays
-    if xs.shape != (N + 1, nx) or us.shape != (N, nu):
-        raise GuessError(f"warm start must be xs ({N + 1}, {nx}) and us ({N}, {nu}), "
-                          f"got {xs.shape} and {us.shape}")
-    if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
-        raise GuessError("warm start holds non-finite values")
+        raise GuessError("a guess must be two arrays, the states and the pair torques")
+    xs = checked_array("the guess's states", guess[0], (N + 1, nx), GuessError)
+    us = checked_array("the guess's torques", guess[1], (N, nu), GuessError)
     largest = max(np.abs(xs).max(), np.abs(us).max())
     if largest > GUESS_LIMIT:
-        raise GuessError(f"warm start holds {largest:.3g} in magnitude, above {GUESS_LIMIT:g} (rad, rad/s, N m): "
-                          "not a motion of this robot")
+        raise GuessError(f"the guess holds {largest:.3g} in magnitude, above {GUESS_LIMIT:g} (rad, rad/s, N m): "
+                         "not a motion of this robot")
     return xs, us
 
 

@@ -80,7 +80,7 @@ from cheetah_ocp.guesses import (
     repaired_guess,
 )
 from cheetah_ocp.ocp_functions import OcpFunctions, horizon_map, ocp_functions, upper_entries, upper_triangle
-from cheetah_ocp.problem import JOINT_ANGLES, Problem
+from cheetah_ocp.problem import JOINT_ANGLES, JOINT_RATES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
 from cheetah_ocp.trajectory import Solution, evaluate
 
@@ -271,7 +271,7 @@ class _Point:
     xs: np.ndarray  # (N+1, nx)
     us: np.ndarray  # (N, nu)
     s_u: np.ndarray  # (N, 2 nu): torque bounds of stages 0..N-1
-    s_q: np.ndarray  # (N, 2 nu + nc): joint bounds and margins of nodes 1..N
+    s_q: np.ndarray  # (N, n_bounds + nc): state bounds (joint angles, and rates with speed bounds), margins, nodes 1..N
     lam_u: np.ndarray
     lam_q: np.ndarray
     nu_dyn: np.ndarray  # (N, nx): multipliers of the gaps into nodes 1..N
@@ -493,15 +493,22 @@ class _InteriorPoint:
         lim = problem.limits
         self.torque = lim.torque
         self.q_lower, self.q_upper = lim.joint_lower, lim.joint_upper
+        # The state bounds: of the joint angles, and with speed bounds of the joint rates too (the
+        # state entries that follow them): the block of the state they act on, its bounds.
+        self.block = JOINT_ANGLES if lim.joint_speed is None else slice(JOINT_ANGLES.start, JOINT_RATES.stop)
+        self.block_lower = self.q_lower if lim.joint_speed is None else np.r_[self.q_lower, -lim.joint_speed]
+        self.block_upper = self.q_upper if lim.joint_speed is None else np.r_[self.q_upper, lim.joint_speed]
+        width = self.block_lower.size
+        self.n_bounds = 2 * width  # the columns of the state bounds in c_q, before the margins'
         self.scale = options.cost_scale
-        # Jacobians of the bound rows w.r.t. their 4 variables: [I; -I].
-        eye = np.eye(self.nu)
-        self.bound_jac = np.vstack([eye, -eye])  # (2 nu, nu)
+        # Jacobians of the bound rows w.r.t. the block's variables: [I; -I].
+        eye = np.eye(width)
+        self.bound_jac = np.vstack([eye, -eye])  # (2 width, width)
         rows, cols = upper_triangle(self.nz)
-        q0 = JOINT_ANGLES.start
-        joint_entries = (rows >= q0) & (rows < JOINT_ANGLES.stop) & (cols >= q0) & (cols < JOINT_ANGLES.stop)
+        b0, b1 = self.block.start, self.block.stop
+        joint_entries = (rows >= b0) & (rows < b1) & (cols >= b0) & (cols < b1)
         self.joint_entries = np.flatnonzero(joint_entries)
-        self.joint_pairs = (rows[joint_entries] - q0, cols[joint_entries] - q0)
+        self.joint_pairs = (rows[joint_entries] - b0, cols[joint_entries] - b0)
         self.hess4 = upper_triangle(self.nu)  # the order of collision_hessians's entries
         self.box = np.hstack([np.full((self.N, self.nu), -np.inf), np.full((self.N, self.nu), np.inf)])
         self.screen = _Screen(self.N, self.nu, _margin_lipschitz(functions, self.q_lower, self.q_upper)
@@ -530,18 +537,23 @@ class _InteriorPoint:
     # --- constraint values -------------------------------------------------------------
     def constraints(self, xs: np.ndarray, us: np.ndarray,
                     margins: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Gaps (N, nx), torque-bound values (N, 2 nu), joint-bound and margin values (N, 2 nu + nc).
+        """Gaps (N, nx), torque-bound values (N, 2 nu), state-bound and margin values (N, n_bounds + nc).
 
-        Without ``margins``, the last holds the joint bounds only (N, 2 nu).
+        Without ``margins``, the last holds the state bounds only (N, n_bounds).
         """
         q = xs[1:, JOINT_ANGLES]
         return (self.ev.step(xs[:-1], us)[0] - xs[1:],
-                *self.inequalities(us, q, self.margins(q, jacobian=False)[0] if self.nc and margins else None))
+                *self.inequalities(us, xs[1:, self.block],
+                                   self.margins(q, jacobian=False)[0] if self.nc and margins else None))
 
-    def inequalities(self, us: np.ndarray, q: np.ndarray,
+    def inequalities(self, us: np.ndarray, block: np.ndarray,
                      margins: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """Torque-bound values (N, 2 nu) [N m]; joint-bound values [rad] and margins [m] (N, 2 nu + nc)."""
-        parts = [q - self.q_lower, self.q_upper - q] + ([margins] if margins is not None else [])
+        """Torque-bound values (N, 2 nu) [N m]; state-bound values and margins [m] (N, n_bounds + nc).
+
+        The state bounds are of the states' ``block``: the joint angles [rad], and with speed
+        bounds the joint rates [rad/s] too.
+        """
+        parts = [block - self.block_lower, self.block_upper - block] + ([margins] if margins is not None else [])
         return np.hstack([us + self.torque, self.torque - us]), np.hstack(parts)
 
     # --- the Newton step -----------------------------------------------------------------
@@ -557,12 +569,14 @@ class _InteriorPoint:
         self.timers["dynamics"] += time.perf_counter() - start
         start = time.perf_counter()
         q = p.xs[1:, JOINT_ANGLES]
-        J_q = np.broadcast_to(self.bound_jac, (N, 2 * nu, nu))
+        width = self.bound_jac.shape[1]
+        J_q = np.broadcast_to(self.bound_jac, (N, self.n_bounds, width))  # w.r.t. the state's block
         margin = None
         if self.nc:
-            margin, margin_jac_t = self.margins(q, jacobian=True)
-            J_q = np.concatenate([J_q, margin_jac_t.transpose(0, 2, 1)], axis=1)
-        c_u, c_q = self.inequalities(p.us, q, margin)
+            margin, margin_jac_t = self.margins(q, jacobian=True)  # w.r.t. the joint angles, the block's first
+            J_q = np.concatenate([J_q, np.pad(margin_jac_t.transpose(0, 2, 1), ((0, 0), (0, 0), (0, width - nu)))],
+                                 axis=1)
+        c_u, c_q = self.inequalities(p.us, p.xs[1:, self.block], margin)
         lin = {
             "gaps": x_next - p.xs[1:],
             "jac_t": jac_t,
@@ -586,10 +600,10 @@ class _InteriorPoint:
         r = lin["grad"] + lin["adjoint"]
         r[1:, :nx] -= p.nu_dyn[:-1]
         r[:, nx:] -= p.lam_u[:, :nu] - p.lam_u[:, nu:]
-        joint_force = (p.lam_q[:, None, :] @ lin["J_q"])[:, 0]  # (N, nu) on nodes 1..N
-        r[1:, JOINT_ANGLES] -= joint_force[:-1]
+        joint_force = (p.lam_q[:, None, :] @ lin["J_q"])[:, 0]  # (N, block width) on nodes 1..N
+        r[1:, self.block] -= joint_force[:-1]
         r_N = lin["grad_N"] - p.nu_dyn[-1]
-        r_N[JOINT_ANGLES] -= joint_force[-1]
+        r_N[self.block] -= joint_force[-1]
         return float(max(np.abs(r[1:, :nx]).max(initial=0.0), np.abs(r[:, nx:]).max(), np.abs(r_N).max()))
 
     def margin_curvature(self, p: _Point, lin: dict) -> np.ndarray:
@@ -603,7 +617,7 @@ class _InteriorPoint:
         start = time.perf_counter()
         margins = np.zeros((self.N, self.nu, self.nu))
         if self.nc:
-            margins_now = np.minimum(lin["c_q"][:, 2 * self.nu:], p.s_q[:, 2 * self.nu:])
+            margins_now = np.minimum(lin["c_q"][:, self.n_bounds:], p.s_q[:, self.n_bounds:])
             near = np.flatnonzero(margins_now.min(axis=1) < self.options.curvature_distance)
             if len(near):
                 q = p.xs[near + 1, JOINT_ANGLES]
@@ -614,7 +628,7 @@ class _InteriorPoint:
                     kept[near[fresh]] = self.ev.margins("hessians", q[fresh])[0]
                     kept_q[near[fresh]] = q[fresh]
                     self.counts["margin_hessians"] += int(np.count_nonzero(fresh))
-                upper = np.einsum("nc,nce->ne", -p.lam_q[near, 2 * self.nu:], kept[near])
+                upper = np.einsum("nc,nce->ne", -p.lam_q[near, self.n_bounds:], kept[near])
                 rows, cols = self.hess4
                 block = np.zeros((len(near), self.nu, self.nu))
                 block[:, rows, cols] = upper
@@ -635,16 +649,17 @@ class _InteriorPoint:
         gamma_u = mu / p.s_u - sigma_u * r_u
         gamma_q = mu / p.s_q - sigma_q * r_q
         J_q = lin["J_q"]
-        joint_grad = -(gamma_q[:, None, :] @ J_q)[:, 0]  # (N, nu), nodes 1..N
-        joint_hess = (J_q * sigma_q[:, :, None]).transpose(0, 2, 1) @ J_q + margin_curvature  # nodes 1..N
+        joint_grad = -(gamma_q[:, None, :] @ J_q)[:, 0]  # (N, block width), nodes 1..N
+        joint_hess = (J_q * sigma_q[:, :, None]).transpose(0, 2, 1) @ J_q  # nodes 1..N
+        joint_hess[:, :nu, :nu] += margin_curvature  # the margins' act on the joint angles
         lz = lin["grad"] + lin["correction"]
         lz[:, nx:] -= gamma_u[:, :nu] - gamma_u[:, nu:]
-        lz[1:, JOINT_ANGLES] += joint_grad[:-1]
+        lz[1:, self.block] += joint_grad[:-1]
         h_upper = lin["dyn_curvature"].copy()
         rows, cols = self.joint_pairs
         h_upper[1:, self.joint_entries] += joint_hess[:-1, rows, cols]
         lx_N = lin["grad_N"].copy()
-        lx_N[JOINT_ANGLES] += joint_grad[-1]
+        lx_N[self.block] += joint_grad[-1]
         self.timers["riccati"] += time.perf_counter() - start
         return {"sigma_u": sigma_u, "sigma_q": sigma_q, "r_u": r_u, "r_q": r_q, "lz_rev": lz[::-1],
                 "torque_diag": sigma_u[:, :nu] + sigma_u[:, nu:], "h_upper_rev": h_upper[::-1],
@@ -663,7 +678,7 @@ class _InteriorPoint:
         h_diag = np.tile(self.scale * np.diag(fns.running_hess) + delta, (N, 1))
         h_diag[:, nx:] += system["torque_diag"]
         Hxx_N = self.scale * fns.terminal_hess + delta * np.eye(nx)
-        Hxx_N[JOINT_ANGLES, JOINT_ANGLES] += system["joint_hess_N"]
+        Hxx_N[self.block, self.block] += system["joint_hess_N"]
         V_rev, k_rev, K_rev, flags = self.ev.riccati(
             np.concatenate([lx_N, Hxx_N.ravel()]), lin["jac_t"][::-1], lin["gaps"][::-1], system["lz_rev"],
             h_diag[::-1], system["h_upper_rev"], self.box, np.zeros(N))
@@ -677,9 +692,9 @@ class _InteriorPoint:
         Vx = np.vstack([V_rev[::-1, :nx][1:], lx_N[None]])  # nodes 1..N
         Vxx = np.concatenate([V_rev[::-1, nx:].reshape(N, nx, nx)[1:], Hxx_N[None]])
         nu_qp = Vx + (Vxx @ dxs[1:, :, None])[:, :, 0]
-        dq = dxs[1:, JOINT_ANGLES]
+        d_block = dxs[1:, self.block]
         ds_u = np.hstack([du, -du]) + r_u
-        ds_q = (J_q @ dq[:, :, None])[:, :, 0] + r_q
+        ds_q = (J_q @ d_block[:, :, None])[:, :, 0] + r_q
         step = {
             "dxs": dxs, "dus": du.copy(), "ds_u": ds_u, "ds_q": ds_q,
             "dlam_u": mu / p.s_u - p.lam_u - sigma_u * ds_u,
@@ -725,7 +740,7 @@ class _InteriorPoint:
                        "complementarity": float(max(compl_u.max(), compl_q.max()))}
         barrier_q = np.abs(compl_q - mu)
         if self.nc:
-            barrier_q[:, 2 * self.nu:][~self.screen.working] = 0.0  # screened: not constraints of the iteration
+            barrier_q[:, self.n_bounds:][~self.screen.working] = 0.0  # screened: not constraints of the iteration
         barrier = max(np.abs(compl_u - mu).max(), barrier_q.max())
         return (max(stat / s_d, primal, self.errors["complementarity"] / s_c),
                 max(stat / s_d, primal, barrier / s_c))
@@ -788,7 +803,7 @@ class _InteriorPoint:
         return None
 
     def margin_infeasibility(self, xs: np.ndarray, s_q: np.ndarray, jacobian: bool) -> float:
-        """``|margins - their slacks|_1`` of states xs (N+1, nx), slacks s_q (N, 2 nu + nc).
+        """``|margins - their slacks|_1`` of states xs (N+1, nx), slacks s_q (N, n_bounds + nc).
 
         With ``jacobian``, the margins' Jacobian is evaluated with them and kept for
         ``linearise`` (the first trial of a line search is most often accepted). Infinite
@@ -799,7 +814,7 @@ class _InteriorPoint:
         joining = cache["joining"]
         if np.any(joining) and cache["values"][joining].min() < 0.2 * self.options.screen_distance:
             return np.inf
-        return float(np.abs(self._working_values(cache) - s_q[:, 2 * self.nu:]).sum())
+        return float(np.abs(self._working_values(cache) - s_q[:, self.n_bounds:]).sum())
 
     def restart(self, p: _Point, lin: dict, mu: float, filter_: _Filter) -> float:
         """Start the iteration again at p (``InteriorPointOptions.restarts``); returns the new barrier weight.
@@ -825,7 +840,7 @@ class _InteriorPoint:
         lam_u, lam_q = mu / s_u, mu / s_q
         if self.nc:
             screened = ~self.screen.working
-            s_q[:, 2 * self.nu:][screened], lam_q[:, 2 * self.nu:][screened] = _SCREENED, 0.0
+            s_q[:, self.n_bounds:][screened], lam_q[:, self.n_bounds:][screened] = _SCREENED, 0.0
         return s_u, s_q, lam_u, lam_q
 
     # --- the screened margins --------------------------------------------------------------
@@ -879,13 +894,13 @@ class _InteriorPoint:
         distance = self.options.screen_distance
         if not self.nc or distance is None:
             return
-        margins = c_q[:, 2 * self.nu:]
+        margins = c_q[:, self.n_bounds:]
         far = self.screen.working & (margins > distance)
         self.screen.screen_out(far, p.xs[1:, JOINT_ANGLES], margins.copy())
-        p.s_q[:, 2 * self.nu:][far], p.lam_q[:, 2 * self.nu:][far] = _SCREENED, 0.0
+        p.s_q[:, self.n_bounds:][far], p.lam_q[:, self.n_bounds:][far] = _SCREENED, 0.0
         if lin is not None:
-            lin["c_q"][:, 2 * self.nu:][far] = _SCREENED
-            lin["J_q"][:, 2 * self.nu:, :][far] = 0.0
+            lin["c_q"][:, self.n_bounds:][far] = _SCREENED
+            lin["J_q"][:, self.n_bounds:, :][far] = 0.0
         self.margin_cache = None
 
     def admit(self, p: _Point, mu: float) -> bool:
@@ -903,7 +918,7 @@ class _InteriorPoint:
         self.screen.working |= joining
         self.counts["admitted_margins"] += int(np.count_nonzero(joining))
         slack = np.maximum(self.margin_cache["values"][joining], self.options.bound_push)
-        p.s_q[:, 2 * self.nu:][joining], p.lam_q[:, 2 * self.nu:][joining] = slack, mu / slack
+        p.s_q[:, self.n_bounds:][joining], p.lam_q[:, self.n_bounds:][joining] = slack, mu / slack
         self.margin_cache["joining"] = np.zeros_like(joining)
         return True
 
@@ -922,7 +937,7 @@ class _InteriorPoint:
         self.counts["margin_evaluations"] += int(np.count_nonzero(screened))
         self.screen.working[:] = True
         slack = np.maximum(margins[screened], self.options.bound_push)
-        p.s_q[:, 2 * self.nu:][screened], p.lam_q[:, 2 * self.nu:][screened] = slack, mu / slack
+        p.s_q[:, self.n_bounds:][screened], p.lam_q[:, self.n_bounds:][screened] = slack, mu / slack
         self.margin_cache = None
         return bool(margins[screened].min() >= 0)
 
@@ -1045,7 +1060,7 @@ class _InteriorPoint:
             p.lam_q = np.clip(p.lam_q + alpha_dual * step["dlam_q"], mu / (kappa * p.s_q), kappa * mu / p.s_q)
             p.nu_dyn = p.nu_dyn + alpha * (step["nu_qp"] - p.nu_dyn)
             if self.nc:
-                p.lam_q[:, 2 * self.nu:][~self.screen.working] = 0.0
+                p.lam_q[:, self.n_bounds:][~self.screen.working] = 0.0
         self.unscreen(p, mu)
         return p, status, converged, iterations, {**self.errors, "mu": mu}
 
@@ -1141,7 +1156,8 @@ def solve_interior_point(
             deep self-collision are moved toward x0 (``options.repair_depth``).
         duals: ``Solution.duals`` of an earlier interior-point solve (a neighbouring
             drop's): the multipliers of the gaps (N, 10), of the torque bounds (N, 8) and
-            of the joint bounds and margins (N, 8 + nc), all but the first positive; raised
+            of the state bounds and margins (N, 8 + nc; with joint speed bounds, which bound
+            the joint rates as the joint bounds do the angles, N, 16 + nc), all but the first positive; raised
             to ``options.dual_floor`` times the start's barrier weight over their slacks where
             below (``mu_warm`` with a guess; without one, that of the stage they start:
             ``mu_box_start`` after the collision-free box, ``mu_init`` from rest), used also
@@ -1169,10 +1185,8 @@ def solve_interior_point(
 
     Raises:
         SolverError: the guess, the duals or the box start have the wrong shape or values,
-            or x0 violates the self-collision constraint, or the problem bounds the joint speeds
-            (``Limits.joint_speed``: Ipopt and FATROP take them).
+            or x0 violates the self-collision constraint.
     """
-    _check_supported(problem)
     N, nx, nu = problem.N, problem.nx, problem.nu
     functions = ocp_functions(problem, compiled)
     stats: dict = {"options": dataclasses.asdict(options), "hessian": options.hessian}
@@ -1182,7 +1196,9 @@ def solve_interior_point(
         if options.repair_depth is not None:
             stats["repaired_nodes"] = count
     if duals is not None:
-        shapes = {"gaps": (N, nx), "torque bounds": (N, 2 * nu), "joint bounds and margins": (N, 2 * nu + functions.nc)}
+        state_bounds = 2 * nu * (1 if problem.limits.joint_speed is None else 2)
+        shapes = {"gaps": (N, nx), "torque bounds": (N, 2 * nu),
+                  "state bounds and margins": (N, state_bounds + functions.nc)}
         duals = checked_duals(duals, shapes, "the interior point", positive=list(shapes)[1:])
     check_clear_start(problem, functions)
     check_box_start(problem, box_start, guess, options)
@@ -1210,9 +1226,8 @@ def collision_free_box_start(problem: Problem, options: InteriorPointOptions = I
     ``Problem.in_collision_free_box`` solved from rest (``Problem.cold_start_guess``) at
     ``mu_init`` to ``box_start_tol``; its iterate is only a start, not evaluated as a
     ``Solution``. None when the problem has no such box (no self-collision constraint, or
-    x0 outside the box). A SolverError for a problem that bounds the joint speeds.
+    x0 outside the box).
     """
-    _check_supported(problem)
     inner = problem.in_collision_free_box()
     if inner is None:
         return None
@@ -1221,13 +1236,6 @@ def collision_free_box_start(problem: Problem, options: InteriorPointOptions = I
                                  xs, us, options.mu_init)
     return BoxStart(box.xs, box.us, outcome["status"], outcome["converged"], outcome["iterations"],
                     outcome["solve_time_s"], outcome["cost"], box_start_key(problem, options), details)
-
-
-def _check_supported(problem: Problem) -> None:
-    """Refuse a problem that bounds the joint speeds (a SolverError): Ipopt and FATROP take those."""
-    if problem.limits.joint_speed is not None:
-        raise SolverError("the interior point takes no joint speed limits (limits.joint_speed); "
-                          "solve with Ipopt or FATROP")
 
 
 def _run(problem: Problem, options: InteriorPointOptions, compiled: bool, xs: np.ndarray, us: np.ndarray,

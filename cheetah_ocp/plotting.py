@@ -63,8 +63,9 @@ def solution_figure(solution: Solution) -> Figure:
 
     ax = axes[1, 1]
     momentum = angular_momentum(problem.model, solution.q, solution.v)
-    for key, style in (("trunk", "-"), ("legs", "-"), ("total", "k--")):
-        ax.plot(t, momentum[key], style, label=key)
+    for key, style, label in (("trunk", "-", "trunk (with the ab/ad links)"), ("legs", "-", "legs"),
+                              ("total", "k--", "total")):
+        ax.plot(t, momentum[key], style, label=label)
     ax.set(ylabel="angular momentum about COM [kg m²/s]")
     ax.legend(fontsize=8)
 

@@ -111,6 +111,10 @@ def total_angular_momentum(model: PlanarModel, qs: np.ndarray, vs: np.ndarray) -
 def angular_momentum(model: PlanarModel, qs: np.ndarray, vs: np.ndarray) -> dict[str, np.ndarray]:
     """Angular momentum about the COM (y component) [kg m^2/s] of trunk, legs, and in all.
 
+    The trunk is the sagittal model's root body, which holds the locked ab/ad links (2.16 of
+    its 5.46 kg); the legs are the thighs and lower legs with their boots. The rotors' own spin
+    is not in the model (their armature is: ``docs/conventions.md``).
+
     Returns:
         ``{"trunk", "legs", "total"}``, each of shape (K,); ``total`` is
         ``total_angular_momentum`` and equals trunk + legs.

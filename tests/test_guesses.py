@@ -127,10 +127,10 @@ def test_every_solver_refuses_bad_guesses(problem, options):
     nan_us, inf_xs = us.copy(), xs.copy()
     nan_us[7, 2], inf_xs[5, 1] = np.nan, np.inf
     for guess, message in [
-        ((np.zeros((3, 10)), us), r"warm start must be xs \(101, 10\) and us \(100, 4\), got \(3, 10\)"),
-        ((xs, np.zeros((100, 3))), r"got \(101, 10\) and \(100, 3\)"),
-        ((xs, nan_us), "warm start holds non-finite values"),
-        ((inf_xs, us), "warm start holds non-finite values"),
+        ((np.zeros((3, 10)), us), r"the guess's states must have shape \(101, 10\), got \(3, 10\)"),
+        ((xs, np.zeros((100, 3))), r"the guess's torques must have shape \(100, 4\), got \(100, 3\)"),
+        ((xs, nan_us), "the guess's torques must be finite, got 1 non-finite values"),
+        ((inf_xs, us), "the guess's states must be finite, got 1 non-finite values"),
     ]:
         with pytest.raises(SolverError, match=message):
             solve(problem, options, guess=guess, compiled=False)
@@ -138,21 +138,21 @@ def test_every_solver_refuses_bad_guesses(problem, options):
 
 def test_bad_guesses_are_refused(problem):
     xs, us = problem.cold_start_guess()
-    with pytest.raises(SolverError, match=r"warm start must be xs \(101, 10\) and us \(100, 4\), got \(3, 10\)"):
+    with pytest.raises(SolverError, match=r"the guess's states must have shape \(101, 10\), got \(3, 10\)"):
         checked_guess(problem, (np.zeros((3, 10)), us))
     bad = us.copy()
     bad[7, 2] = np.nan
-    with pytest.raises(SolverError, match="warm start holds non-finite values"):
+    with pytest.raises(SolverError, match="the guess's torques must be finite"):
         checked_guess(problem, (xs, bad))
     copied, _ = checked_guess(problem, (xs.astype(np.float32), us))
     assert copied.dtype == float
     copied, _ = checked_guess(problem, (xs, us))
     assert not np.shares_memory(copied, xs)  # the caller's arrays are never changed
     for guess, message in [((xs,), "two arrays"), ((xs, us, us), "two arrays"), (xs, "two arrays"),
-                           ((xs, [[0.0], [0.0, 1.0]]), "torques are not an array"),
+                           ((xs, [[0.0], [0.0, 1.0]]), "torques must be an array of shape .* got nested sequences"),
                            ((xs + 0j, us), "states must be real numbers, got dtype complex128"),
                            ((xs.astype(str), us), "states must be real numbers"),
-                           ((xs + 1e20, us), r"warm start holds 1e\+20 in magnitude, above 10000"),
+                           ((xs + 1e20, us), r"the guess holds 1e\+20 in magnitude, above 10000"),
                            ((xs, np.full_like(us, -np.finfo(float).max)), "above 10000")]:
         with pytest.raises(SolverError, match=message):
             checked_guess(problem, guess)

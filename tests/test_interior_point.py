@@ -746,11 +746,11 @@ def test_bad_duals_are_refused(easy, ip):
     assert [d.shape for d in duals] == [(50, 10), (50, 8), (50, 8)]  # no margins in the box
     with pytest.raises(SolverError, match=r"duals must be 3 arrays, gaps \(50, 10\), .* got 2 arrays"):
         solve_interior_point(easy, guess=(ip["easy"].xs, ip["easy"].us), duals=duals[:2])
-    with pytest.raises(SolverError, match=r"\(joint bounds and margins\) must have shape \(50, 8\), got \(50, 14\)"):
+    with pytest.raises(SolverError, match=r"\(state bounds and margins\) must have shape \(50, 8\), got \(50, 14\)"):
         solve_interior_point(easy, duals=(duals[0], duals[1], np.ones((50, 14))))
     with pytest.raises(SolverError, match=r"duals\[1\] \(torque bounds\) must be positive"):
         solve_interior_point(easy, duals=(duals[0], -duals[1], duals[2]))
-    with pytest.raises(SolverError, match=r"duals\[2\] \(joint bounds and margins\) must be positive"):
+    with pytest.raises(SolverError, match=r"duals\[2\] \(state bounds and margins\) must be positive"):
         solve_interior_point(easy, duals=(duals[0], duals[1], 0 * duals[2]))
     with pytest.raises(SolverError, match=r"duals\[0\] \(gaps\) must be finite"):
         solve_interior_point(easy, duals=(np.full((50, 10), np.nan), duals[1], duals[2]))

@@ -370,5 +370,5 @@ def test_a_guess_file_of_absurd_values_is_refused_naming_the_file(tmp_path, caps
     assert main(["--pitch", "30", *FAST, "--guess", str(absurd), "--json"]) == 2
     captured = capsys.readouterr()
     assert captured.out == ""
-    assert captured.err == (f"error: --guess {absurd}: warm start holds 1e+20 in magnitude, above 10000 "
+    assert captured.err == (f"error: --guess {absurd}: the guess holds 1e+20 in magnitude, above 10000 "
                             "(rad, rad/s, N m): not a motion of this robot\n")

@@ -1,4 +1,4 @@
-"""Joint speed limits: the problem's optional bounds, kept by Ipopt and FATROP, refused by the others, reported."""
+"""Joint speed limits: the problem's optional bounds, kept by Ipopt, FATROP and the interior point, refused by DDP."""
 
 from __future__ import annotations
 
@@ -67,12 +67,22 @@ def test_speed_limits_round_trip_and_keep_other_fingerprints(small_problem):
     assert problem_from_dict(small_problem.to_dict(), model=small_problem.model).limits.joint_speed is None
 
 
-@pytest.mark.parametrize("backend", ["ipopt", "fatrop"])
-def test_ipopt_and_fatrop_keep_the_speed_bounds(small_problem, unbounded, backend, tmp_path):
-    fastest = unbounded.max_joint_speeds()
-    speed = 0.6 * fastest  # every joint's bound active somewhere
-    problem = _bounded(small_problem, speed)
-    solution = solve(problem, ShootingOptions(backend=backend), compiled=False)
+@pytest.fixture(scope="module")
+def bounded(small_problem, unbounded):
+    """The 40 ms drop with every joint's speed bounded at 0.6 times its unbounded optimum's largest."""
+    return _bounded(small_problem, 0.6 * unbounded.max_joint_speeds())
+
+
+@pytest.fixture(scope="module")
+def ipopt_bounded(bounded):
+    return solve(bounded, ShootingOptions(), compiled=False)
+
+
+@pytest.mark.parametrize("options", [ShootingOptions(), ShootingOptions(backend="fatrop"), InteriorPointOptions()],
+                         ids=["ipopt", "fatrop", "ip"])
+def test_the_solvers_keep_the_speed_bounds(bounded, unbounded, ipopt_bounded, options, tmp_path):
+    speed = bounded.limits.joint_speed
+    solution = solve(bounded, options, compiled=False)
     assert solution.converged
     assert np.all(solution.max_joint_speeds() <= speed + 1e-6)
     assert np.all(solution.max_joint_speeds() >= speed - 1e-4)  # ... and at it: the bound binds
@@ -83,6 +93,23 @@ def test_ipopt_and_fatrop_keep_the_speed_bounds(small_problem, unbounded, backen
     np.testing.assert_allclose(report["joint_speed_limit_rad_s"], speed)
     loaded = load_solution(save_solution(solution, tmp_path / "bounded.npz"))
     np.testing.assert_array_equal(loaded.problem.limits.joint_speed, speed)
+    assert solution.cost == pytest.approx(ipopt_bounded.cost, rel=1e-6)  # one optimum, measured 2e-8 (IP)
+    np.testing.assert_allclose(solution.xs, ipopt_bounded.xs, atol=2e-3)
+
+
+def test_the_interior_points_speed_bound_multipliers_start_a_warm_solve(bounded, small_problem):
+    """Its multipliers of the state bounds hold the rates' too (N, 16 + pairs); from them, the drop
+    5 deg away converges in fewer iterations."""
+    first = solve(bounded, InteriorPointOptions(), compiled=False)
+    nc = first.duals[2].shape[1] - 16
+    assert first.duals[2].shape == (small_problem.N, 16 + nc) and nc > 0
+    neighbour = bounded.with_initial_pitch(bounded.x0[0] + np.deg2rad(5.0))
+    cold = solve(neighbour, InteriorPointOptions(), compiled=False)
+    guess = (first.xs + (neighbour.x0 - bounded.x0), first.us)
+    warm = solve(neighbour, InteriorPointOptions(), guess=guess, duals=first.duals, compiled=False)
+    assert cold.converged and warm.converged
+    assert warm.iterations < cold.iterations
+    assert warm.cost == pytest.approx(cold.cost, rel=1e-6)
 
 
 def test_the_unbounded_report_compares_with_the_urdfs_limits(unbounded):
@@ -92,10 +119,9 @@ def test_the_unbounded_report_compares_with_the_urdfs_limits(unbounded):
     np.testing.assert_array_equal(report["max_joint_speed_rad_s"], np.abs(unbounded.xs[:, 6:]).max(axis=0))
 
 
-@pytest.mark.parametrize("options", [InteriorPointOptions(), DDPOptions()], ids=["ip", "ddp"])
-def test_the_interior_point_and_ddp_refuse_speed_limits(small_problem, options):
-    with pytest.raises(SolverError, match="takes no joint speed limits"):
-        solve(_bounded(small_problem, [40, 26, 40, 26]), options, compiled=False)
+def test_ddp_refuses_speed_limits(small_problem):
+    with pytest.raises(SolverError, match="DDP takes no joint speed limits"):
+        solve(_bounded(small_problem, [40, 26, 40, 26]), DDPOptions(), compiled=False)
 
 
 def test_a_violated_speed_bound_counts_as_a_constraint_violation(small_problem, unbounded):
@@ -134,8 +160,7 @@ def test_the_command_line_bounds_and_reports_speeds(capsys):
     assert "max joint speed / limit [rad/s] (the URDF's, not bounded: --speed-limits bounds them)" in text
 
 
-@pytest.mark.parametrize("solver", ["ip", "ddp"])
-def test_the_command_line_refuses_speed_limits_for_other_solvers(solver, capsys):
-    assert main(["--pitch", "30", "--horizon", "0.04", "--solver", solver, "--speed-limits"]) == 2
+def test_the_command_line_refuses_speed_limits_for_ddp(capsys):
+    assert main(["--pitch", "30", "--horizon", "0.04", "--solver", "ddp", "--speed-limits"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and f"--speed-limits: not with --solver {solver}" in err
+    assert err.count("\n") == 1 and "--speed-limits: not with --solver ddp" in err
