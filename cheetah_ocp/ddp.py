@@ -476,10 +476,11 @@ def solve_ddp(
             (or ``bound_push`` is half a joint range or more), x0 violates the
             self-collision constraint (its margins must be positive), or the guess does
             with ``repair_depth=None``, or the problem bounds the joint speeds (``Limits.joint_speed``:
-            Ipopt and FATROP take them).
+            the interior point, Ipopt and FATROP take them).
     """
     if problem.limits.joint_speed is not None:
-        raise SolverError("DDP takes no joint speed limits (limits.joint_speed); solve with Ipopt or FATROP")
+        raise SolverError("DDP takes no joint speed limits (limits.joint_speed); solve with the interior point, "
+                          "Ipopt or FATROP")
     if functions is None:
         functions = ocp_functions(problem, compiled)
     check_functions(problem, functions)

@@ -85,8 +85,8 @@ def solution_figure(solution: Solution) -> Figure:
         ax.plot(t, solution.xs[:, 6 + i], color=colors[i], label=name)
         for bound in (-limit, limit):
             ax.axhline(bound, ls=style, lw=0.8, color=colors[i])
-    ax.set(ylabel="joint speed [rad/s]", title="limits " + ("bounded" if lim.joint_speed is not None
-                                                            else "of the URDF, not bounded"))
+    ax.set(ylabel="joint speed [rad/s]", title="speed limits: " + ("bounded" if lim.joint_speed is not None
+                                                                   else "the URDF's, not bounded"))
     ax.legend(fontsize=8)
 
     for ax in axes.flat:

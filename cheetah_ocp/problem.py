@@ -131,8 +131,8 @@ class Limits:
             of ``collision_constraints``; None leaves self-collision to the joint box.
         joint_speed: when set, bounds (4,) [rad/s] on the joint rates' magnitudes at every
             node (``for_model(..., speed_limits=True)``: the URDF's, hip 40 and knee 26
-            rad/s); None (the paper's problem) bounds no speed. Ipopt and FATROP take it;
-            the interior point and DDP refuse it.
+            rad/s); None (the paper's problem) bounds no speed. Ipopt, FATROP and the
+            interior point take it; DDP refuses it.
     """
 
     joint_lower: np.ndarray

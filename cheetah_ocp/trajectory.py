@@ -34,7 +34,7 @@ if TYPE_CHECKING:
 
 FORMAT_VERSION = 1
 #: The re-simulation integrates each interval by this many RK4 steps (the optimiser takes one), so that
-#: its gap measures the discretisation too: at +-90 deg about 1e-5 deg, against 1e-11 deg with one step.
+#: its gap measures the discretisation too: at +-90 deg 1.3e-5 / 3.2e-5 deg, against 5e-9 / 3e-8 with one step.
 RESIMULATION_SUBSTEPS = 4
 
 #: The arrays of a trajectory file, ``meta`` (a JSON string) last.
@@ -186,7 +186,7 @@ def evaluate(problem: Problem, xs: np.ndarray, us: np.ndarray, functions: OcpFun
 
     Returns:
         The ``Solution``; when the trajectory is not finite (a diverged solve, whose backend
-        may report any cost), its cost and link distance are NaN.
+        may report any cost), its cost, re-simulation gap and link distance are NaN.
     """
     finite = bool(np.all(np.isfinite(xs)) and np.all(np.isfinite(us)))
     if not finite:
@@ -204,8 +204,11 @@ def evaluate(problem: Problem, xs: np.ndarray, us: np.ndarray, functions: OcpFun
         bound = max(bound, -float(np.asarray(functions.collision.map(N + 1)(joints.T)).min()))
     x0_gap = np.abs(xs[0] - problem.x0).max()
     q, v = full_trajectory(problem.model, xs, problem.times)
-    q_sim, _ = rollout(problem.model, q[0], v[0], us, problem.dt, RESIMULATION_SUBSTEPS)
-    gap = np.rad2deg(np.abs(q_sim[:, 2:] - q[:, 2:]).max())
+    if finite:
+        q_sim, _ = rollout(problem.model, q[0], v[0], us, problem.dt, RESIMULATION_SUBSTEPS)
+        gap = np.rad2deg(np.abs(q_sim[:, 2:] - q[:, 2:]).max())
+    else:
+        gap = float("nan")  # not measured: the rollout takes finite torques and initial states only
     momentum = total_angular_momentum(problem.model, q, v)
     checker = collision_checker(problem.model.urdf)
     closest = (min((checker.closest_pair(x[JOINT_ANGLES]) for x in xs), key=lambda pair: pair[1]) if finite

@@ -294,20 +294,27 @@ def test_non_finite_report_round_trips_as_nan(solution, tmp_path):
     assert loaded.max_constraint_violation == solution.max_constraint_violation
 
 
-def test_a_trajectory_that_is_not_finite_has_no_cost(solution):
-    """A diverged backend may report any cost (Ipopt's Invalid_Number_Detected: 0.0), and coal takes no
-    infinite angles: ``evaluate`` reports NaN for both."""
+@pytest.mark.parametrize("where", ["state", "initial state", "torque"])
+def test_a_trajectory_that_is_not_finite_has_no_cost(solution, where):
+    """A diverged backend may report any cost (Ipopt's Invalid_Number_Detected: 0.0), and coal and the
+    re-simulation take no infinite angles or torques: ``evaluate`` reports NaN for all three."""
     from cheetah_ocp.ocp_functions import ocp_functions
 
-    xs = solution.xs.copy()
-    xs[5, 3] = np.inf
+    xs, us = solution.xs.copy(), solution.us.copy()
+    if where == "state":
+        xs[5, 3] = np.inf
+    elif where == "initial state":
+        xs[0, 2] = np.nan
+    else:
+        us[3, 1] = np.nan
     functions = ocp_functions(solution.problem, compiled=False)
     with np.errstate(all="ignore"):
-        diverged = evaluate(solution.problem, xs, solution.us, functions, cost=0.0, status="Invalid_Number_Detected",
+        diverged = evaluate(solution.problem, xs, us, functions, cost=0.0, status="Invalid_Number_Detected",
                             converged=False, iterations=3, solve_time=0.1, solver="ipopt", stats={})
         kept = evaluate(solution.problem, solution.xs, solution.us, functions, cost=solution.cost, status="x",
                         converged=True, iterations=3, solve_time=0.1, solver="ipopt", stats={})
     assert math.isnan(diverged.cost) and kept.cost == solution.cost
+    assert math.isnan(diverged.resimulation_gap_deg) and kept.resimulation_gap_deg < 1e-6
     assert math.isnan(diverged.min_link_distance) and diverged.closest_links == ("", "")  # not measured
     assert kept.min_link_distance == pytest.approx(solution.min_link_distance, abs=1e-6)  # coal: to about 1e-9
 
