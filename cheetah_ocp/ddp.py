@@ -190,25 +190,27 @@ def relaxed_log_barrier(d: np.ndarray, delta: float) -> tuple[np.ndarray, np.nda
 
 
 def joint_barrier(problem: Problem, xs: np.ndarray, mu: float, delta: float) -> tuple[float, np.ndarray, np.ndarray]:
-    """The barrier term of the joint limits along a trajectory, with its derivatives.
+    """The barrier term of the joint limits (and speed limits) along a trajectory, with its derivatives.
 
-    ``mu * sum_k w_k sum_j [B(q_kj - lower_j) + B(upper_j - q_kj)]`` over the nodes
-    k = 0..N, with B the relaxed log barrier and the weights of the cost: ``w_k = dt``,
-    except ``w_N = 1`` at the terminal node.
+    ``mu * sum_k w_k sum_j [B(z_kj - lower_j) + B(upper_j - z_kj)]`` over the nodes
+    k = 0..N, z the state's bounded block (``Problem.state_bounds``: the joint angles, and
+    the joint rates with speed bounds), B the relaxed log barrier and the weights of the
+    cost: ``w_k = dt``, except ``w_N = 1`` at the terminal node.
 
     Args:
-        problem: its dt and joint limits are used.
+        problem: its dt and state bounds are used.
         xs: states (N+1, 10) [rad, rad/s].
         mu: barrier weight [cost / s].
-        delta: threshold of the quadratic extension [rad].
+        delta: threshold of the quadratic extension [rad, rad/s].
 
     Returns:
-        The value, its gradient (N+1, 4) and its diagonal Hessian (N+1, 4) w.r.t. the
-        joint angles of each node.
+        The value, its gradient (N+1, m) and its diagonal Hessian (N+1, m) w.r.t. the
+        block of each node (m = 4, or 8 with speed bounds).
     """
-    q, lim = xs[:, JOINT_ANGLES], problem.limits
-    b_lo, g_lo, h_lo = relaxed_log_barrier(q - lim.joint_lower, delta)
-    b_hi, g_hi, h_hi = relaxed_log_barrier(lim.joint_upper - q, delta)
+    block, lower, upper = problem.state_bounds()
+    z = xs[:, block]
+    b_lo, g_lo, h_lo = relaxed_log_barrier(z - lower, delta)
+    b_hi, g_hi, h_hi = relaxed_log_barrier(upper - z, delta)
     scale = np.full((len(xs), 1), mu * problem.dt)
     scale[-1] = mu
     return float(np.sum(scale * (b_lo + b_hi))), scale * (g_lo - g_hi), scale * (h_lo + h_hi)
@@ -294,7 +296,8 @@ class _DDPSolver:
         self._rollout = Buffered(rollout, [(nx,), (N, nx), (N, nu), (N, nu), (N, nx, nu), (N, nx)],
                                  [(N, nx), (N, nu)])
         self._zero_curvature = np.zeros((N, n_upper))
-        self._joints = np.arange(nx)[JOINT_ANGLES]
+        self._block = problem.state_bounds()[0]  # the state entries of the joint (and speed) barrier
+        self._bounded = np.arange(nx)[self._block]
         self._upper = upper_rows, upper_cols = upper_triangle(nz)  # as step_hess returns it
         first, stop = JOINT_ANGLES.start, JOINT_ANGLES.stop
         joint_entries = (upper_rows >= first) & (upper_cols < stop)  # rows <= cols: both joint angles
@@ -370,13 +373,15 @@ class _DDPSolver:
         _, bar_grad, bar_hess = joint_barrier(problem, it.xs, mu, self.options.barrier_delta * mu)
         col_grad, col_hess = self.collision_barrier_derivatives(it.xs, mu)
         lz = fns.running_grad(it.xs[:-1], it.us)
-        lz[:, JOINT_ANGLES] += bar_grad[:-1] + col_grad[:-1]
+        lz[:, self._block] += bar_grad[:-1]
+        lz[:, JOINT_ANGLES] += col_grad[:-1]
         h_diag = np.tile(np.diag(fns.running_hess), (N, 1))
-        h_diag[:, JOINT_ANGLES] += bar_hess[:-1]
+        h_diag[:, self._block] += bar_hess[:-1]
         lx_final = fns.terminal_grad(it.xs[-1])
-        lx_final[JOINT_ANGLES] += bar_grad[-1] + col_grad[-1]
+        lx_final[self._block] += bar_grad[-1]
+        lx_final[JOINT_ANGLES] += col_grad[-1]
         Hxx_final = fns.terminal_hess.copy()
-        Hxx_final[self._joints, self._joints] += bar_hess[-1]
+        Hxx_final[self._bounded, self._bounded] += bar_hess[-1]
         Hxx_final[JOINT_ANGLES, JOINT_ANGLES] += col_hess[-1]
         hess = it.hess if curvature else None
         if self._collision is not None:  # the margins' curvature couples the joints: off the diagonal
@@ -475,12 +480,8 @@ def solve_ddp(
         SolverError: functions of another problem, the guess has the wrong shape or non-finite values
             (or ``bound_push`` is half a joint range or more), x0 violates the
             self-collision constraint (its margins must be positive), or the guess does
-            with ``repair_depth=None``, or the problem bounds the joint speeds (``Limits.joint_speed``:
-            the interior point, Ipopt and FATROP take them).
+            with ``repair_depth=None``.
     """
-    if problem.limits.joint_speed is not None:
-        raise SolverError("DDP takes no joint speed limits (limits.joint_speed); solve with the interior point, "
-                          "Ipopt or FATROP")
     if functions is None:
         functions = ocp_functions(problem, compiled)
     check_functions(problem, functions)
@@ -491,11 +492,12 @@ def solve_ddp(
     else:
         xs, us = checked_guess(problem, guess)
         mu = options.mu_warm
-        lim, push = problem.limits, options.bound_push
-        if not 2 * push < np.min(lim.joint_upper - lim.joint_lower):
+        push = options.bound_push
+        block, lower, upper = problem.state_bounds()
+        if not 2 * push < np.min(upper - lower):
             raise SolverError(f"bound_push {push!r} rad must be below half the narrowest joint range, "
-                              f"{np.min(lim.joint_upper - lim.joint_lower) / 2:.3g} rad")
-        xs[:, JOINT_ANGLES] = np.clip(xs[:, JOINT_ANGLES], lim.joint_lower + push, lim.joint_upper - push)
+                              f"{np.min(upper - lower) / 2:.3g} rad")
+        xs[:, block] = np.clip(xs[:, block], lower + push, upper - push)
     xs[0] = problem.x0
     us = np.clip(us, -problem.limits.torque, problem.limits.torque)
 

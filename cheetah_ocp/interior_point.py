@@ -80,7 +80,7 @@ from cheetah_ocp.guesses import (
     repaired_guess,
 )
 from cheetah_ocp.ocp_functions import OcpFunctions, horizon_map, ocp_functions, upper_entries, upper_triangle
-from cheetah_ocp.problem import JOINT_ANGLES, JOINT_RATES, Problem
+from cheetah_ocp.problem import JOINT_ANGLES, Problem
 from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
 from cheetah_ocp.trajectory import Solution, evaluate
 
@@ -493,11 +493,8 @@ class _InteriorPoint:
         lim = problem.limits
         self.torque = lim.torque
         self.q_lower, self.q_upper = lim.joint_lower, lim.joint_upper
-        # The state bounds: of the joint angles, and with speed bounds of the joint rates too (the
-        # state entries that follow them): the block of the state they act on, its bounds.
-        self.block = JOINT_ANGLES if lim.joint_speed is None else slice(JOINT_ANGLES.start, JOINT_RATES.stop)
-        self.block_lower = self.q_lower if lim.joint_speed is None else np.r_[self.q_lower, -lim.joint_speed]
-        self.block_upper = self.q_upper if lim.joint_speed is None else np.r_[self.q_upper, lim.joint_speed]
+        # The state bounds: of the joint angles, and with speed bounds of the joint rates too.
+        self.block, self.block_lower, self.block_upper = problem.state_bounds()
         width = self.block_lower.size
         self.n_bounds = 2 * width  # the columns of the state bounds in c_q, before the margins'
         self.scale = options.cost_scale

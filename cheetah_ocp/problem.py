@@ -131,8 +131,7 @@ class Limits:
             of ``collision_constraints``; None leaves self-collision to the joint box.
         joint_speed: when set, bounds (4,) [rad/s] on the joint rates' magnitudes at every
             node (``for_model(..., speed_limits=True)``: the URDF's, hip 40 and knee 26
-            rad/s); None (the paper's problem) bounds no speed. Ipopt, FATROP and the
-            interior point take it; DDP refuses it.
+            rad/s); None (the paper's problem) bounds no speed. Every solver takes it.
     """
 
     joint_lower: np.ndarray
@@ -286,6 +285,19 @@ class Problem:
     def times(self) -> np.ndarray:
         """Node times [s], shape (N+1,)."""
         return np.linspace(0.0, self.horizon, self.N + 1)
+
+    def state_bounds(self) -> tuple[slice, np.ndarray, np.ndarray]:
+        """The block of the state the bounds act on and its lower and upper bounds [rad, rad/s].
+
+        The joint angles (``JOINT_ANGLES``) and their bounds; with joint speed bounds the
+        joint rates too, after them (``JOINT_RATES`` follows ``JOINT_ANGLES``), bounded by
+        ``-joint_speed`` and ``joint_speed``.
+        """
+        lim = self.limits
+        if lim.joint_speed is None:
+            return JOINT_ANGLES, lim.joint_lower, lim.joint_upper
+        return (slice(JOINT_ANGLES.start, JOINT_RATES.stop), np.r_[lim.joint_lower, -lim.joint_speed],
+                np.r_[lim.joint_upper, lim.joint_speed])
 
     def with_initial_state(self, x0: np.ndarray) -> Problem:
         """Return a copy with another initial state."""

@@ -124,7 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "the mechanical box only)")
     parser.add_argument("--speed-limits", action="store_true",
                         help="bound the joint speeds by the URDF's (hip 40, knee 26 rad/s); without it they are "
-                             "reported, not bounded, as in the paper (ipopt, fatrop and ip)")
+                             "reported, not bounded, as in the paper")
     parser.add_argument("--guess", type=Path,
                         help="start from the states and torques of a trajectory file (FILE.npz, as --out writes, "
                              "of the same horizon and dt: a neighbouring drop's solution, a network's prediction); "
@@ -313,8 +313,6 @@ def main(argv: list[str] | None = None) -> int:
             raise _InputError(f"--max-iter {args.max_iter}: must be from 0 to {MAX_ITER}")
         if args.box not in JOINT_BOXES:
             raise _InputError(f"unknown --box '{args.box}' (expected one of: {', '.join(JOINT_BOXES)})")
-        if args.speed_limits and args.solver == "ddp":
-            raise _InputError("--speed-limits: not with --solver ddp (ipopt, fatrop and ip bound the joint speeds)")
         _check_writable(args.out, "--out", ".npz")
         _check_writable(args.plot, "--plot", ".png")
         model = load_planar_model(args.model)

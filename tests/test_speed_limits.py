@@ -1,4 +1,4 @@
-"""Joint speed limits: the problem's optional bounds, kept by Ipopt, FATROP and the interior point, refused by DDP."""
+"""Joint speed limits: the problem's optional bounds, kept by every solver, and reported."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from cheetah_ocp.ddp import DDPOptions
-from cheetah_ocp.exceptions import ProblemError, SolverError
+from cheetah_ocp.exceptions import ProblemError
 from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.ocp_functions import ocp_functions
 from cheetah_ocp.problem import JOINT_RATES, Limits, Problem, problem_from_dict, standing_state
@@ -119,9 +119,19 @@ def test_the_unbounded_report_compares_with_the_urdfs_limits(unbounded):
     np.testing.assert_array_equal(report["max_joint_speed_rad_s"], np.abs(unbounded.xs[:, 6:]).max(axis=0))
 
 
-def test_ddp_refuses_speed_limits(small_problem):
-    with pytest.raises(SolverError, match="DDP takes no joint speed limits"):
-        solve(_bounded(small_problem, [40, 26, 40, 26]), DDPOptions(), compiled=False)
+def test_ddp_keeps_the_speed_bounds(planar_model):
+    """DDP's relaxed barrier covers the rates: on a 0.1 s drop from 90 deg (dt 5 ms, the collision-free
+    box, its own test problem) with every speed bound active it reaches Ipopt's optimum."""
+    problem = Problem(model=planar_model, horizon=0.1, dt=0.005,
+                      limits=Limits.for_model(planar_model, "collision_free")).with_initial_pitch(np.deg2rad(90.0))
+    free = solve(problem, ShootingOptions(), compiled=False)
+    bounded = _bounded(problem, 0.6 * free.max_joint_speeds())
+    reference = solve(bounded, ShootingOptions(), compiled=False)
+    solution = solve(bounded, DDPOptions(), compiled=False)
+    assert reference.converged and solution.converged
+    assert solution.cost == pytest.approx(reference.cost, rel=1e-6)  # measured 1.1e-8
+    assert np.all(solution.max_joint_speeds() <= bounded.limits.joint_speed + 1e-6)  # the relaxed barrier: 7e-8
+    assert np.all(solution.max_joint_speeds() >= bounded.limits.joint_speed - 1e-3)
 
 
 def test_a_violated_speed_bound_counts_as_a_constraint_violation(small_problem, unbounded):
@@ -160,7 +170,9 @@ def test_the_command_line_bounds_and_reports_speeds(capsys):
     assert "max joint speed / limit [rad/s] (the URDF's, not bounded: --speed-limits bounds them)" in text
 
 
-def test_the_command_line_refuses_speed_limits_for_ddp(capsys):
-    assert main(["--pitch", "30", "--horizon", "0.04", "--solver", "ddp", "--speed-limits"]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "--speed-limits: not with --solver ddp" in err
+@pytest.mark.parametrize("solver", ["ip", "ddp"])
+def test_the_command_line_bounds_speeds_with_every_solver(solver, capsys):
+    assert main(["--pitch", "30", "--horizon", "0.04", "--no-compile", "--box", "collision_free", "--solver", solver,
+                 "--speed-limits", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["solver"] == solver and report["joint_speed_limits_enforced"] is True
