@@ -195,6 +195,16 @@ def test_every_solver_refuses_bad_duals_in_one_line(tiny, options, case):
     assert "\n" not in str(refused.value)
 
 
+@pytest.mark.parametrize("which", [1, 2], ids=["torque bounds", "state bounds and margins"])
+def test_the_interior_point_refuses_bound_multipliers_that_are_not_positive(tiny, which):
+    """Its bounds' multipliers must be positive (the gaps' may have any sign)."""
+    duals = [np.ones(shape) for shape in _dual_shapes(tiny, InteriorPointOptions())]
+    duals[0] *= -1.0  # the gaps' multipliers: any sign
+    duals[which][2, 1] = -1.0
+    with pytest.raises(GuessError, match=rf"duals\[{which}\] \(.*\) must be positive \(multipliers of bounds\)"):
+        solve(tiny, InteriorPointOptions(), duals=duals, compiled=False)
+
+
 def test_checked_duals_copies_to_floats_and_names_the_wrong_entry():
     shapes = {"gaps": (2, 3), "bounds": (2,)}
     gaps, bounds = [[1, 2, 3], [4, 5, 6]], np.array([0.5, 2.0], dtype=np.float32)
@@ -202,6 +212,8 @@ def test_checked_duals_copies_to_floats_and_names_the_wrong_entry():
     assert [d.dtype for d in checked] == [float, float]
     np.testing.assert_array_equal(checked[0], gaps)
     assert not np.shares_memory(checked[1], bounds)
+    as_float = np.array([0.5, 2.0])  # a float64 array is copied too: the caller's is never changed
+    assert not np.shares_memory(checked_duals((gaps, as_float), shapes, "the interior point")[1], as_float)
     for duals, message in [
         ((gaps, np.zeros(3)), r"duals\[1\] \(bounds\) must have shape \(2,\), got \(3,\)"),
         ((gaps, [0.5, 0.0]), r"duals\[1\] \(bounds\) must be positive \(multipliers of bounds\), got minimum 0"),

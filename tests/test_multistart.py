@@ -270,7 +270,8 @@ def test_symmetric_starts_refuse_a_one_sided_box(drop, box):
     ("torque", [36.0, 52.0, 30.0, 52.0], "torque"),
     ("joint_speed", [40.0, 26.0, 30.0, 26.0], "joint speed"),
 ])
-def test_symmetric_starts_refuse_unequal_front_and_hind_bounds(drop, field, bound, name):
+def test_symmetric_starts_refuse_unequal_front_and_hind_bounds(drop, field, bound, name, monkeypatch):
+    monkeypatch.setattr(multistart, "solve", lambda *args, **kwargs: pytest.fail("solved"))  # refused first
     limits = dataclasses.replace(drop.limits, **{field: np.array(bound)})
     with pytest.raises(SolverError, match=f"same {name} bounds on the front and hind pairs"):
         solve_multistart(dataclasses.replace(drop, limits=limits), starts=0, compiled=False, symmetric=True)

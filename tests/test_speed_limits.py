@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 
 import numpy as np
 import pytest
@@ -165,9 +166,14 @@ def test_the_command_line_bounds_and_reports_speeds(capsys):
     assert report["joint_speed_limits_enforced"] is True
     assert all(s <= lim + 1e-6 for s, lim in zip(report["max_joint_speed_rad_s"], report["joint_speed_limit_rad_s"],
                                                  strict=True))
+    assert main(["--pitch", "30", "--horizon", "0.04", "--no-compile", "--speed-limits"]) == 0
+    text = capsys.readouterr().out
+    assert "max joint speed / limit [rad/s] (bounded): " in text
+    assert re.search(r"front_hip \d+\.\d/40, front_knee \d+\.\d/26, hind_hip \d+\.\d/40, hind_knee \d+\.\d/26", text)
     assert main(["--pitch", "30", "--horizon", "0.04", "--no-compile"]) == 0
     text = capsys.readouterr().out
     assert "max joint speed / limit [rad/s] (the URDF's, not bounded: --speed-limits bounds them)" in text
+    assert re.search(r"front_knee \d+\.\d/26", text)
 
 
 @pytest.mark.parametrize("solver", ["ip", "ddp"])
