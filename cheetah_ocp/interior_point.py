@@ -1193,7 +1193,7 @@ def solve_interior_point(
         if options.repair_depth is not None:
             stats["repaired_nodes"] = count
     if duals is not None:
-        state_bounds = 2 * nu * (1 if problem.limits.joint_speed is None else 2)
+        state_bounds = 2 * problem.state_bounds()[1].size  # a lower and an upper bound each
         shapes = {"gaps": (N, nx), "torque bounds": (N, 2 * nu),
                   "state bounds and margins": (N, state_bounds + functions.nc)}
         duals = checked_duals(duals, shapes, "the interior point", positive=list(shapes)[1:])

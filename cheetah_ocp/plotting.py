@@ -10,7 +10,7 @@ import numpy as np
 from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import OutputFileError
 from cheetah_ocp.files import atomic_write
-from cheetah_ocp.problem import JOINT_ANGLES
+from cheetah_ocp.problem import JOINT_ANGLES, JOINT_RATES
 from cheetah_ocp.simulation import angular_momentum
 from cheetah_ocp.trajectory import Solution
 
@@ -81,8 +81,9 @@ def solution_figure(solution: Solution) -> Figure:
 
     ax = axes[1, 2]
     style = "--" if lim.joint_speed is not None else ":"
-    for i, (name, limit) in enumerate(zip(names, solution.joint_speed_limits(), strict=True)):
-        ax.plot(t, solution.xs[:, 6 + i], color=colors[i], label=name)
+    for i, (name, rate, limit) in enumerate(zip(names, solution.xs[:, JOINT_RATES].T, solution.joint_speed_limits(),
+                                                strict=True)):
+        ax.plot(t, rate, color=colors[i], label=name)
         for bound in (-limit, limit):
             ax.axhline(bound, ls=style, lw=0.8, color=colors[i])
     ax.set(ylabel="joint speed [rad/s]", title="speed limits: " + ("bounded" if lim.joint_speed is not None

@@ -265,10 +265,11 @@ class ShootingNLP:
         self._derivatives = {"jac_g": jac_g_fun, "grad_f": grad_f_fun, "hess_lag": hess_fun,
                              "calc_lam_p": False, "no_nlp_grad": True}
 
-        lim = problem.limits
-        speed = np.full(4, np.inf) if lim.joint_speed is None else lim.joint_speed
-        lb_stage = np.concatenate([np.full(2, -np.inf), lim.joint_lower, -speed, -lim.torque])
-        ub_stage = np.concatenate([np.full(2, np.inf), lim.joint_upper, speed, lim.torque])
+        block, lower, upper = problem.state_bounds()  # the joint angles, and the rates with speed bounds
+        lb_x, ub_x = np.full(nx, -np.inf), np.full(nx, np.inf)
+        lb_x[block], ub_x[block] = lower, upper
+        torque = problem.limits.torque
+        lb_stage, ub_stage = np.concatenate([lb_x, -torque]), np.concatenate([ub_x, torque])
         self.lbw = np.concatenate([np.tile(lb_stage, N), lb_stage[:nx]])
         self.ubw = np.concatenate([np.tile(ub_stage, N), ub_stage[:nx]])
         self._equality = np.ones(self._ng, bool)

@@ -194,12 +194,10 @@ def evaluate(problem: Problem, xs: np.ndarray, us: np.ndarray, functions: OcpFun
     N = problem.N
     x_next = np.asarray(functions.step.map(N)(xs[:-1].T, us.T)).T
     gaps = np.abs(x_next - xs[1:]).max(initial=0.0)
-    lim = problem.limits
     joints = xs[:, JOINT_ANGLES]
-    bound = max(0.0, (lim.joint_lower - joints).max(), (joints - lim.joint_upper).max(),
-                (np.abs(us) - lim.torque).max())
-    if lim.joint_speed is not None:
-        bound = max(bound, (np.abs(xs[:, JOINT_RATES]) - lim.joint_speed).max())
+    block, lower, upper = problem.state_bounds()  # the joint angles, and the rates with speed bounds
+    bound = max(0.0, (lower - xs[:, block]).max(), (xs[:, block] - upper).max(),
+                (np.abs(us) - problem.limits.torque).max())
     if functions.collision is not None:
         bound = max(bound, -float(np.asarray(functions.collision.map(N + 1)(joints.T)).min()))
     x0_gap = np.abs(xs[0] - problem.x0).max()
