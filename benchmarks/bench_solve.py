@@ -32,7 +32,9 @@ import numpy as np
 
 from cheetah_ocp.guesses import shifted
 from cheetah_ocp.interior_point import InteriorPointOptions
+from cheetah_ocp.ocp_functions import ocp_functions
 from cheetah_ocp.problem import Limits, Problem
+from cheetah_ocp.riccati import Buffered
 from cheetah_ocp.shooting import ShootingOptions, shooting_nlp
 from cheetah_ocp.solvers import SolverOptions, solve
 from cheetah_ocp.trajectory import Solution
@@ -70,6 +72,25 @@ def _timings(stats: dict) -> dict[str, float]:
     return total
 
 
+def machine_speed(problem: Problem, calls: int = 200) -> tuple[float, float]:
+    """The fastest and the median time [ms] of the compiled RK4 Jacobian over the horizon, one thread.
+
+    A fixed amount of compiled work, measured with the solves: on this shared 2-core machine
+    the same code runs 20-50 % slower in a busy hour than in a quiet one, and this figure
+    shows which kind of hour a table comes from: the median grows with the load first (2026-12-22,
+    a busy hour: fastest 2.61-2.64 ms, median 2.6-3.1 ms).
+    """
+    N, nx, nu = problem.N, problem.nx, problem.nu
+    jacobian = Buffered(ocp_functions(problem).step_jac.map(N), [(N, nx), (N, nu)], [(N, nx), (N, nx + nu, nx)])
+    xs, us = np.tile(problem.x0, (N, 1)), np.zeros((N, nu))
+    times = []
+    for _ in range(calls):
+        start = time.perf_counter()
+        jacobian(xs, us)
+        times.append(1e3 * (time.perf_counter() - start))
+    return min(times), statistics.median(times)
+
+
 def _timed(problem: Problem, options: SolverOptions, **kwargs) -> tuple[Solution, float]:
     """A solve and the wall time of the whole call [s] (the solver's time and the Solution's checks)."""
     start = time.perf_counter()
@@ -86,6 +107,7 @@ def main() -> None:
     args = parser.parse_args()
 
     rows = []
+    speeds = [machine_speed(Problem())]
     for name in args.configs:
         backend, box, start_from = CONFIGS[name]
         base = Problem()
@@ -112,6 +134,7 @@ def main() -> None:
                 rows.append((name, pitch, kind, last.converged, last.iterations, t, call,
                              t / max(last.iterations, 1), last.cost, np.rad2deg(last.final_pitch),
                              1e3 * last.min_link_distance, _timings(last.stats)))
+    speeds.append(machine_speed(Problem()))
     header = (f"{'config':<16}{'pitch':>7}{'start':>11}{'conv':>6}{'iter':>6}{'time s':>9}{'call s':>8}"
               f"{'ms/iter':>9}{'cost':>11}{'final deg':>10}{'min dist mm':>12}")
     print(header)
@@ -136,6 +159,8 @@ def main() -> None:
     for config, pitch, kind, *_, timings in rows:
         parts = ", ".join(f"{name} {value:.2f}" for name, value in sorted(timings.items(), key=lambda kv: -kv[1]))
         print(f"  {config} {pitch:+.0f} {kind}: {parts}")
+    print("machine speed, the compiled RK4 Jacobian of 500 stages on one thread (before / after the solves): "
+          + " / ".join(f"fastest {fastest:.2f} ms, median {median:.2f} ms" for fastest, median in speeds))
     print("reference (issue, same machine kind): straightforward CasADi+Ipopt 36-44 s cold, 4.5 s warm; "
           "Crocoddyl BoxFDDP 17-23 s cold; paper 45-150 s cold, 1-2 s warm")
 
