@@ -363,15 +363,21 @@ class Problem:
                           {"joint_speed_rad_s": self.limits.joint_speed.tolist()})},
         }
 
-    def fingerprint(self) -> str:
-        """Hash of everything but the initial state: solutions of one fingerprint are comparable."""
+    def fingerprint(self, urdf_path: str | None = None) -> str:
+        """Hash of everything but the initial state: solutions of one fingerprint are comparable.
+
+        The model enters by its URDF's content, variant, armature and joint names, not by
+        where the URDF lies: the same problem has one fingerprint in every checkout and on
+        every machine. ``urdf_path``: the fingerprint as files of format 1 hold it, which
+        also hashed the path the URDF was read from (as that file recorded it).
+        """
         spec = self.to_dict()
         spec.pop("x0")
-        spec["model"] = self._model_spec()
+        spec["model"] = self._model_spec() if urdf_path is None else {**self._model_spec(), "urdf": urdf_path}
         return _digest(spec)
 
     def model_fingerprint(self) -> str:
-        """Hash of the model alone (variant, URDF and its content, armature): what the dynamics depend on."""
+        """Hash of the model alone (variant, the URDF's content, armature): what the dynamics depend on."""
         return _digest(self._model_spec())
 
     def dynamics_fingerprint(self) -> str:
@@ -402,7 +408,9 @@ class Problem:
         return _digest({"problem": self.fingerprint(), "dynamics_sha256": self.model.dynamics_sha256})
 
     def _model_spec(self) -> dict:
-        return {**self.to_dict()["model"], "urdf_sha256": self.model.urdf_sha256}
+        """The model's part of the fingerprints: ``to_dict``'s without the URDF's path, with its content's hash."""
+        spec = {key: value for key, value in self.to_dict()["model"].items() if key != "urdf"}
+        return {**spec, "urdf_sha256": self.model.urdf_sha256}
 
 
 def _digest(spec: dict) -> str:

@@ -25,14 +25,15 @@ from cheetah_ocp.checks import check_count, is_json_number
 from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import CheetahOcpError, TrajectoryFileError
 from cheetah_ocp.files import atomic_write, to_json
-from cheetah_ocp.model import COORDINATES, PlanarModel
+from cheetah_ocp.model import COORDINATES, DEFAULT_URDF, PlanarModel
 from cheetah_ocp.problem import JOINT_ANGLES, JOINT_RATES, Problem, problem_from_dict
 from cheetah_ocp.simulation import full_trajectory, rollout, total_angular_momentum
 
 if TYPE_CHECKING:
     from cheetah_ocp.ocp_functions import OcpFunctions
 
-FORMAT_VERSION = 1
+#: 2 since 2026-12-22: the fingerprint no longer hashes the URDF's path (format 1's did; both are read)
+FORMAT_VERSION = 2
 #: The re-simulation integrates each interval by this many RK4 steps (the optimiser takes one), so that
 #: its gap measures the discretisation too: at +-90 deg 1.3e-5 / 3.2e-5 deg, against 5e-9 / 3e-8 with one step.
 RESIMULATION_SUBSTEPS = 4
@@ -272,24 +273,39 @@ def save_solution(solution: Solution, path: str | Path) -> Path:
     return path
 
 
+def _packaged_in_place_of(saved_urdf: str) -> bool:
+    """Whether a file's URDF is missing here and the package's has its name: a file of another checkout.
+
+    The package's URDF is then read in its place; the fingerprint, which hashes the URDF's
+    content, says whether it is the same robot.
+    """
+    saved = Path(saved_urdf)
+    return not saved.is_file() and saved.name == DEFAULT_URDF.name and DEFAULT_URDF.is_file()
+
+
 def load_solution(path: str | Path, model: PlanarModel | None = None) -> Solution:
     """Read a solution written by ``save_solution``; a null number in ``meta`` reads as NaN.
 
     The multipliers, when the file holds them (``duals_0``, ``duals_1``, ...), become the
     solution's ``duals``; their shapes are the solver's to check when they start a solve.
     Each array's ``.npy`` header is checked before its data are read, so that a corrupt
-    header announcing a huge array is refused without allocating it.
+    header announcing a huge array is refused without allocating it. Files of format 1
+    (before 2026-12-22, whose fingerprint also hashed the URDF's path) are read too. A
+    file's URDF that is not on this machine (a file of another checkout) is replaced by
+    the package's when it has its file name; the fingerprint then checks its content.
 
     Args:
         path: the ``.npz`` file.
         model: the model its problem was built with, when not the one ``load_planar_model``
             makes of the file's URDF, variant and armature (another ``SagittalSpec``, an
-            edited Pinocchio model); its numbers must be those saved.
+            edited Pinocchio model, a URDF that is not where the file says); its numbers must
+            be those saved.
 
     Raises:
         TrajectoryFileError: the file is missing, a directory, unreadable, not an npz
-            of this format, or inconsistent (array shapes or node times other than the
-            problem's, arrays not real floating point or not finite, meta fields missing
+            of this format, its URDF missing here (and not the package's), or inconsistent
+            (array shapes or node times other than the problem's, arrays not real floating
+            point or not finite, meta fields missing
             or of the wrong type, ``optimal`` other than ``solver.converged``), or its
             problem no longer the one saved (``fingerprint``: its URDF was edited since;
             ``model_numbers``: the model rebuilt, or given, has other dynamics).
@@ -298,22 +314,35 @@ def load_solution(path: str | Path, model: PlanarModel | None = None) -> Solutio
     with _archive(path) as (archive, duals):
         meta = _read_meta(path, archive)
         version = _entry(path, meta, "format_version", int)
-        if version != FORMAT_VERSION:
-            raise TrajectoryFileError(f"{path}: format version {version}, this package reads {FORMAT_VERSION}")
+        if version not in (1, FORMAT_VERSION):
+            raise TrajectoryFileError(f"{path}: format version {version}, this package reads 1 and {FORMAT_VERSION}")
         spec = _entry(path, meta, "problem", dict)
         fingerprint = _entry(path, meta, "fingerprint", str)
+        saved_urdf = spec.get("model", {}).get("urdf") if isinstance(spec.get("model"), dict) else None
+        packaged = model is None and isinstance(saved_urdf, str) and _packaged_in_place_of(saved_urdf)
+        if packaged:
+            spec = {**spec, "model": {**spec["model"], "urdf": str(DEFAULT_URDF)}}
+        elif model is None and isinstance(saved_urdf, str) and not Path(saved_urdf).is_file():
+            raise TrajectoryFileError(f"{path}: its URDF {saved_urdf} is not on this machine "
+                                      "(load_solution(path, model=...) takes the model)")
         try:
             problem = problem_from_dict(spec, model)
         except CheetahOcpError as exc:
             reason = " ".join(str(exc).split())  # on one line, though it may quote an array
             raise TrajectoryFileError(f"{path}: malformed meta 'problem' ({reason})") from None
-        if problem.fingerprint() != fingerprint:
-            cause = (f"its URDF {problem.model.urdf} changed since it was saved, meta 'problem' was edited, or "
-                     "the model was built with another SagittalSpec (load_solution(path, model=...) takes it)"
-                     if model is None else "the model given is not the one it was saved with, or its URDF changed")
+        expected = problem.fingerprint(urdf_path=saved_urdf if version == 1 and isinstance(saved_urdf, str) else None)
+        if expected != fingerprint:
+            if model is not None:
+                cause = "the model given is not the one it was saved with, or its URDF changed"
+            elif packaged:
+                cause = (f"the package's URDF {DEFAULT_URDF}, read in place of {saved_urdf} (not on this machine), "
+                         "is not the one it was saved with (load_solution(path, model=...) takes the model)")
+            else:
+                cause = (f"its URDF {problem.model.urdf} changed since it was saved, meta 'problem' was edited, or "
+                         "the model was built with another SagittalSpec (load_solution(path, model=...) takes it)")
             raise TrajectoryFileError(
                 f"{path}: the file's problem no longer matches the one it was saved with (fingerprint "
-                f"{problem.fingerprint()}, saved {_shown(fingerprint)}): {cause}")
+                f"{expected}, saved {_shown(fingerprint)}): {cause}")
         if "model_numbers" in meta:  # files written before 2026-12-22 lack them
             _check_model_numbers(path, _entry(path, meta, "model_numbers", dict), problem.model, model is None)
         keys = [*_shapes(problem.N), *duals]

@@ -6,6 +6,7 @@ import os
 import shutil
 import struct
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ import pytest
 from cheetah_ocp.exceptions import OutputFileError, TrajectoryFileError
 from cheetah_ocp.files import to_json
 from cheetah_ocp.model import DEFAULT_URDF, load_planar_model
+from cheetah_ocp.ocp_functions import ocp_functions
 from cheetah_ocp.plotting import plot_solution
 from cheetah_ocp.problem import Problem
 from cheetah_ocp.shooting import solve_shooting
@@ -144,8 +146,10 @@ MALFORMED = {
         armature="false")), "model.armature must be true or false"),
     "clearance false": (lambda p, a, m: _with_meta(p, a, m, lambda meta: meta["problem"]["limits"].update(
         self_collision_clearance_m=False)), "self_collision_clearance_m must be a number"),
-    "another format version": (lambda p, a, m: _with_meta(p, a, m, _set(None, "format_version", 2)),
-                               "format version 2, this package reads 1"),
+    "another format version": (lambda p, a, m: _with_meta(p, a, m, _set(None, "format_version", 3)),
+                               "format version 3, this package reads 1 and 2"),
+    "format 1 with format 2's fingerprint": (lambda p, a, m: _with_meta(p, a, m, _set(None, "format_version", 1)),
+                                             "the file's problem no longer matches the one it was saved with"),
     "integer of 5000 digits": (lambda p, a, m: _with(p, a, meta=np.array('{"a": ' + "9" * 5000 + "}")),
                                "malformed meta (ValueError"),
     "deeply nested": (lambda p, a, m: _with(p, a, meta=np.array("[" * 100_000 + "]" * 100_000)),
@@ -218,6 +222,94 @@ def test_a_file_whose_urdf_changed_since_it_was_saved_is_refused(solution, tmp_p
     text = str(info.value)
     assert text.startswith(f"{path}: the file's problem no longer matches the one it was saved with")
     assert f"its URDF {urdf} changed since it was saved" in text and "\n" not in text
+
+
+def _copied_model(directory, name="mini_cheetah.urdf", edit=None):
+    """The hardware model of a copy of the package's URDF in ``directory``, edited by ``edit(text)``."""
+    directory.mkdir(parents=True, exist_ok=True)
+    urdf = directory / name
+    text = DEFAULT_URDF.read_text()
+    urdf.write_text(edit(text) if edit else text)
+    return load_planar_model("hardware", urdf)
+
+
+def test_the_fingerprints_do_not_depend_on_where_the_urdf_lies(tmp_path):
+    """A copy of the URDF elsewhere, under another name, is the same robot: the same fingerprints
+    (and so one dataset, and the compiled functions' keys); an edited copy is another."""
+    default = Problem()
+    for directory, name in ((tmp_path / "a", "mini_cheetah.urdf"), (tmp_path / "b" / "c", "robot.urdf")):
+        copy = Problem(model=_copied_model(directory, name))
+        assert copy.model.urdf != default.model.urdf
+        assert copy.fingerprint() == default.fingerprint()
+        assert copy.model_fingerprint() == default.model_fingerprint()
+        assert copy.dynamics_fingerprint() == default.dynamics_fingerprint()
+        assert copy.structure_fingerprint() == default.structure_fingerprint()
+        # format 1 hashed the path too
+        assert copy.fingerprint(urdf_path=str(copy.model.urdf)) != default.fingerprint(urdf_path=str(DEFAULT_URDF))
+    heavier = Problem(model=_copied_model(tmp_path / "d", edit=lambda text: text.replace(
+        '<mass value="0.064"/>', '<mass value="0.065"/>', 1)))
+    assert heavier.fingerprint() != default.fingerprint()
+    assert heavier.model_fingerprint() != default.model_fingerprint()
+
+
+def test_a_file_of_another_checkout_loads_with_the_packages_urdf(solution, tmp_path):
+    """A file whose URDF is not on this machine, and has the package's name and content, loads
+    with the package's URDF; under another name, or with other content, it is refused in one line."""
+    checkout = tmp_path / "elsewhere" / "urdf"
+    problem = dataclasses.replace(solution.problem, model=_copied_model(checkout))
+    path = save_solution(dataclasses.replace(solution, problem=problem), tmp_path / "drop.npz")
+    shutil.rmtree(tmp_path / "elsewhere")
+    loaded = load_solution(path)
+    assert loaded.problem.model.urdf == DEFAULT_URDF
+    assert loaded.problem.fingerprint() == solution.problem.fingerprint()
+    np.testing.assert_array_equal(loaded.xs, solution.xs)
+    np.testing.assert_array_equal(loaded.us, solution.us)
+
+    renamed = dataclasses.replace(solution.problem, model=_copied_model(checkout, "robot.urdf"))
+    path = save_solution(dataclasses.replace(solution, problem=renamed), tmp_path / "renamed.npz")
+    shutil.rmtree(checkout)
+    with pytest.raises(TrajectoryFileError) as info:
+        load_solution(path)
+    assert str(info.value) == (f"{path}: its URDF {checkout / 'robot.urdf'} is not on this machine "
+                               "(load_solution(path, model=...) takes the model)")
+    assert load_solution(path, model=load_planar_model("hardware")).problem.fingerprint() == \
+        solution.problem.fingerprint()
+
+    edited = _copied_model(checkout, edit=lambda text: text.replace('<mass value="0.064"/>',
+                                                                     '<mass value="0.065"/>', 1))
+    path = save_solution(dataclasses.replace(solution, problem=dataclasses.replace(solution.problem, model=edited)),
+                         tmp_path / "edited.npz")
+    shutil.rmtree(checkout)
+    with pytest.raises(TrajectoryFileError) as info:
+        load_solution(path)
+    text = str(info.value)
+    assert text.startswith(f"{path}: the file's problem no longer matches the one it was saved with")
+    assert f"read in place of {checkout / 'mini_cheetah.urdf'} (not on this machine)" in text and "\n" not in text
+
+
+def test_a_format_1_file_of_a_deleted_checkout_loads():
+    """``tests/data/format1_drop.npz``: written by the package before 2026-12-22 (format 1, whose
+    fingerprint hashed the URDF's path), from a copy of the URDF in a directory deleted since
+    (``/tmp/format1_checkout``): a converged 20 ms drop from 30 deg, solved by the IP."""
+    path = Path(__file__).parent / "data" / "format1_drop.npz"
+    with np.load(path) as data:
+        meta = json.loads(str(data["meta"]))
+    assert meta["format_version"] == 1 and not Path(meta["urdf"]).exists()
+    loaded = load_solution(path)
+    assert loaded.problem.model.urdf == DEFAULT_URDF and loaded.converged and loaded.solver == "ip"
+    assert loaded.problem.horizon == pytest.approx(0.02) and loaded.problem.N == 20
+    assert loaded.xs[0, 0] == pytest.approx(np.deg2rad(30.0))
+    assert loaded.problem.fingerprint(urdf_path=meta["urdf"]) == meta["fingerprint"]
+    # the same problem built here has the same (format 2) fingerprint
+    here = Problem(horizon=0.02).with_initial_pitch(np.deg2rad(30.0))
+    assert loaded.problem.fingerprint() == here.fingerprint()
+    # and its trajectory passes this package's checks of that drop, at the cost it was saved with
+    functions = ocp_functions(here, compiled=False)
+    checked = evaluate(here, loaded.xs, loaded.us, functions, cost=loaded.cost,
+                       status=loaded.status, converged=True, iterations=loaded.iterations, solve_time=0.0,
+                       solver="ip", stats={})
+    assert checked.max_constraint_violation < 1e-6 and checked.resimulation_gap_deg < 1e-3
+    assert functions.cost(loaded.xs, loaded.us) == pytest.approx(meta["solver"]["cost"], rel=1e-9)
 
 
 UNSAVEABLE = {
@@ -298,7 +390,6 @@ def test_non_finite_report_round_trips_as_nan(solution, tmp_path):
 def test_a_trajectory_that_is_not_finite_has_no_cost(solution, where):
     """A diverged backend may report any cost (Ipopt's Invalid_Number_Detected: 0.0), and coal and the
     re-simulation take no infinite angles or torques: ``evaluate`` reports NaN for all three."""
-    from cheetah_ocp.ocp_functions import ocp_functions
 
     xs, us = solution.xs.copy(), solution.us.copy()
     if where == "state":
