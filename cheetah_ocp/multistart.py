@@ -288,7 +288,8 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
         none converged); ``solve_time`` and ``iterations`` add up all solves (the
         opposite drop's too). ``stats["starts"]`` lists each start's cost, final pitch
         [deg], status, iterations and time (a symmetric or mirrored-hind start's also its
-        repaired nodes), ``stats["kept_start"]`` the name of the kept one;
+        repaired nodes), ``stats["kept_start"]`` the name of the kept one, ``stats["seed"]`` the
+        seed when there are random starts;
         ``stats["opposite_drop"]`` the same of the opposite drop's solve, with ``used``,
         whether the symmetric starts were solved; ``stats["opposite_box"]`` that of the
         opposite drop's box solve, with ``used``, whether the mirrored-hind start was solved.
@@ -364,4 +365,5 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
     best, every = solutions[kept], solutions + extra
     return dataclasses.replace(best, solve_time=sum(s.solve_time for s in every + side),
                                iterations=sum(s.iterations for s in every + side),
-                               stats={**best.stats, "starts": summary, "kept_start": summary[kept]["start"], **stats})
+                               stats={**best.stats, "starts": summary, "kept_start": summary[kept]["start"],
+                                      **({"seed": seed} if starts else {}), **stats})

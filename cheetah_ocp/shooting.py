@@ -398,7 +398,7 @@ class ShootingNLP:
             xs=xs_opt,
             us=us_opt,
             cost=float(out["f"]),
-            status=f"return flag {status}" if isinstance(status, int) else str(status),
+            status=_status(status),
             converged=bool(stats.get("success", False)) and (options.backend != "ipopt" or status == "Solve_Succeeded"),
             iterations=int(stats.get("iter_count", 0)),
             solve_time=elapsed,
@@ -407,6 +407,20 @@ class ShootingNLP:
             timings=_timings(stats, elapsed),
             backend_options=dict(solver_options.extra),
         )
+
+
+#: FATROP's return flags by number (its ``IpSolverReturnFlag``, FATROP 1.1 as CasADi 3.8 ships it)
+FATROP_RETURN_FLAGS = ("Success", "MaxIterExceeded", "StopAtTinyStep", "StopAtAcceptablePoint", "LocalInfeasibility",
+                       "FeasiblePointFound", "DivergingIterates", "ErrorInStepComputation", "InvalidOption",
+                       "InternalError", "Unknown")
+
+
+def _status(status: object) -> str:
+    """A backend's return status as text: Ipopt's names it, FATROP's is a number (named here)."""
+    if isinstance(status, int):
+        name = FATROP_RETURN_FLAGS[status] if 0 <= status < len(FATROP_RETURN_FLAGS) else "unknown"
+        return f"{name} (return flag {status})"
+    return str(status)
 
 
 def _last_line(error: Exception) -> str:

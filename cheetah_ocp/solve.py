@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from cheetah_ocp.ddp import DDPOptions
-from cheetah_ocp.exceptions import CheetahOcpError, GuessError, SolverFailedError
+from cheetah_ocp.exceptions import CheetahOcpError, GuessError, SolverFailedError, TrajectoryFileError
 from cheetah_ocp.files import to_json
 from cheetah_ocp.guesses import shifted
 from cheetah_ocp.interior_point import InteriorPointOptions
@@ -45,7 +45,7 @@ MAX_ITER = 100_000
 #: Most random starts the command line takes (each is a solve of 1-10 s at full size).
 MAX_STARTS = 100
 #: Options that take a number, which may be negative ("--pitch -1e2").
-_NUMERIC = ("--pitch", "--pitch-rate", "--horizon", "--dt", "--starts", "--max-iter")
+_NUMERIC = ("--pitch", "--pitch-rate", "--horizon", "--dt", "--starts", "--seed", "--max-iter")
 #: Signals that end the command line through ``SystemExit`` while it writes, which cleans up (SIGHUP is
 #: not on Windows).
 _TERMINATING = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP", "SIGINT") if hasattr(signal, name))
@@ -112,6 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--starts", type=int, default=0,
                         help="random starts besides the default one; the lowest-cost optimum is kept "
                              "(ipopt, fatrop and ip)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random starts (--starts)")
     parser.add_argument("--symmetric", action="store_true",
                         help="also start with the knees folding the other way: the drop at the opposite pitch "
                              "is solved and its optimum reflected front to back, whole and with one leg pair of "
@@ -140,7 +141,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=Path, help="write the solution to FILE.npz")
     parser.add_argument("--plot", type=Path, help="write a plot to FILE.png")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    parser.add_argument("--quiet", action="store_true",
+                        help="print nothing but errors (--json prints its object still)")
     parser.add_argument("--no-compile", action="store_true",
                         help="evaluate the stage functions in CasADi's virtual machine instead of compiled C")
     return parser
@@ -180,7 +182,10 @@ def _guess(path: Path, problem: Problem, solver: str) -> tuple[tuple[np.ndarray,
     problem of the same fingerprint (all but x0); None otherwise. A file of another
     horizon or dt is refused.
     """
-    loaded = load_solution(path)
+    try:
+        loaded = load_solution(path)
+    except TrajectoryFileError as exc:  # its message begins with the file's name
+        raise _InputError(f"--guess {exc}") from None
     if not (math.isclose(loaded.problem.dt, problem.dt) and loaded.problem.N == problem.N):
         raise _InputError(f"--guess {path}: its horizon and dt are {loaded.problem.horizon:g} s and "
                           f"{loaded.problem.dt:g} s, the problem's {problem.horizon:g} s and {problem.dt:g} s")
@@ -189,11 +194,11 @@ def _guess(path: Path, problem: Problem, solver: str) -> tuple[tuple[np.ndarray,
     return (shifted(problem, loaded), loaded.us), loaded.duals if same else None
 
 
-def _solve(problem: Problem, options: SolverOptions, compiled: bool, starts: int, symmetric: bool,
+def _solve(problem: Problem, options: SolverOptions, compiled: bool, starts: int, seed: int, symmetric: bool,
            mirrored_hind: bool, guess: tuple[np.ndarray, np.ndarray] | None,
            duals: tuple[np.ndarray, ...] | None) -> Solution:
     if starts or symmetric or mirrored_hind:
-        return solve_multistart(problem, starts, options=options, compiled=compiled, symmetric=symmetric,
+        return solve_multistart(problem, starts, seed, options=options, compiled=compiled, symmetric=symmetric,
                                 mirrored_hind=mirrored_hind)
     return solve(problem, options, guess=guess, duals=duals, compiled=compiled)
 
@@ -202,19 +207,20 @@ def json_report(solution: Solution) -> dict:
     """The ``--json`` object: ``Solution.report()`` and what the solve started from.
 
     For a multi-start, every start's summary (``starts``: name, cost, converged, status, final
-    pitch [deg], iterations, solve time [s]) and the name of the kept one (``kept_start``);
-    with ``--guess``, the file and whether its multipliers were used (``guess``).
+    pitch [deg], iterations, solve time [s]), the name of the kept one (``kept_start``) and,
+    with random starts, their ``seed``; with ``--guess``, the file and whether its
+    multipliers were used (``guess``).
     """
-    return {**solution.report(), **{key: solution.stats[key] for key in ("starts", "kept_start", "guess")
+    return {**solution.report(), **{key: solution.stats[key] for key in ("starts", "kept_start", "seed", "guess")
                                     if key in solution.stats}}
 
 
 def human_report(solution: Solution) -> str:
-    """A few lines for people: status, time, final pitch, torques, joint speeds and joint margins."""
+    """A few lines for people: status, time, cost, final pitch, torques, joint speeds and joint margins."""
     r = solution.report()
     lines = [
         f"{r['solver']}: {r['status']} ({'converged' if r['converged'] else 'NOT converged'}), "
-        f"{r['iterations']} iterations, {r['solve_time_s']:.2f} s",
+        f"{r['iterations']} iterations, {r['solve_time_s']:.2f} s, cost {r['cost']:.2f}",
         f"pitch {r['initial_pitch_deg']:+.1f} deg -> {r['final_pitch_deg']:+.2f} deg after "
         f"{solution.problem.horizon:g} s",
         "max motor torque / limit [N m]: " + ", ".join(
@@ -306,6 +312,8 @@ def main(argv: list[str] | None = None) -> int:
             raise _InputError(f"unknown --model '{args.model}' (expected one of: {', '.join(VARIANTS)})")
         if not 0 <= args.starts <= MAX_STARTS or (args.starts and args.solver == "ddp"):
             raise _InputError(f"--starts {args.starts}: must be from 0 to {MAX_STARTS}, and 0 with --solver ddp")
+        if args.seed < 0 or (args.seed and not args.starts):
+            raise _InputError(f"--seed {args.seed}: must be an integer >= 0, with --starts")
         for flag, given in (("--symmetric", args.symmetric), ("--mirrored-hind", args.mirrored_hind)):
             if given and args.solver == "ddp":
                 raise _InputError(f"{flag}: not with --solver ddp (it takes no multi-start)")
@@ -339,7 +347,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         # Ctrl-C ends a solve at once: CasADi catches Python's KeyboardInterrupt and Ipopt goes on.
         with _signals((signal.SIGINT,), signal.SIG_DFL):
-            solution = _solve(problem, options, compiled=not args.no_compile, starts=args.starts,
+            solution = _solve(problem, options, compiled=not args.no_compile, starts=args.starts, seed=args.seed,
                               symmetric=args.symmetric, mirrored_hind=args.mirrored_hind, guess=guess, duals=duals)
         if args.guess is not None:
             solution = dataclasses.replace(solution, stats={

@@ -105,8 +105,12 @@ def test_fatrop_agrees_with_ipopt(small_problem):
     ipopt = solve_shooting(boxed, compiled=False)
     fatrop = solve_shooting(boxed, ShootingOptions(backend="fatrop"), compiled=False)
     assert ipopt.converged and fatrop.converged, fatrop.status
+    assert fatrop.status == "Success (return flag 0)"
     assert fatrop.cost == pytest.approx(ipopt.cost, rel=1e-5)
     np.testing.assert_allclose(fatrop.us, ipopt.us, atol=1e-3)
+    # FATROP names no status: its flag 1 is MaxIterExceeded, after max_iter + 1 iterations (its own count)
+    capped = solve_shooting(boxed, ShootingOptions(backend="fatrop", max_iter=2), compiled=False)
+    assert not capped.converged and capped.status == "MaxIterExceeded (return flag 1)" and capped.iterations == 3
 
 
 def test_not_converged_is_reported(small_problem, tmp_path):

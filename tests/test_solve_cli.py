@@ -48,11 +48,13 @@ def test_json_report_and_files(tmp_path, capsys):
     assert report["cost"] == pytest.approx(solution.cost) and report["iterations"] == solution.iterations
 
 
-def test_human_output_in_degrees(capsys):
-    assert main(["--pitch", "-20", "--pitch-rate", "10", *FAST]) == 0
+def test_human_output_in_degrees(tmp_path, capsys):
+    out = tmp_path / "drop.npz"
+    assert main(["--pitch", "-20", "--pitch-rate", "10", *FAST, "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "converged" in text and "-20.0 deg" in text and "max motor torque" in text
     assert "self-collision: closest links" in text and "keep 5 mm" in text
+    assert text.splitlines()[0].endswith(f", cost {load_solution(out).cost:.2f}")
 
 
 def test_multistart_reports_every_start(tmp_path, capsys):
@@ -64,7 +66,19 @@ def test_multistart_reports_every_start(tmp_path, capsys):
     assert report["starts"] == load_solution(out).stats["starts"]
     kept = next(run for run in report["starts"] if run["start"] == report["kept_start"])
     assert kept["converged"] and kept["cost"] == report["cost"]
-    assert "guess" not in report
+    assert "guess" not in report and report["seed"] == 0 == load_solution(out).stats["seed"]
+
+
+def test_the_seed_chooses_the_random_starts(capsys):
+    """``--seed``: another seed, other random starts (the default start's optimum is the same)."""
+    runs = {}
+    for seed in ("0", "1"):
+        assert main(["--pitch", "40", *FAST, "--starts", "1", "--seed", seed, "--json"]) == 0
+        runs[seed] = json.loads(capsys.readouterr().out)
+    assert runs["1"]["seed"] == 1
+    assert runs["0"]["starts"][0]["cost"] == runs["1"]["starts"][0]["cost"]  # the default start
+    assert runs["0"]["starts"][1]["iterations"] != runs["1"]["starts"][1]["iterations"] or \
+        runs["0"]["starts"][1]["cost"] != runs["1"]["starts"][1]["cost"]
 
 
 def test_human_output_lists_the_starts_and_marks_the_kept_one(capsys):
@@ -280,6 +294,8 @@ def test_help_states_units_defaults_and_exit_codes(capsys):
     (["--pitch", "10", "--out", "no\ndir/x.npz"], r"--out no\ndir/x.npz: cannot write there"),
     (["--pitch", "10", "--guess", "no\nfile.npz"], r"no\nfile.npz"),
     (["--pitch", "10", "--starts", "101"], "--starts 101: must be from 0 to 100"),
+    (["--pitch", "10", "--starts", "1", "--seed", "-1"], "--seed -1: must be an integer >= 0, with --starts"),
+    (["--pitch", "10", "--seed", "3"], "--seed 3: must be an integer >= 0, with --starts"),
     (["--pitch", "-inf"], "must be finite"),
     (["--pitch", "-1e400"], "must be finite"),
     (["--pitch", "-180.0001"], "--pitch -180.0001 deg is outside"),
@@ -293,8 +309,8 @@ def test_help_states_units_defaults_and_exit_codes(capsys):
     (["--pitch", "10", "--out", f"{LONG}.npz"], "cannot write there (File name too long)"),
     (["--pitch", "10", "--plot", f"{LONG}.png"], "cannot write there (File name too long)"),
     (["--pitch", "10", "--guess", f"{LONG}.npz"], "cannot read (File name too long)"),
-    (["--pitch", "10", "--guess", "/nonexistent/drop.npz"], "/nonexistent/drop.npz"),
-    (["--pitch", "10", "--guess", "/tmp"], "/tmp"),
+    (["--pitch", "10", "--guess", "/nonexistent/drop.npz"], "error: --guess /nonexistent/drop.npz: "),
+    (["--pitch", "10", "--guess", "/tmp"], "error: --guess /tmp: "),
     ([], "the following arguments are required: --pitch"),
 ])
 def test_bad_input_exits_2_with_one_line(argv, message, capsys):
