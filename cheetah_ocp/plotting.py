@@ -25,7 +25,10 @@ def solution_figure(solution: Solution) -> Figure:
     with their bounds [N m]; centroidal angular momentum of trunk, legs and their sum
     [kg m²/s]; the smallest distance between links (coal) with the clearance kept [mm];
     joint speeds [rad/s] with their limits (``Solution.joint_speed_limits``: dashed when
-    the problem bounds them, dotted when they are the URDF's, not bounded). Built without pyplot, so it neither changes
+    the problem bounds them, dotted when they are the URDF's, not bounded). A bound is
+    drawn in its joint's colour, in gray where joints share it (the front and hind motors'
+    torque limits). The first panel's title names the solver, its status and the drop's
+    initial pitch and pitch rate [deg, deg/s]. Built without pyplot, so it neither changes
     matplotlib's backend nor stays open; in Jupyter, after ``%matplotlib inline``, a cell
     whose value it is shows it.
     """
@@ -41,14 +44,14 @@ def solution_figure(solution: Solution) -> Figure:
     ax = axes[0, 0]
     ax.plot(t, np.rad2deg(solution.xs[:, 0]), color="k")
     ax.axhline(np.rad2deg(problem.x_des[0]), ls=":", color="gray")
-    ax.set(ylabel="pitch [deg]", title=f"{solution.solver}: {solution.status}")
+    ax.set(ylabel="pitch [deg]", title=f"{solution.solver}: {solution.status}; drop from "
+           f"{np.rad2deg(problem.x0[0]):+.1f} deg at {np.rad2deg(problem.x0[1]):+.1f} deg/s")
 
     ax = axes[0, 1]
     lim = problem.limits
     for i, name in enumerate(names):
         ax.plot(t, np.rad2deg(solution.xs[:, 2 + i]), color=colors[i], label=name)
-        for bound in (lim.joint_lower[i], lim.joint_upper[i]):
-            ax.axhline(np.rad2deg(bound), ls="--", lw=0.8, color=colors[i])
+    _bounds(ax, np.rad2deg(np.stack([lim.joint_lower, lim.joint_upper], axis=1)), names, colors, "--")
     ax.set(ylabel="joint angle [deg]")
     ax.legend(fontsize=8)
 
@@ -56,8 +59,7 @@ def solution_figure(solution: Solution) -> Figure:
     tau = solution.motor_torques
     for i, name in enumerate(names):
         ax.step(t[:-1], tau[:, i], where="post", color=colors[i], label=name)
-        ax.axhline(lim.torque[i] / 2, ls="--", lw=0.8, color=colors[i])
-        ax.axhline(-lim.torque[i] / 2, ls="--", lw=0.8, color=colors[i])
+    _bounds(ax, np.stack([-lim.torque / 2, lim.torque / 2], axis=1), names, colors, "--")
     ax.set(ylabel="motor torque [N m]")
     ax.legend(fontsize=8)
 
@@ -80,12 +82,10 @@ def solution_figure(solution: Solution) -> Figure:
     ax.legend(fontsize=8)
 
     ax = axes[1, 2]
-    style = "--" if lim.joint_speed is not None else ":"
-    for i, (name, rate, limit) in enumerate(zip(names, solution.xs[:, JOINT_RATES].T, solution.joint_speed_limits(),
-                                                strict=True)):
+    for i, (name, rate) in enumerate(zip(names, solution.xs[:, JOINT_RATES].T, strict=True)):
         ax.plot(t, rate, color=colors[i], label=name)
-        for bound in (-limit, limit):
-            ax.axhline(bound, ls=style, lw=0.8, color=colors[i])
+    speed = solution.joint_speed_limits()
+    _bounds(ax, np.stack([-speed, speed], axis=1), names, colors, "--" if lim.joint_speed is not None else ":")
     ax.set(ylabel="joint speed [rad/s]", title="speed limits: " + ("bounded" if lim.joint_speed is not None
                                                                    else "the URDF's, not bounded"))
     ax.legend(fontsize=8)
@@ -94,6 +94,24 @@ def solution_figure(solution: Solution) -> Figure:
         ax.set(xlabel="time [s]")
         ax.tick_params(labelbottom=True)
     return fig
+
+
+def _bounds(ax: object, bounds: np.ndarray, names: tuple[str, ...], colors: list[str], style: str) -> None:
+    """Lines at each joint's bounds (rows of ``bounds``), in its colour; gray and named where joints share one."""
+    joints_at: dict[float, list[int]] = {}
+    for joint, values in enumerate(bounds):
+        for value in values:
+            if np.isfinite(value):
+                joints_at.setdefault(float(np.round(value, 9)), []).append(joint)
+    for value, joints in joints_at.items():
+        shared = sorted(set(joints))
+        if len(shared) == 1:
+            ax.axhline(value, ls=style, lw=0.8, color=colors[shared[0]])
+            continue
+        ax.axhline(value, ls=style, lw=0.8, color="gray")
+        label = "all joints" if len(shared) == len(names) else ", ".join(names[j] for j in shared)
+        ax.annotate(label, (0.01, value), xycoords=("axes fraction", "data"), fontsize=7, color="gray",
+                    va="bottom")
 
 
 def plot_solution(solution: Solution, path: str | Path) -> Path:

@@ -16,7 +16,7 @@ from cheetah_ocp.files import to_json
 from cheetah_ocp.model import DEFAULT_URDF, load_planar_model
 from cheetah_ocp.ocp_functions import ocp_functions
 from cheetah_ocp.plotting import plot_solution
-from cheetah_ocp.problem import Problem
+from cheetah_ocp.problem import Limits, Problem
 from cheetah_ocp.shooting import solve_shooting
 from cheetah_ocp.trajectory import evaluate, load_solution, save_solution
 
@@ -470,3 +470,28 @@ def test_a_file_holds_its_models_numbers(solution, saved, tmp_path):
     _with_meta(extra, arrays, meta, lambda m: m["model_numbers"].update(spring=[1.0]))
     with pytest.raises(TrajectoryFileError, match=r"other entries .*: spring"):
         load_solution(extra)
+
+
+def test_the_figure_draws_shared_bounds_gray_and_names_the_drop(solution):
+    """The front and hind motors share their torque limits (18 / 26 N m): one gray line each, named; in
+    the collision-free box the joints' angle bounds differ: each in its joint's colour."""
+    from matplotlib.colors import to_hex
+
+    from cheetah_ocp.plotting import solution_figure
+
+    figure = solution_figure(solution)
+    pitch, torque, angles = figure.axes[0], figure.axes[3], figure.axes[1]
+    assert pitch.get_title() == f"{solution.solver}: {solution.status}; drop from +0.0 deg at +0.0 deg/s"
+    levels = sorted(line.get_ydata()[0] for line in torque.lines if line.get_linestyle() == "--")
+    assert levels == [-26.0, -18.0, 18.0, 26.0]
+    assert {to_hex(line.get_color()) for line in torque.lines if line.get_linestyle() == "--"} == {to_hex("gray")}
+    names = sorted(text.get_text() for text in torque.texts)
+    assert names == ["front_hip, hind_hip"] * 2 + ["front_knee, hind_knee"] * 2
+    assert [text.get_text() for text in angles.texts] == ["all joints"] * 2  # the mechanical box: +-2.6 rad for all
+    boxed = dataclasses.replace(solution, problem=dataclasses.replace(
+        solution.problem, limits=Limits.for_model(solution.problem.model, "collision_free")))
+    angles = solution_figure(boxed).axes[1]
+    curves = [line for line in angles.lines if line.get_linestyle() == "-"]
+    bounds = [line for line in angles.lines if line.get_linestyle() == "--"]
+    coloured = {to_hex(line.get_color()) for line in bounds} - {to_hex("gray")}
+    assert coloured <= {to_hex(line.get_color()) for line in curves} and len(coloured) >= 3
