@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Set up a virtual environment from the project's own files and run the whole test suite.
-# torch is pinned to 2.13.0: that is a CPU wheel; an unpinned torch pulls a CUDA build of several GB.
+# torch is pinned to 2.13.0: on the project's machines a CPU wheel (2.13.0+cpu, in the local wheel folder); an
+# unpinned torch pulls a CUDA build of several GB. Elsewhere, install the CPU build first (README.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV=${VENV:-.venv}
