@@ -11,7 +11,7 @@ import pinocchio as pin
 import pytest
 
 from cheetah_ocp.collision import CLEARANCE, SelfCollisionChecker
-from cheetah_ocp.collision_constraints import CollisionConstraints
+from cheetah_ocp.collision_constraints import CollisionConstraints, _Section
 from cheetah_ocp.exceptions import ModelError, ProblemError, SolverError
 from cheetah_ocp.ocp_functions import build_ocp_functions
 from cheetah_ocp.problem import JOINT_BOXES, Limits, Problem, standing_state
@@ -102,14 +102,41 @@ def _body_pair(first: str, second: str) -> tuple[str, str]:
     return tuple(sorted((_body(first), _body(second)), key=order.index))
 
 
-def test_every_pair_is_at_least_its_bound_or_the_clearance_apart(bounds, checker):
-    """Per pair of links: coal's distance >= min(bound of their bodies, clearance), where they do not overlap."""
+@pytest.mark.parametrize("clearance", [CLEARANCE, 0.02])
+def test_every_pair_is_at_least_its_bound_or_the_clearance_apart(clearance, bounds, checker):
+    """Per pair of links: coal's distance >= min(bound of their bodies, clearance), where they do not overlap.
+
+    At 20 mm too: which shapes and which slab of a round one count depends on the clearance
+    (shapes farther apart in y than it are left out), which the 5 mm bound alone does not show.
+    """
+    bounds = bounds if clearance == CLEARANCE else CollisionConstraints(clearance=clearance)
     for q in _samples(800, 9):
         b = dict(zip(bounds.pairs, np.asarray(bounds.distance(q)).ravel(), strict=True))
         for (first, second), d in zip(checker.pairs, checker.distances(q), strict=True):
             pair = _body_pair(first, second)
             if d > 0 and pair in b:
-                assert d >= min(b[pair], CLEARANCE) - 1e-9, (q, first, second)
+                assert d >= min(b[pair], clearance) - 1e-9, (q, first, second)
+
+
+def test_signed_distance_of_a_rounded_rectangle():
+    """The signed distance from a section (a rectangle rounded by a radius) to points inside and outside,
+    against the closed form: |max(|p| - h, 0)| + min(max(|p| - h), 0) - r in the rectangle's frame."""
+    rng = np.random.default_rng(0)
+    frames = {1: (0.0, 0.0, 0.0)}  # the joint's frame is the trunk's
+    for _ in range(5):
+        half, radius = rng.uniform(0.005, 0.05, 2), rng.uniform(0.0, 0.01)
+        angle, centre = rng.uniform(-np.pi, np.pi), rng.uniform(-0.05, 0.05, 2)
+        section = _Section(0, 1, tuple(centre), angle, tuple(half), radius, (0.0, 0.0))
+        points = rng.uniform(-0.1, 0.1, (200, 2))
+        c, s = np.cos(angle), np.sin(angle)
+        d = points - centre
+        local = np.stack([c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1]], axis=1)  # R(angle)' d
+        excess = np.abs(local) - half
+        expected = (np.linalg.norm(np.maximum(excess, 0.0), axis=1) + np.minimum(excess.max(axis=1), 0.0) - radius)
+        got = [float(ca.evalf(CollisionConstraints._signed_distance(section, frames, (ca.DM(x), ca.DM(z)))))
+               for x, z in points]
+        assert (expected < 0).any() and (expected > 0).any()
+        np.testing.assert_allclose(got, expected, rtol=0, atol=2e-6)  # the square root's guard, 1e-6
 
 
 def test_bounds_between_legs_are_within_a_few_mm_of_coal(bounds, checker):

@@ -68,6 +68,31 @@ def test_rigid_body_matches_pinocchio(variant_model):
                                    rtol=0, atol=1e-9)
 
 
+def test_rigid_body_matches_pinocchio_on_a_random_chain():
+    """aba, rnea, crba on a chain of every joint type the module takes (revolute and prismatic about
+    the axes and unaligned), with random placements, inertias and armature: the package's two models
+    place every joint without rotation, so a placement's rotation or order would not show there."""
+    rng = np.random.default_rng(1)
+    pin.seed(1)
+    model = pin.Model()
+    joints = [pin.JointModelRX(), pin.JointModelPY(), pin.JointModelRevoluteUnaligned(*rng.normal(size=3)),
+              pin.JointModelPrismaticUnaligned(*rng.normal(size=3)), pin.JointModelRZ(), pin.JointModelPX()]
+    parent = 0
+    for k, joint in enumerate(joints):
+        parent = model.addJoint(parent, joint, pin.SE3.Random(), f"j{k}")
+        model.appendBodyToJoint(parent, pin.Inertia.Random(), pin.SE3.Random())
+    model.armature = rng.uniform(0.0, 0.1, model.nv)
+    data = model.createData()
+    rigid = RigidBodyDynamics(model)
+    for _ in range(N_STATES):
+        q, v = rng.uniform(-2.0, 2.0, model.nq), rng.uniform(-3.0, 3.0, model.nv)
+        tau, a = rng.uniform(-5.0, 5.0, model.nv), rng.uniform(-5.0, 5.0, model.nv)
+        np.testing.assert_allclose(_vec(rigid.aba(q, v, tau)), pin.aba(model, data, q, v, tau), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(_vec(rigid.rnea(q, v, a)), pin.rnea(model, data, q, v, a), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(np.asarray(rigid.crba(q)), _symmetric(pin.crba(model, data, q)),
+                                   rtol=0, atol=1e-9)
+
+
 def test_free_fall_matches_pinocchio(variant_model, dynamics):
     """f's pitch and joint accelerations equal pinocchio.aba's under gravity, at any root
     position, translational velocity and pitch: in uniform gravity only the COM feels it."""

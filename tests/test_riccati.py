@@ -62,3 +62,23 @@ def test_free_stage_flags_an_indefinite_stage():
     inputs, _ = _stage_inputs(np.random.default_rng(12), definite=False)
     pivot = np.asarray(riccati_stage(NX, NU, None)(*inputs, 0.0)[3]).ravel()[0]
     assert not pivot > 0
+
+
+def test_boxed_stage_value_is_its_policys_cost_to_go():
+    """With a regularisation and a box that clamps, the boxed stage (DDP's) returns the value of its own
+    policy on the stage's unregularised quadratic, ``T' Qzz T`` with ``T = [I; K]`` (not of ``Q_uu + reg I``)."""
+    stage = riccati_stage(NX, NU, 6)
+    rng = np.random.default_rng(11)
+    clamped = 0
+    for _ in range(10):
+        inputs, (Vx, Vxx, F, gap, lz, h_diag, curvature) = _stage_inputs(rng)
+        box = np.concatenate([np.full(NU, -0.5), np.full(NU, 0.5)])
+        Qzz = np.diag(h_diag) + curvature + F.T @ Vxx @ F
+        Qz = lz + F.T @ (Vx + Vxx @ gap)
+        V, k, K, _ = (np.asarray(o) for o in stage(*inputs[:-1], box, 0.3))
+        k, V = k.ravel(), V.ravel()
+        clamped += int(np.sum(np.isclose(np.abs(k), 0.5)))
+        T, t = np.vstack([np.eye(NX), K]), np.concatenate([np.zeros(NX), k])
+        np.testing.assert_allclose(V[:NX], T.T @ (Qzz @ t + Qz), rtol=0, atol=1e-10 * np.abs(Qz).max())
+        np.testing.assert_allclose(V[NX:].reshape(NX, NX), T.T @ Qzz @ T, rtol=0, atol=1e-10 * np.abs(Qzz).max())
+    assert clamped > 0  # the box clamps some feedforwards: the boxed formulas are exercised
