@@ -402,8 +402,8 @@ class Problem:
     def structure_fingerprint(self) -> str:
         """``fingerprint`` with the model's numbers: what the solvers built for a problem are kept by.
 
-        Not in trajectory files (their ``fingerprint`` stays comparable across versions; they
-        hold the numbers themselves).
+        Not in trajectory files: their ``fingerprint`` leaves the numbers out (a file holds them
+        itself, ``model_numbers``), so that it does not change with the way they are computed.
         """
         return _digest({"problem": self.fingerprint(), "dynamics_sha256": self.model.dynamics_sha256})
 

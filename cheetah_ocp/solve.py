@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cheetah_ocp.checks import one_line
 from cheetah_ocp.ddp import DDPOptions
 from cheetah_ocp.exceptions import CheetahOcpError, GuessError, SolverFailedError, TrajectoryFileError
 from cheetah_ocp.files import to_json
@@ -386,8 +387,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _error(message: object) -> None:
     r"""Print ``error: message`` on stderr, on one line (a newline in a file name is shown as ``\n``)."""
-    text = str(message).replace("\r", "\\r").replace("\n", "\\n")
-    print(f"error: {text}", file=sys.stderr)
+    print(f"error: {one_line(message)}", file=sys.stderr)
 
 
 def _text(path: Path) -> str:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import zipfile
 import zlib
 from collections.abc import Iterator
@@ -21,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cheetah_ocp.checks import check_count, is_json_number
+from cheetah_ocp.checks import check_count, is_json_number, one_line
 from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import CheetahOcpError, TrajectoryFileError
 from cheetah_ocp.files import atomic_write, to_json
@@ -279,8 +280,12 @@ def _packaged_in_place_of(saved_urdf: str) -> bool:
     The package's URDF is then read in its place; the fingerprint, which hashes the URDF's
     content, says whether it is the same robot.
     """
-    saved = Path(saved_urdf)
-    return not saved.is_file() and saved.name == DEFAULT_URDF.name and DEFAULT_URDF.is_file()
+    return _missing(saved_urdf) and Path(saved_urdf).name == DEFAULT_URDF.name and DEFAULT_URDF.is_file()
+
+
+def _missing(saved_urdf: str) -> bool:
+    """Whether nothing is at a file's URDF path here (a name too long, or unreadable, counts as nothing)."""
+    return bool(saved_urdf) and not os.path.lexists(saved_urdf)
 
 
 def load_solution(path: str | Path, model: PlanarModel | None = None) -> Solution:
@@ -319,27 +324,31 @@ def load_solution(path: str | Path, model: PlanarModel | None = None) -> Solutio
         spec = _entry(path, meta, "problem", dict)
         fingerprint = _entry(path, meta, "fingerprint", str)
         saved_urdf = spec.get("model", {}).get("urdf") if isinstance(spec.get("model"), dict) else None
+        if version == 1 and not isinstance(saved_urdf, str):  # its fingerprint hashed that path
+            raise TrajectoryFileError(f"{path}: malformed meta 'problem' (model.urdf must be a file name, "
+                                      f"got {_shown(saved_urdf)})")
         packaged = model is None and isinstance(saved_urdf, str) and _packaged_in_place_of(saved_urdf)
         if packaged:
             spec = {**spec, "model": {**spec["model"], "urdf": str(DEFAULT_URDF)}}
-        elif model is None and isinstance(saved_urdf, str) and not Path(saved_urdf).is_file():
-            raise TrajectoryFileError(f"{path}: its URDF {saved_urdf} is not on this machine "
+        elif model is None and isinstance(saved_urdf, str) and _missing(saved_urdf):
+            raise TrajectoryFileError(f"{path}: its URDF {one_line(saved_urdf)} is not on this machine "
                                       "(load_solution(path, model=...) takes the model)")
         try:
             problem = problem_from_dict(spec, model)
         except CheetahOcpError as exc:
             reason = " ".join(str(exc).split())  # on one line, though it may quote an array
             raise TrajectoryFileError(f"{path}: malformed meta 'problem' ({reason})") from None
-        expected = problem.fingerprint(urdf_path=saved_urdf if version == 1 and isinstance(saved_urdf, str) else None)
+        expected = problem.fingerprint(urdf_path=saved_urdf if version == 1 else None)
         if expected != fingerprint:
             if model is not None:
                 cause = "the model given is not the one it was saved with, or its URDF changed"
             elif packaged:
-                cause = (f"the package's URDF {DEFAULT_URDF}, read in place of {saved_urdf} (not on this machine), "
-                         "is not the one it was saved with (load_solution(path, model=...) takes the model)")
+                cause = (f"the package's URDF {DEFAULT_URDF}, read in place of {one_line(saved_urdf)} (not on this "
+                         "machine), is not the one it was saved with (load_solution(path, model=...) takes the model)")
             else:
-                cause = (f"its URDF {problem.model.urdf} changed since it was saved, meta 'problem' was edited, or "
-                         "the model was built with another SagittalSpec (load_solution(path, model=...) takes it)")
+                cause = (f"its URDF {one_line(problem.model.urdf)} changed since it was saved, meta 'problem' was "
+                         "edited, or the model was built with another SagittalSpec (load_solution(path, model=...) "
+                         "takes it)")
             raise TrajectoryFileError(
                 f"{path}: the file's problem no longer matches the one it was saved with (fingerprint "
                 f"{expected}, saved {_shown(fingerprint)}): {cause}")

@@ -32,10 +32,7 @@ def solution(planar_model):
 @pytest.fixture(scope="module")
 def saved(solution, tmp_path_factory):
     """The arrays and the meta dict of ``solution`` as ``save_solution`` writes them."""
-    path = save_solution(solution, tmp_path_factory.mktemp("saved") / "drop.npz")
-    with np.load(path) as data:
-        arrays = {key: data[key] for key in data.files}
-    return arrays, json.loads(str(arrays["meta"]))
+    return _arrays_and_meta(save_solution(solution, tmp_path_factory.mktemp("saved") / "drop.npz"))
 
 
 def _strict_json(text):
@@ -47,6 +44,13 @@ def _strict_json(text):
 
 def _with(path, arrays, **changes):
     np.savez(path, **{**arrays, **changes})
+
+
+def _arrays_and_meta(path):
+    """The arrays of a saved file and its meta, parsed."""
+    with np.load(path) as data:
+        arrays = {key: data[key] for key in data.files}
+    return arrays, json.loads(str(arrays["meta"]))
 
 
 def _with_meta(path, arrays, meta, edit):
@@ -189,6 +193,15 @@ MALFORMED = {
                                              "'meta' announces 1000001 characters, more than the 1000000"),
     "multipliers too many": (lambda p, a, m: _with(p, a, duals_0=np.zeros(1101)),
                              "'duals_0' has shape (1101,), more than 1100 multipliers (100 a node)"),
+    "URDF path too long": (lambda p, a, m: _with_meta(p, a, m, lambda meta: meta["problem"]["model"].update(
+        urdf="/x/" + "a" * 5000 + "/robot.urdf")), "/robot.urdf is not on this machine"),
+    "URDF path with a line break": (lambda p, a, m: _with_meta(p, a, m, lambda meta: meta["problem"]["model"].update(
+        urdf="/gone/my\ncheckout/robot.urdf")), "its URDF /gone/my\\ncheckout/robot.urdf is not on this machine"),
+    "URDF path a directory": (lambda p, a, m: _with_meta(p, a, m, lambda meta: meta["problem"]["model"].update(
+        urdf=str(p.parent))), "malformed meta 'problem' ("),
+    "format 1 without model.urdf": (lambda p, a, m: _with_meta(p, a, m, lambda meta: (
+        meta.update(format_version=1), meta["problem"]["model"].pop("urdf"))),
+        "malformed meta 'problem' (model.urdf must be a file name, got null)"),
 }
 
 
@@ -201,6 +214,14 @@ def test_malformed_file_is_a_one_line_trajectory_file_error(case, saved, tmp_pat
         load_solution(path)
     text = str(info.value)
     assert text.startswith(f"{path}: ") and message in text and "\n" not in text
+
+
+def test_a_format_1_file_without_its_urdf_path_is_refused_with_a_model_too(saved, tmp_path):
+    """Its fingerprint hashed that path: without it the file cannot be checked, whichever model is given."""
+    path = tmp_path / "bad.npz"
+    _with_meta(path, *saved, lambda meta: (meta.update(format_version=1), meta["problem"]["model"].update(urdf=5)))
+    with pytest.raises(TrajectoryFileError, match=r"malformed meta 'problem' \(model.urdf must be a file name, got 5"):
+        load_solution(path, model=load_planar_model("hardware"))
 
 
 def test_a_name_too_long_is_a_one_line_trajectory_file_error(tmp_path):
@@ -264,6 +285,11 @@ def test_a_file_of_another_checkout_loads_with_the_packages_urdf(solution, tmp_p
     assert loaded.problem.fingerprint() == solution.problem.fingerprint()
     np.testing.assert_array_equal(loaded.xs, solution.xs)
     np.testing.assert_array_equal(loaded.us, solution.us)
+    # a path this machine cannot even look up (too long) is not here either
+    arrays, meta = _arrays_and_meta(path)
+    meta["problem"]["model"]["urdf"] = "/x/" + "a" * 5000 + "/mini_cheetah.urdf"
+    _with(tmp_path / "long.npz", arrays, meta=np.array(json.dumps(meta)))
+    assert load_solution(tmp_path / "long.npz").problem.model.urdf == DEFAULT_URDF
 
     renamed = dataclasses.replace(solution.problem, model=_copied_model(checkout, "robot.urdf"))
     path = save_solution(dataclasses.replace(solution, problem=renamed), tmp_path / "renamed.npz")
