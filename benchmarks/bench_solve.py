@@ -32,7 +32,7 @@ import numpy as np
 
 from cheetah_ocp.guesses import shifted
 from cheetah_ocp.interior_point import InteriorPointOptions
-from cheetah_ocp.ocp_functions import ocp_functions
+from cheetah_ocp.ocp_functions import horizon_map, ocp_functions
 from cheetah_ocp.problem import Limits, Problem
 from cheetah_ocp.riccati import Buffered
 from cheetah_ocp.shooting import ShootingOptions, shooting_nlp
@@ -72,16 +72,19 @@ def _timings(stats: dict) -> dict[str, float]:
     return total
 
 
-def machine_speed(problem: Problem, calls: int = 200) -> tuple[float, float]:
-    """The fastest and the median time [ms] of the compiled RK4 Jacobian over the horizon, one thread.
+def machine_speed(problem: Problem, threads: int, calls: int = 200) -> tuple[float, float]:
+    """The fastest and the median time [ms] of the compiled RK4 Jacobian over the horizon, on ``threads``.
 
     A fixed amount of compiled work, measured with the solves: on this shared 2-core machine
-    the same code runs 20-50 % slower in a busy hour than in a quiet one, and this figure
-    shows which kind of hour a table comes from: the median grows with the load first (2026-12-22,
-    a busy hour: fastest 2.61-2.64 ms, median 2.6-3.1 ms).
+    the same code runs 20-50 % slower in a busy hour than in a quiet one, and these figures
+    show which kind of hour a table comes from. On one thread they stay near their best
+    while the second core is taken by the neighbours (2026-12-22, an afternoon: fastest
+    2.58-2.64 ms, median 2.6-3.1 ms, while the solves took 30-70 % longer than at noon); on
+    two threads they show it.
     """
     N, nx, nu = problem.N, problem.nx, problem.nu
-    jacobian = Buffered(ocp_functions(problem).step_jac.map(N), [(N, nx), (N, nu)], [(N, nx), (N, nx + nu, nx)])
+    jacobian = Buffered(horizon_map(ocp_functions(problem).step_jac, N, threads), [(N, nx), (N, nu)],
+                        [(N, nx), (N, nx + nu, nx)])
     xs, us = np.tile(problem.x0, (N, 1)), np.zeros((N, nu))
     times = []
     for _ in range(calls):
@@ -107,7 +110,7 @@ def main() -> None:
     args = parser.parse_args()
 
     rows = []
-    speeds = [machine_speed(Problem())]
+    speeds = [[machine_speed(Problem(), threads) for threads in (1, args.threads)]]
     for name in args.configs:
         backend, box, start_from = CONFIGS[name]
         base = Problem()
@@ -134,7 +137,7 @@ def main() -> None:
                 rows.append((name, pitch, kind, last.converged, last.iterations, t, call,
                              t / max(last.iterations, 1), last.cost, np.rad2deg(last.final_pitch),
                              1e3 * last.min_link_distance, _timings(last.stats)))
-    speeds.append(machine_speed(Problem()))
+    speeds.append([machine_speed(Problem(), threads) for threads in (1, args.threads)])
     header = (f"{'config':<16}{'pitch':>7}{'start':>11}{'conv':>6}{'iter':>6}{'time s':>9}{'call s':>8}"
               f"{'ms/iter':>9}{'cost':>11}{'final deg':>10}{'min dist mm':>12}")
     print(header)
@@ -159,8 +162,10 @@ def main() -> None:
     for config, pitch, kind, *_, timings in rows:
         parts = ", ".join(f"{name} {value:.2f}" for name, value in sorted(timings.items(), key=lambda kv: -kv[1]))
         print(f"  {config} {pitch:+.0f} {kind}: {parts}")
-    print("machine speed, the compiled RK4 Jacobian of 500 stages on one thread (before / after the solves): "
-          + " / ".join(f"fastest {fastest:.2f} ms, median {median:.2f} ms" for fastest, median in speeds))
+    for when, (one, both) in zip(("before", "after"), speeds, strict=True):
+        print(f"machine speed {when} the solves, the compiled RK4 Jacobian of 500 stages: on one thread fastest "
+              f"{one[0]:.2f} ms, median {one[1]:.2f} ms; on {args.threads} fastest {both[0]:.2f} ms, median "
+              f"{both[1]:.2f} ms")
     print("reference (issue, same machine kind): straightforward CasADi+Ipopt 36-44 s cold, 4.5 s warm; "
           "Crocoddyl BoxFDDP 17-23 s cold; paper 45-150 s cold, 1-2 s warm")
 
