@@ -274,20 +274,6 @@ def save_solution(solution: Solution, path: str | Path) -> Path:
     return path
 
 
-def _packaged_in_place_of(saved_urdf: str) -> bool:
-    """Whether a file's URDF is missing here and the package's has its name: a file of another checkout.
-
-    The package's URDF is then read in its place; the fingerprint, which hashes the URDF's
-    content, says whether it is the same robot.
-    """
-    return _missing(saved_urdf) and Path(saved_urdf).name == DEFAULT_URDF.name and DEFAULT_URDF.is_file()
-
-
-def _missing(saved_urdf: str) -> bool:
-    """Whether nothing is at a file's URDF path here (a name too long, or unreadable, counts as nothing)."""
-    return bool(saved_urdf) and not os.path.lexists(saved_urdf)
-
-
 def load_solution(path: str | Path, model: PlanarModel | None = None) -> Solution:
     """Read a solution written by ``save_solution``; a null number in ``meta`` reads as NaN.
 
@@ -327,12 +313,16 @@ def load_solution(path: str | Path, model: PlanarModel | None = None) -> Solutio
         if version == 1 and not isinstance(saved_urdf, str):  # its fingerprint hashed that path
             raise TrajectoryFileError(f"{path}: malformed meta 'problem' (model.urdf must be a file name, "
                                       f"got {_shown(saved_urdf)})")
-        packaged = model is None and isinstance(saved_urdf, str) and _packaged_in_place_of(saved_urdf)
-        if packaged:
-            spec = {**spec, "model": {**spec["model"], "urdf": str(DEFAULT_URDF)}}
-        elif model is None and isinstance(saved_urdf, str) and _missing(saved_urdf):
+        # Nothing at the URDF's path here (a file of another checkout; a name too long to look up
+        # counts as nothing): the package's URDF of that name is read in its place, and the
+        # fingerprint, which hashes the content, says whether it is the same robot.
+        packaged = (model is None and isinstance(saved_urdf, str) and saved_urdf != ""
+                    and not os.path.lexists(saved_urdf))
+        if packaged and Path(saved_urdf).name != DEFAULT_URDF.name:
             raise TrajectoryFileError(f"{path}: its URDF {one_line(saved_urdf)} is not on this machine "
                                       "(load_solution(path, model=...) takes the model)")
+        if packaged:
+            spec = {**spec, "model": {**spec["model"], "urdf": str(DEFAULT_URDF)}}
         try:
             problem = problem_from_dict(spec, model)
         except CheetahOcpError as exc:

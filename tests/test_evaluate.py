@@ -42,10 +42,8 @@ def _checked(problem, xs, us, functions):
 
 def _rollout(functions, x0, steps):
     """States (steps + 1, 10) of a zero-torque RK4 rollout from x0."""
-    xs = [np.asarray(x0, dtype=float)]
-    for _ in range(steps):
-        xs.append(np.asarray(functions.step(xs[-1], np.zeros(4))).ravel())
-    return np.array(xs)
+    rolled = np.asarray(functions.step.mapaccum(steps)(x0, np.zeros((4, steps)))).T
+    return np.vstack([x0, rolled])
 
 
 def _momenta(model, qs, vs):
