@@ -62,10 +62,10 @@ def _machine_id() -> str:
     return platform.machine() + "".join(sorted(set(lines)))
 
 
-def compiled_libraries(sources: list[tuple[Path, str]], flags: tuple[str, ...] = DEFAULT_FLAGS) -> list[Path]:
+def compiled_libraries(sources: list[tuple[Path, str]]) -> list[Path]:
     """Compile generated C files (path, library name prefix) to shared libraries in the cache; their paths.
 
-    Each library is named by the hash of its source, flags and compiler, and is written
+    Each library is named by the hash of its source, the flags (``DEFAULT_FLAGS``) and the compiler, and is written
     atomically, so concurrent or interrupted builds never leave a broken file. Those not
     yet built are compiled concurrently, one compiler process each: the default problem's
     four libraries (``ocp_functions``) took 155 s from an empty cache on two cores, against
@@ -80,7 +80,7 @@ def compiled_libraries(sources: list[tuple[Path, str]], flags: tuple[str, ...] =
         raise FileNotFoundError("no C compiler (gcc or cc) on the PATH")
     libraries = []
     for source, name in sources:
-        key = "\n".join([source.read_text(), " ".join(flags), cc, _machine_id()])
+        key = "\n".join([source.read_text(), " ".join(DEFAULT_FLAGS), cc, _machine_id()])
         libraries.append(cache_dir() / f"{name}_{hashlib.sha256(key.encode()).hexdigest()[:16]}.so")
     failures = []
     with contextlib.ExitStack() as stack:
@@ -91,7 +91,7 @@ def compiled_libraries(sources: list[tuple[Path, str]], flags: tuple[str, ...] =
                 continue
             library.parent.mkdir(parents=True, exist_ok=True)
             partial = library.with_suffix(f".{os.getpid()}.tmp")
-            command = [cc, *flags, "-fPIC", "-shared", str(source), "-o", str(partial)]
+            command = [cc, *DEFAULT_FLAGS, "-fPIC", "-shared", str(source), "-o", str(partial)]
             log = stack.enter_context(tempfile.TemporaryFile())  # not a pipe, which long output would fill
             running.append((subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT), log, partial, library))
         while running:  # each library moved into place once built; the first failure raised at the end
@@ -120,15 +120,15 @@ def _stop(running: list) -> None:
         partial.unlink(missing_ok=True)
 
 
-def compiled_library(source: Path, name: str, flags: tuple[str, ...] = DEFAULT_FLAGS) -> Path:
+def compiled_library(source: Path, name: str) -> Path:
     """``compiled_libraries`` of one generated C file."""
-    return compiled_libraries([(source, name)], flags)[0]
+    return compiled_libraries([(source, name)])[0]
 
 
 Groups = list[tuple[list[ca.Function], str]]
 
 
-def _generated_libraries(groups: Groups, flags: tuple[str, ...]) -> list[Path]:
+def _generated_libraries(groups: Groups) -> list[Path]:
     """The C of each group generated and compiled (``compiled_libraries``): the libraries' paths."""
     with tempfile.TemporaryDirectory() as tmp:
         sources = []
@@ -137,7 +137,7 @@ def _generated_libraries(groups: Groups, flags: tuple[str, ...]) -> list[Path]:
             for function in functions:
                 generator.add(function)
             sources.append((Path(generator.generate(tmp + os.sep)), name))
-        return compiled_libraries(sources, flags)
+        return compiled_libraries(sources)
 
 
 def _loaded(names: list[str], library: Path) -> list[ca.Function]:
@@ -148,12 +148,11 @@ def _no_compiler_warning() -> None:
     warnings.warn("no C compiler found: CasADi Functions run in the virtual machine (slower)", stacklevel=3)
 
 
-def compile_libraries(groups: Groups, flags: tuple[str, ...] = DEFAULT_FLAGS) -> list[list[ca.Function]]:
+def compile_libraries(groups: Groups) -> list[list[ca.Function]]:
     """Compile groups of CasADi Functions to C, a library per group (concurrently), or load them from the cache.
 
     Args:
         groups: (Functions with distinct names, library name prefix) per library.
-        flags: C compiler flags.
 
     Returns:
         Per group, external Functions in the same order, or the inputs when no compiler exists.
@@ -161,7 +160,7 @@ def compile_libraries(groups: Groups, flags: tuple[str, ...] = DEFAULT_FLAGS) ->
     if compiler() is None:
         _no_compiler_warning()
         return [functions for functions, _ in groups]
-    libraries = _generated_libraries(groups, flags)
+    libraries = _generated_libraries(groups)
     return [_loaded([f.name() for f in functions], library)
             for (functions, _), library in zip(groups, libraries, strict=True)]
 
@@ -184,8 +183,8 @@ def _package_digest() -> str:
 _PACKAGE_DIGEST = _package_digest()
 
 
-def _record_path(spec: dict, flags: tuple[str, ...], cc: str) -> Path:
-    key = json.dumps({"spec": spec, "package": _PACKAGE_DIGEST, "flags": flags, "cc": cc,
+def _record_path(spec: dict, cc: str) -> Path:
+    key = json.dumps({"spec": spec, "package": _PACKAGE_DIGEST, "flags": DEFAULT_FLAGS, "cc": cc,
                       "machine": _machine_id()}, sort_keys=True)
     return cache_dir() / f"record_{hashlib.sha256(key.encode()).hexdigest()[:16]}.json"
 
@@ -219,8 +218,7 @@ def _write_record(path: Path, record: dict) -> None:
 Part = tuple[dict, Callable[[], tuple[Groups, dict]]]
 
 
-def compiled_parts(parts: list[Part],
-                   flags: tuple[str, ...] = DEFAULT_FLAGS) -> list[tuple[list[list[ca.Function]], dict]]:
+def compiled_parts(parts: list[Part]) -> list[tuple[list[list[ca.Function]], dict]]:
     """Each part's Functions compiled (``compile_libraries``), loaded from its record when there is one.
 
     A part is ``(spec, build)``: ``spec`` (JSON) names what it is built from; ``build()``
@@ -237,12 +235,12 @@ def compiled_parts(parts: list[Part],
     if cc is None:
         _no_compiler_warning()
         return made_parts(parts, compiled=False)
-    paths = [_record_path(spec, flags, cc) for spec, _ in parts]
+    paths = [_record_path(spec, cc) for spec, _ in parts]
     found = [_recorded(path) for path in paths]
     missing = [k for k, done in enumerate(found) if done is None]
     built = {k: parts[k][1]() for k in missing}
     groups = [group for k in missing for group in built[k][0]]
-    libraries = iter(_generated_libraries(groups, flags) if groups else [])
+    libraries = iter(_generated_libraries(groups) if groups else [])
     for k in missing:
         part_groups, notes = built[k]
         made = [(functions, next(libraries)) for functions, _ in part_groups]
@@ -252,19 +250,17 @@ def compiled_parts(parts: list[Part],
     return found
 
 
-def compile_functions(functions: list[ca.Function], name: str,
-                      flags: tuple[str, ...] = DEFAULT_FLAGS) -> list[ca.Function]:
+def compile_functions(functions: list[ca.Function], name: str) -> list[ca.Function]:
     """``compile_libraries`` of one group: the Functions compiled to C (loaded from the cache when already built).
 
     Args:
         functions: CasADi Functions with distinct names.
         name: library name prefix.
-        flags: C compiler flags.
 
     Returns:
         External Functions in the same order, or the inputs when no compiler exists.
     """
-    return compile_libraries([(functions, name)], flags)[0]
+    return compile_libraries([(functions, name)])[0]
 
 
 def made_parts(parts: list[Part], compiled: bool) -> list[tuple[list[list[ca.Function]], dict]]:

@@ -51,9 +51,16 @@ from cheetah_ocp.checks import check_choice, check_count, check_flags, check_non
 from cheetah_ocp.codegen import compiled_mapaccums
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.guesses import REPAIR_MARGIN, check_clear_start, check_repair_depth, checked_guess, repaired
-from cheetah_ocp.ocp_functions import OcpFunctions, check_functions, horizon_map, ocp_functions, upper_triangle
+from cheetah_ocp.ocp_functions import (
+    OcpFunctions,
+    block_entries,
+    check_functions,
+    horizon_map,
+    ocp_functions,
+    upper_triangle,
+)
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
-from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
+from cheetah_ocp.riccati import Buffered, backward_sweep, buffered_sweeps, model_stage, riccati_stage
 from cheetah_ocp.trajectory import Solution, evaluate
 
 DDPHessian = Literal["gauss_newton", "exact"]
@@ -70,7 +77,7 @@ class DDPOptions:
     Attributes:
         max_iter: iteration cap (one backward pass and one line search each).
         tol: stopping tolerance on the model's expected decrease of a full step,
-            relative to ``1 + |cost|``.
+            relative to ``1 + |merit|`` (the cost with the barriers).
         defect_tol: largest gap ``|F(x_k, u_k) - x_{k+1}|`` at convergence [rad, rad/s].
         mu_init: initial barrier weight, from scratch [cost / s].
         mu_warm: initial barrier weight when a guess is given [cost / s].
@@ -79,7 +86,8 @@ class DDPOptions:
             ``mu <- max(mu_final, min(mu_factor mu, mu^1.5))``.
         mu_kappa: the barrier weight is decreased once the expected decrease is
             below ``mu_kappa`` times the barrier's duality measure, ``mu`` times the
-            weighted number of bounds ``(8 + nc) (T + 1)``. None: 10 for the relaxed
+            weighted number of bounds ``(2 b + nc) (T + 1)``, b the state's bounded entries
+            (the 4 joint angles, and with speed bounds the 4 joint rates too). None: 10 for the relaxed
             joint barrier alone, 0.1 with the self-collision log barrier (measured:
             with 10 the DDP stopped 1.1 % above Ipopt's optimum on a drop where the
             constraint is active, with 0.1 it reached it).
@@ -284,7 +292,7 @@ class _DDPSolver:
         self.problem, self.functions, self.options = problem, functions, options
         N = problem.N
         self.nx, self.nu = nx, nu = problem.nx, problem.nu
-        self.nz = nz = nx + nu
+        nz = nx + nu
         n_upper = nz * (nz + 1) // 2
 
         self._jac = Buffered(horizon_map(functions.step_jac, N, options.threads), [(N, nx), (N, nu)],
@@ -299,10 +307,7 @@ class _DDPSolver:
         self._block = problem.state_bounds()[0]  # the state entries of the joint (and speed) barrier
         self._bounded = np.arange(nx)[self._block]
         self._upper = upper_rows, upper_cols = upper_triangle(nz)  # as step_hess returns it
-        first, stop = JOINT_ANGLES.start, JOINT_ANGLES.stop
-        joint_entries = (upper_rows >= first) & (upper_cols < stop)  # rows <= cols: both joint angles
-        self._joint_upper = (np.flatnonzero(joint_entries), upper_rows[joint_entries] - first,
-                             upper_cols[joint_entries] - first)
+        self._joint_upper = block_entries(nz, JOINT_ANGLES)
         nc = functions.nc
         self._collision = (Buffered(functions.collision_jac.map(N + 1), [(N + 1, nu)], [(N + 1, nc), (N + 1, nu, nc)])
                            if nc else None)
@@ -369,7 +374,7 @@ class _DDPSolver:
         start = time.perf_counter()
         self.counts["backward_passes"] += 1
         problem, fns = self.problem, self.functions
-        N, nx = problem.N, self.nx
+        N = problem.N
         _, bar_grad, bar_hess = joint_barrier(problem, it.xs, mu, self.options.barrier_delta * mu)
         col_grad, col_hess = self.collision_barrier_derivatives(it.xs, mu)
         lz = fns.running_grad(it.xs[:-1], it.us)
@@ -389,19 +394,13 @@ class _DDPSolver:
             hess = (self._zero_curvature if hess is None else hess).copy()
             hess[:, entries] += col_hess[:-1, rows, cols]
         box = np.hstack([-self.torque - it.us, self.torque - it.us])
-        V_rev, k_rev, K_rev, flags = self._riccati(
-            np.concatenate([lx_final, Hxx_final.ravel()]), it.jac_t[::-1], it.gaps[::-1], lz[::-1], h_diag[::-1],
-            self._zero_curvature if hess is None else hess[::-1], box[::-1], reg)
+        lq = backward_sweep(self._riccati, lx_final, Hxx_final, it.jac_t, it.gaps, lz, h_diag,
+                            self._zero_curvature if hess is None else hess, box, reg)
         self.timers["backward"] += time.perf_counter() - start
-        if not np.all(flags[:, 0] > 0) or not np.all(np.isfinite(V_rev)):
+        if lq is None:
             return None
-        Vx = np.empty((N + 1, nx))
-        Vxx = np.empty((N + 1, nx, nx))
-        Vx[N], Vxx[N] = lx_final, Hxx_final
-        Vx[:N] = V_rev[::-1, :nx]
-        Vxx[:N] = V_rev[::-1, nx:].reshape(N, nx, nx)
-        return _Policy(k=k_rev[::-1].copy(), K_t=K_rev[::-1].copy(), Vx=Vx, Vxx=Vxx, lz=lz, h_diag=h_diag,
-                       hess=hess, lx_final=lx_final, Hxx_final=Hxx_final, box_residual=float(flags[:, 1].max()))
+        return _Policy(k=lq.k, K_t=lq.K_t, Vx=lq.Vx, Vxx=lq.Vxx, lz=lz, h_diag=h_diag, hess=hess, lx_final=lx_final,
+                       Hxx_final=Hxx_final, box_residual=lq.box_residual)
 
     def model(self, it: _Iterate, policy: _Policy) -> tuple[float, float]:
         """The LQ model's change of cost along the step of length alpha: ``alpha g1 + alpha^2 g2 / 2``.
@@ -485,7 +484,6 @@ def solve_ddp(
     if functions is None:
         functions = ocp_functions(problem, compiled)
     check_functions(problem, functions)
-    nu = problem.nu
     if guess is None:
         xs, us = problem.cold_start_guess()
         mu = options.mu_init
@@ -517,7 +515,7 @@ def solve_ddp(
     merit = solver.merit(it.xs, it.task, mu)
     reg = options.reg_init
     curvature = options.hessian == "exact"  # this iteration uses the dynamics' curvature
-    duality = (2 * nu + functions.nc) * (problem.horizon + 1.0)  # weighted count of bounds
+    duality = (2 * problem.state_bounds()[1].size + functions.nc) * (problem.horizon + 1.0)  # weighted count of bounds
     kappa = options.mu_kappa if options.mu_kappa is not None else (0.1 if functions.nc else 10.0)
     status, converged, iterations = "max_iter", False, 0
     decrement, max_gap, alpha, box_residual = float("nan"), float("nan"), 0.0, float("nan")

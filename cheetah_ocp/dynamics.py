@@ -220,25 +220,13 @@ class FallingCatDynamics:
     """The falling-cat dynamics of a sagittal model as CasADi Functions.
 
     Attributes:
-        rigid_body: RNEA/ABA/CRBA over the full 7-DoF model.
         f: continuous dynamics ``f(x, u) -> xdot`` with ``x = [pitch, pitch rate,
             q (4), qdot (4)]`` ([rad], [rad/s]) and pair torques ``u`` (4) [N m].
         step: one RK4 step ``step(x, u, dt) -> x_next``, dt [s].
     """
 
-    rigid_body: RigidBodyDynamics
     f: ca.Function
     step: ca.Function
-
-    @property
-    def nx(self) -> int:
-        """State dimension (10)."""
-        return self.f.size1_in(0)
-
-    @property
-    def nu(self) -> int:
-        """Input dimension (4)."""
-        return self.f.size1_in(1)
 
 
 def falling_cat_dynamics(planar: PlanarModel) -> FallingCatDynamics:
@@ -268,7 +256,7 @@ def falling_cat_dynamics(planar: PlanarModel) -> FallingCatDynamics:
     xdot = ca.vertcat(pitch_rate, a[2], rates, a[3:])  # d/dt of [pitch, pitch rate, q, qdot]
     f = ca.Function("f", [x, u], [xdot], ["x", "u"], ["xdot"])
     step = ca.Function("rk4_step", [x, u, dt], [rk4(f, x, u, dt)], ["x", "u", "dt"], ["x_next"])
-    return FallingCatDynamics(rigid_body=rigid, f=f, step=step)
+    return FallingCatDynamics(f=f, step=step)
 
 
 def rk4(f: ca.Function, x, u, dt):

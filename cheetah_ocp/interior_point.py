@@ -79,9 +79,16 @@ from cheetah_ocp.guesses import (
     checked_duals,
     repaired_guess,
 )
-from cheetah_ocp.ocp_functions import OcpFunctions, horizon_map, ocp_functions, upper_entries, upper_triangle
+from cheetah_ocp.ocp_functions import (
+    OcpFunctions,
+    block_entries,
+    horizon_map,
+    ocp_functions,
+    upper_entries,
+    upper_triangle,
+)
 from cheetah_ocp.problem import JOINT_ANGLES, Problem
-from cheetah_ocp.riccati import Buffered, buffered_sweeps, model_stage, riccati_stage
+from cheetah_ocp.riccati import Buffered, backward_sweep, buffered_sweeps, model_stage, riccati_stage
 from cheetah_ocp.trajectory import Solution, evaluate
 
 IPHessian = Literal["midpoint", "exact", "gauss_newton"]
@@ -146,8 +153,9 @@ class InteriorPointOptions:
         cost_scale: the objective is multiplied by this (the cost is about 1e3).
         bound_push: slacks start at least this far from zero.
         dual_floor: a warm start's multipliers (``duals``) start at least at this times
-            ``mu_warm / s``, s their slacks: a neighbouring optimum's multipliers of the
-            inequalities away from their bounds are about its final barrier weight over
+            ``mu / s``, mu the start's barrier weight (``mu_warm`` with a guess), s their
+            slacks: a neighbouring optimum's multipliers of the inequalities away from their
+            bounds are about its final barrier weight over
             their slacks, 1e4 times below ``mu_warm``'s, and the Newton system, which weighs
             each by ``lambda / s``, then ignores the barrier's curvature there: full steps
             toward those bounds raise the barrier objective and the filter cuts them. 0 takes
@@ -289,7 +297,7 @@ def _sweeps(nx: int, nu: int, N: int, compiled: bool) -> list[ca.Function]:
     return _SWEEPS[key]
 
 
-_MIDPOINT: dict[tuple[str, float, bool], ca.Function] = {}
+_MIDPOINT: dict[tuple[str, bool], ca.Function] = {}
 
 
 def _midpoint_derivatives(problem: Problem, functions: OcpFunctions, compiled: bool) -> ca.Function:
@@ -501,11 +509,7 @@ class _InteriorPoint:
         # Jacobians of the bound rows w.r.t. the block's variables: [I; -I].
         eye = np.eye(width)
         self.bound_jac = np.vstack([eye, -eye])  # (2 width, width)
-        rows, cols = upper_triangle(self.nz)
-        b0, b1 = self.block.start, self.block.stop
-        joint_entries = (rows >= b0) & (rows < b1) & (cols >= b0) & (cols < b1)
-        self.joint_entries = np.flatnonzero(joint_entries)
-        self.joint_pairs = (rows[joint_entries] - b0, cols[joint_entries] - b0)
+        self.joint_entries, *self.joint_pairs = block_entries(self.nz, self.block)
         self.hess4 = upper_triangle(self.nu)  # the order of collision_hessians's entries
         self.box = np.hstack([np.full((self.N, self.nu), -np.inf), np.full((self.N, self.nu), np.inf)])
         self.screen = _Screen(self.N, self.nu, _margin_lipschitz(functions, self.q_lower, self.q_upper)
@@ -658,8 +662,8 @@ class _InteriorPoint:
         lx_N = lin["grad_N"].copy()
         lx_N[self.block] += joint_grad[-1]
         self.timers["riccati"] += time.perf_counter() - start
-        return {"sigma_u": sigma_u, "sigma_q": sigma_q, "r_u": r_u, "r_q": r_q, "lz_rev": lz[::-1],
-                "torque_diag": sigma_u[:, :nu] + sigma_u[:, nu:], "h_upper_rev": h_upper[::-1],
+        return {"sigma_u": sigma_u, "sigma_q": sigma_q, "r_u": r_u, "r_q": r_q, "lz": lz,
+                "torque_diag": sigma_u[:, :nu] + sigma_u[:, nu:], "h_upper": h_upper,
                 "lx_N": lx_N, "joint_hess_N": joint_hess[-1]}
 
     def newton_step(self, p: _Point, lin: dict, mu: float, delta: float, system: dict) -> dict | None:
@@ -676,19 +680,15 @@ class _InteriorPoint:
         h_diag[:, nx:] += system["torque_diag"]
         Hxx_N = self.scale * fns.terminal_hess + delta * np.eye(nx)
         Hxx_N[self.block, self.block] += system["joint_hess_N"]
-        V_rev, k_rev, K_rev, flags = self.ev.riccati(
-            np.concatenate([lx_N, Hxx_N.ravel()]), lin["jac_t"][::-1], lin["gaps"][::-1], system["lz_rev"],
-            h_diag[::-1], system["h_upper_rev"], self.box, np.zeros(N))
+        lq = backward_sweep(self.ev.riccati, lx_N, Hxx_N, lin["jac_t"], lin["gaps"], system["lz"], h_diag,
+                            system["h_upper"], self.box, 0.0)
         self.counts["riccati_sweeps"] += 1
-        if not (np.all(flags[:, 0] > 0) and np.all(np.isfinite(V_rev))):
+        if lq is None:
             self.timers["riccati"] += time.perf_counter() - start
             return None
-        k, K_t = k_rev[::-1].copy(), K_rev[::-1].copy()
-        dx_next, du = self.ev.model(np.zeros(nx), lin["jac_t"], k, K_t, lin["gaps"])
+        dx_next, du = self.ev.model(np.zeros(nx), lin["jac_t"], lq.k, lq.K_t, lin["gaps"])
         dxs = np.vstack([np.zeros((1, nx)), dx_next])
-        Vx = np.vstack([V_rev[::-1, :nx][1:], lx_N[None]])  # nodes 1..N
-        Vxx = np.concatenate([V_rev[::-1, nx:].reshape(N, nx, nx)[1:], Hxx_N[None]])
-        nu_qp = Vx + (Vxx @ dxs[1:, :, None])[:, :, 0]
+        nu_qp = lq.Vx[1:] + (lq.Vxx[1:] @ dxs[1:, :, None])[:, :, 0]  # nodes 1..N
         d_block = dxs[1:, self.block]
         ds_u = np.hstack([du, -du]) + r_u
         ds_q = (J_q @ d_block[:, :, None])[:, :, 0] + r_q

@@ -154,6 +154,19 @@ def upper_triangle(n: int) -> tuple[np.ndarray, np.ndarray]:
     return rows[order], cols[order]
 
 
+def block_entries(n: int, block: slice) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where a diagonal block's upper triangle lies in ``upper_triangle(n)``.
+
+    Returns:
+        The indices of its entries in ``upper_triangle(n)``'s order, and their rows and
+        columns within the block, so that ``upper[:, entries] += M[:, rows, cols]`` adds
+        the block matrices M to stage-wise upper triangles.
+    """
+    rows, cols = upper_triangle(n)
+    inside = (rows >= block.start) & (cols < block.stop)  # rows <= cols: both in the block
+    return np.flatnonzero(inside), rows[inside] - block.start, cols[inside] - block.start
+
+
 def upper_entries(matrix: ca.SX | ca.MX, n: int) -> ca.SX | ca.MX:
     """The entries of ``matrix``'s upper triangle in the order of ``upper_triangle(n)``."""
     return ca.vertcat(*[matrix[: j + 1, j] for j in range(n)])

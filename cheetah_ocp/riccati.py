@@ -14,6 +14,8 @@ stage; ``Buffered`` evaluates such Functions in place on numpy arrays.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi as ca
 import numpy as np
 
@@ -230,3 +232,39 @@ def buffered_sweeps(sweep: ca.Function, rollout: ca.Function, nx: int, nu: int,
     return (Buffered(sweep, [(nx + nx * nx,), (N, nz, nx), (N, nx), (N, nz), (N, nz), (N, n_upper), (N, 2 * nu), (N,)],
                      [(N, nx + nx * nx), (N, nu), (N, nx, nu), (N, 2)]),
             Buffered(rollout, [(nx,), (N, nz, nx), (N, nu), (N, nx, nu), (N, nx)], [(N, nx), (N, nu)]))
+
+
+@dataclass(frozen=True)
+class LQSolution:
+    """The backward sweep's result, in stage order: the policy ``du_k = k_k + K_k dx_k`` and the value function."""
+
+    k: np.ndarray  # (N, nu)
+    K_t: np.ndarray  # (N, nx, nu): the gains transposed
+    Vx: np.ndarray  # (N+1, nx): the value function's gradient at nodes 0..N (the terminal cost's at N)
+    Vxx: np.ndarray  # (N+1, nx, nx): its Hessian
+    box_residual: float  # the largest free gradient the box QPs left
+
+
+def backward_sweep(riccati: Buffered, lx_N: np.ndarray, Hxx_N: np.ndarray, jac_t: np.ndarray, gaps: np.ndarray,
+                   lz: np.ndarray, h_diag: np.ndarray, h_upper: np.ndarray, box: np.ndarray,
+                   reg: float | np.ndarray) -> LQSolution | None:
+    """Solve one iteration's LQ problem by ``buffered_sweeps``' backward sweep; None where it is not definite.
+
+    The stages' terms are given in stage order (the sweep runs them reversed): the
+    terminal cost's gradient ``lx_N`` (nx,) and Hessian ``Hxx_N`` (nx, nx), the dynamics'
+    Jacobians transposed ``jac_t`` (N, nz, nx) and gaps (N, nx), the cost's gradients
+    ``lz`` (N, nz), Hessian diagonals ``h_diag`` (N, nz) and upper triangles ``h_upper``
+    (N, nz (nz+1)/2), the feedforwards' box ``[lower, upper]`` (N, 2 nu) and the
+    regularisation of ``Q_uu`` (a number or (N,)). None when a stage's ``Q_uu`` is not
+    definite or the value function is not finite.
+    """
+    V_rev, k_rev, K_rev, flags = riccati(np.concatenate([lx_N, Hxx_N.ravel()]), jac_t[::-1], gaps[::-1], lz[::-1],
+                                         h_diag[::-1], h_upper[::-1], box[::-1], reg)
+    if not (np.all(flags[:, 0] > 0) and np.all(np.isfinite(V_rev))):
+        return None
+    N, nx = gaps.shape
+    Vx, Vxx = np.empty((N + 1, nx)), np.empty((N + 1, nx, nx))
+    Vx[N], Vxx[N] = lx_N, Hxx_N
+    Vx[:N], Vxx[:N] = V_rev[::-1, :nx], V_rev[::-1, nx:].reshape(N, nx, nx)
+    return LQSolution(k=k_rev[::-1].copy(), K_t=K_rev[::-1].copy(), Vx=Vx, Vxx=Vxx,
+                      box_residual=float(flags[:, 1].max()))

@@ -21,31 +21,28 @@ def _relative_configuration(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate([[0.0, 0.0, x[0]], x[2:6]]), np.concatenate([[0.0, 0.0, x[1]], x[6:10]])
 
 
-def full_trajectory(model: PlanarModel, xs: np.ndarray, t: np.ndarray,
-                    com0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def full_trajectory(model: PlanarModel, xs: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Lift 10-state trajectories to the full coordinates of the sagittal model.
 
-    The centre of mass falls freely from ``com0`` (x, z) [m], at rest at t = 0;
-    the root position and velocity follow from it and the shape.
+    The centre of mass falls freely from the origin, at rest at t = 0; the root
+    position and velocity follow from it and the shape.
 
     Args:
         model: the sagittal model.
         xs: states (K, 10) [rad, rad/s].
         t: times (K,) [s], from 0.
-        com0: initial COM position (x, z) [m]; the origin when None.
 
     Returns:
         q (K, 7) and v (K, 7): ``[x, z, pitch, joints]`` [m, rad] and their rates.
     """
     m, data = model.model, model.model.createData()
     g = np.array([m.gravity.linear[0], m.gravity.linear[2]])
-    c0 = np.zeros(2) if com0 is None else np.asarray(com0, float)
     qs, vs = np.empty((len(xs), m.nq)), np.empty((len(xs), m.nv))
     for k, (x, tk) in enumerate(zip(xs, t, strict=True)):
         q, v = _relative_configuration(x)
         pin.centerOfMass(m, data, q, v)
         com_rel, vcom_rel = data.com[0][[0, 2]], data.vcom[0][[0, 2]]
-        q[:2] = c0 + 0.5 * g * tk**2 - com_rel
+        q[:2] = 0.5 * g * tk**2 - com_rel
         v[:2] = g * tk - vcom_rel
         qs[k], vs[k] = q, v
     return qs, vs

@@ -44,7 +44,8 @@ _KEYS = ("t", "q", "v", "x", "u", "meta")
 #: The multipliers' arrays are this prefix and their index.
 _DUALS = "duals_"
 #: Most numbers a file's multiplier array may hold per node (its header is refused beyond): the largest,
-#: the shooting NLP's ``lam_g``, holds 10 dynamics gaps and at most 10 self-collision margins a node.
+#: the interior point's of the state bounds and margins with speed bounds, holds 16 bounds and the
+#: self-collision margins (one per pair of bodies, 6 for the Mini Cheetah) a node.
 _MOST_DUALS_PER_NODE = 100
 
 #: The kinds of value a meta field may be, named for messages; a number may be null (NaN).
@@ -184,7 +185,7 @@ def evaluate(problem: Problem, xs: np.ndarray, us: np.ndarray, functions: OcpFun
             dynamics ``step``, one RK4 step of ``problem.dt`` [s], and the self-collision
             margins ``collision``.
         **report: the solver's fields: cost, status, converged, iterations,
-            solve_time, solver, stats.
+            solve_time, solver, stats, and duals (its multipliers, for warm starts) when it has them.
 
     Returns:
         The ``Solution``; when the trajectory is not finite (a diverged solve, whose backend
