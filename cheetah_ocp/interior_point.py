@@ -1009,45 +1009,41 @@ class _InteriorPoint:
                 break
             margin_curvature = self.margin_curvature(p, lin)
             step = self.regularised_step(p, lin, mu, self.condense(p, lin, mu, margin_curvature))
-            if step is None and restarts < self.options.restarts:
-                restarts, mu, rk4_jacobian = restarts + 1, self.restart(p, lin, mu, filter_), False
-                at_mu = 0
-                continue
-            if step is None:
-                status = "regularisation_limit"
-                break
-            tau = max(0.99, 1 - mu)
-            alpha_max = min(_fraction_to_boundary(p.s_u, step["ds_u"], tau),
-                            _fraction_to_boundary(p.s_q, step["ds_q"], tau))
-            found = self.line_search(p, lin, step, mu, alpha_max, filter_)
-            if found is None and not lin["rk4_jacobian"]:
-                # Near a barrier problem's solution the inexact step need not reduce the
-                # infeasibility: from here on the Newton system takes RK4's Jacobian.
-                rk4_jacobian = True
-                self.counts["midpoint_line_search_failures"] += 1
-                continue  # the same iteration again
-            iterations += 1
-            at_mu += 1
-            if self.hessian != self.options.hessian:
-                self.counts["exact_iterations"] += 1
-            elif self.hessian == "midpoint" and at_mu == self.options.exact_after:
-                self.hessian = "exact"  # a crawl: the midpoint curvature may be too coarse here
-            if found is None:
-                rescue = self.feasibility_step(p, lin, mu, margin_curvature, tau)
-                if rescue is not None:
-                    *found, step = rescue
-                    filter_.reset()
-            if self.options.verbose:
-                print(f"ip {iterations:4d}  f {self.functions.cost(p.xs, p.us):.6e}  "
-                      f"stat {self.errors['stationarity']:.1e}  pr {self.errors['primal']:.1e}  "
-                      f"mu {mu:.1e}  delta {self.delta:.0e}  "
-                      f"alpha {found[0] if found else 0:.2e} / {alpha_max:.2e}")
-            if found is None and restarts < self.options.restarts:
-                restarts, mu, rk4_jacobian = restarts + 1, self.restart(p, lin, mu, filter_), False
-                at_mu = 0
-                continue
-            if found is None:
-                status = "line_search_failed"
+            failure = "regularisation_limit" if step is None else None
+            if step is not None:
+                tau = max(0.99, 1 - mu)
+                alpha_max = min(_fraction_to_boundary(p.s_u, step["ds_u"], tau),
+                                _fraction_to_boundary(p.s_q, step["ds_q"], tau))
+                found = self.line_search(p, lin, step, mu, alpha_max, filter_)
+                if found is None and not lin["rk4_jacobian"]:
+                    # Near a barrier problem's solution the inexact step need not reduce the
+                    # infeasibility: from here on the Newton system takes RK4's Jacobian.
+                    rk4_jacobian = True
+                    self.counts["midpoint_line_search_failures"] += 1
+                    continue  # the same iteration again
+                iterations += 1
+                at_mu += 1
+                if self.hessian != self.options.hessian:
+                    self.counts["exact_iterations"] += 1
+                elif self.hessian == "midpoint" and at_mu == self.options.exact_after:
+                    self.hessian = "exact"  # a crawl: the midpoint curvature may be too coarse here
+                if found is None:
+                    rescue = self.feasibility_step(p, lin, mu, margin_curvature, tau)
+                    if rescue is not None:
+                        *found, step = rescue
+                        filter_.reset()
+                if self.options.verbose:
+                    print(f"ip {iterations:4d}  f {self.functions.cost(p.xs, p.us):.6e}  "
+                          f"stat {self.errors['stationarity']:.1e}  pr {self.errors['primal']:.1e}  "
+                          f"mu {mu:.1e}  delta {self.delta:.0e}  "
+                          f"alpha {found[0] if found else 0:.2e} / {alpha_max:.2e}")
+                failure = "line_search_failed" if found is None else None
+            if failure is not None:  # restart the barrier from mu >= restart_mu while restarts are left
+                if restarts < self.options.restarts:
+                    restarts, mu, rk4_jacobian = restarts + 1, self.restart(p, lin, mu, filter_), False
+                    at_mu = 0
+                    continue
+                status = failure
                 break
             alpha, (p.xs, p.us, p.s_u, p.s_q) = found
             alpha_dual = min(_fraction_to_boundary(p.lam_u, step["dlam_u"], tau),
