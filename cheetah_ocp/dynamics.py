@@ -259,8 +259,8 @@ def falling_cat_dynamics(planar: PlanarModel) -> FallingCatDynamics:
     return FallingCatDynamics(f=f, step=step)
 
 
-def rk4(f: ca.Function, x, u, dt):
-    """One classical RK4 step of ``xdot = f(x, u)`` with u held, as an SX or MX expression.
+def rk4(f: ca.Function, x: ca.SX | ca.MX, u: ca.SX | ca.MX, dt: float | ca.SX | ca.MX) -> ca.SX | ca.MX:
+    """One classical RK4 step of ``xdot = f(x, u)`` with u held, as an SX or MX expression; dt in [s].
 
     With MX arguments the four evaluations stay calls of ``f``, so derivatives of
     the step are built from derivatives of ``f``: a compact graph.
