@@ -305,9 +305,10 @@ class ShootingNLP:
                 "ipopt.max_iter": options.max_iter,
                 "ipopt.linear_solver": "mumps",
                 "ipopt.hessian_approximation": "exact",
-                # Measured on the +-90 deg drops: the objective (~1e3) scaled by 1e-3 and
-                # the adaptive barrier without its monotone fallback take the fewest
-                # iterations (about 35-65, against 140-340 with Ipopt's defaults).
+                # Measured on the +-90 deg drops in the collision-free box (2026-12-14): the
+                # objective (~1e3) scaled by 1e-3 and the adaptive barrier without its monotone
+                # fallback take the fewest iterations (about 35-65, against 140-340 with
+                # Ipopt's defaults).
                 "ipopt.obj_scaling_factor": 1e-3,
                 "ipopt.mu_strategy": "adaptive",
                 "ipopt.adaptive_mu_globalization": "never-monotone-mode",
