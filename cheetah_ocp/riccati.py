@@ -247,7 +247,7 @@ class LQSolution:
 
 def backward_sweep(riccati: Buffered, lx_N: np.ndarray, Hxx_N: np.ndarray, jac_t: np.ndarray, gaps: np.ndarray,
                    lz: np.ndarray, h_diag: np.ndarray, h_upper: np.ndarray, box: np.ndarray,
-                   reg: float | np.ndarray) -> LQSolution | None:
+                   reg: float) -> LQSolution | None:
     """Solve one iteration's LQ problem by ``buffered_sweeps``' backward sweep; None where it is not definite.
 
     The stages' terms are given in stage order (the sweep runs them reversed): the
@@ -255,7 +255,7 @@ def backward_sweep(riccati: Buffered, lx_N: np.ndarray, Hxx_N: np.ndarray, jac_t
     Jacobians transposed ``jac_t`` (N, nz, nx) and gaps (N, nx), the cost's gradients
     ``lz`` (N, nz), Hessian diagonals ``h_diag`` (N, nz) and upper triangles ``h_upper``
     (N, nz (nz+1)/2), the feedforwards' box ``[lower, upper]`` (N, 2 nu) and the
-    regularisation of ``Q_uu`` (a number or (N,)). None when a stage's ``Q_uu`` is not
+    regularisation added to every stage's ``Q_uu``. None when a stage's ``Q_uu`` is not
     definite or the value function is not finite.
     """
     V_rev, k_rev, K_rev, flags = riccati(np.concatenate([lx_N, Hxx_N.ravel()]), jac_t[::-1], gaps[::-1], lz[::-1],

@@ -131,7 +131,7 @@ def test_ddp_keeps_the_speed_bounds(planar_model):
     solution = solve(bounded, DDPOptions(), compiled=False)
     assert reference.converged and solution.converged
     assert solution.cost == pytest.approx(reference.cost, rel=1e-6)  # measured 1.1e-8
-    assert np.all(solution.max_joint_speeds() <= bounded.limits.joint_speed + 1e-6)  # the relaxed barrier: 7e-8
+    assert np.all(solution.max_joint_speeds() <= bounded.limits.joint_speed + 1e-6)  # the relaxed barrier: 9e-10
     assert np.all(solution.max_joint_speeds() >= bounded.limits.joint_speed - 1e-3)
 
 
