@@ -15,11 +15,6 @@ import numpy as np
 from cheetah_ocp.exceptions import CheetahOcpError, SolverError
 
 
-def one_line(text: object) -> str:
-    r"""Text for a one-line message: its line breaks shown as ``\n`` and ``\r`` (a file name may hold them)."""
-    return str(text).replace("\r", "\\r").replace("\n", "\\n")
-
-
 def is_real(value: object) -> bool:
     """Whether a value is a real number (numpy's included; True and False are not)."""
     return isinstance(value, numbers.Real) and not isinstance(value, bool)

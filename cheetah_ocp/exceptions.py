@@ -1,10 +1,25 @@
-"""Exceptions of cheetah_ocp: one tree, with messages a user can act on."""
+"""Exceptions of cheetah_ocp: one tree, with one-line messages a user can act on."""
 
 from __future__ import annotations
 
+import unicodedata
+
+
+def one_line(text: object) -> str:
+    r"""Text for a one-line message: line breaks and other control characters escaped (``\n``, ``\x00``).
+
+    A file name, a key read from a file or a URDF path in a file's meta may hold them; on a
+    terminal they would split the message or act as escape sequences.
+    """
+    return "".join(repr(c)[1:-1] if unicodedata.category(c)[0] == "C" or unicodedata.category(c) in ("Zl", "Zp")
+                   else c for c in str(text))
+
 
 class CheetahOcpError(Exception):
-    """Base class of every error cheetah_ocp raises on purpose."""
+    """Base class of every error cheetah_ocp raises on purpose; its message is one line (``one_line``)."""
+
+    def __init__(self, message: object = "") -> None:
+        super().__init__(one_line(message))
 
 
 class ModelError(CheetahOcpError):

@@ -118,9 +118,12 @@ def plot_solution(solution: Solution, path: str | Path) -> Path:
     """Write ``solution_figure`` of a solution as a PNG, atomically (``files.atomic_write``).
 
     Raises:
-        OutputFileError: the PNG cannot be written at ``path``.
+        OutputFileError: the PNG cannot be written at ``path``, or the trajectory is not
+            finite (a diverged solve's): nothing is written.
     """
     path = Path(path)
+    if not (np.all(np.isfinite(solution.xs)) and np.all(np.isfinite(solution.us))):
+        raise OutputFileError(f"{path}: not written: the trajectory holds non-finite values")
     fig = solution_figure(solution)
     try:
         atomic_write(path, lambda handle: fig.savefig(handle, format="png", dpi=110))

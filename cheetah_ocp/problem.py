@@ -67,6 +67,8 @@ JOINT_BOXES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
 #: Boxes whose every configuration is free of self-collision, proven in the tests.
 SELF_COLLISION_FREE_BOXES: tuple[str, ...] = ("collision_free",)
 DEFAULT_BOX: JointBox = "mechanical"
+#: Longest horizon a problem takes [s], 20 times the paper's 0.5 s: a free fall of 490 m.
+MAX_HORIZON = 10.0
 #: Most RK4 intervals a problem may have (horizon / dt), 100 times the default 500
 #: (500 000 ran out of memory while Ipopt's NLP was built, on a 24 GiB machine).
 MAX_INTERVALS = 50_000
@@ -192,7 +194,7 @@ class Problem:
 
     Attributes:
         model: the sagittal model (variant, URDF, armature).
-        horizon: duration T [s].
+        horizon: duration T [s], at most ``MAX_HORIZON`` (10 s).
         dt: RK4 step [s]; must divide the horizon, in at most ``MAX_INTERVALS`` steps.
         x0: initial state (10,) [rad, rad/s]; pitch within [-pi, pi], joints in the box, rates
             within ``MAX_RATE``.
@@ -217,8 +219,8 @@ class Problem:
                                f"{self.model.n_joints}")
         for name in ("horizon", "dt"):
             value = getattr(self, name)
-            if not (is_real(value) and math.isfinite(value) and value > 0):
-                raise ProblemError(f"{name} must be a positive finite number of seconds, got {value!r}")
+            if not (is_real(value) and math.isfinite(value) and 0 < value <= MAX_HORIZON):
+                raise ProblemError(f"{name} must be a positive number of seconds up to {MAX_HORIZON:g}, got {value!r}")
             object.__setattr__(self, name, float(value))
         steps = self.horizon / self.dt
         if not 0.5 <= steps <= MAX_INTERVALS + 0.5:

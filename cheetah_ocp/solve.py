@@ -3,8 +3,9 @@
 Angles on the command line are in degrees; the package's API uses radians.
 Exit codes: 0 converged, 1 not converged (a written file says so; a file not written, such
 as a diverged solve's, whose states are not finite, one line says why; also a solver that
-raised, with one line), 2 bad input (one line, nothing solved or written) or a converged
-solve's output file that could not be written (one line), 128 + the signal's number on
+raised, or a standard output that cannot be written, with one line), 2 bad input (one
+line, nothing solved or written) or a converged solve's output file that could not be
+written (one line), 128 + the signal's number on
 SIGTERM (143) or SIGHUP (129) while the output files are written, which leave no temporary
 file behind (during the solve, before anything is written, they end the process at once).
 """
@@ -25,15 +26,22 @@ from pathlib import Path
 
 import numpy as np
 
-from cheetah_ocp.checks import one_line
 from cheetah_ocp.ddp import DDPOptions
-from cheetah_ocp.exceptions import CheetahOcpError, GuessError, SolverFailedError, TrajectoryFileError
+from cheetah_ocp.exceptions import CheetahOcpError, GuessError, SolverFailedError, TrajectoryFileError, one_line
 from cheetah_ocp.files import to_json
 from cheetah_ocp.guesses import shifted
 from cheetah_ocp.interior_point import InteriorPointOptions
 from cheetah_ocp.model import VARIANTS, load_planar_model
 from cheetah_ocp.multistart import check_mirrored_hind, check_symmetric_box, solve_multistart
-from cheetah_ocp.problem import DEFAULT_BOX, JOINT_BOXES, SELF_COLLISION_FREE_BOXES, Limits, Problem, standing_state
+from cheetah_ocp.problem import (
+    DEFAULT_BOX,
+    JOINT_BOXES,
+    MAX_HORIZON,
+    SELF_COLLISION_FREE_BOXES,
+    Limits,
+    Problem,
+    standing_state,
+)
 from cheetah_ocp.shooting import ShootingOptions
 from cheetah_ocp.solvers import SolverOptions, solve
 from cheetah_ocp.trajectory import Solution, load_solution, save_solution
@@ -137,7 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--max-iter", type=int, default=argparse.SUPPRESS,
                         help=f"iteration cap of each solver stage, at most {MAX_ITER} "
                              "(default: the solver's own: 1000 for ip, 500 for the others)")
-    parser.add_argument("--horizon", type=_finite, default=0.5, help="horizon [s]")
+    parser.add_argument("--horizon", type=_finite, default=0.5, help=f"horizon [s], at most {MAX_HORIZON:g}")
     parser.add_argument("--dt", type=_finite, default=1e-3, help="RK4 step [s]")
     parser.add_argument("--out", type=Path, help="write the solution to FILE.npz")
     parser.add_argument("--plot", type=Path, help="write a plot to FILE.png")
@@ -376,10 +384,15 @@ def main(argv: list[str] | None = None) -> int:
     except CheetahOcpError as exc:  # a diverged solve's trajectory, not finite, is refused too
         failure, code = ((exc, 2) if solution.converged else
                          (f"{exc} (the solve did not converge: {solution.status})", 1))
-    if args.json:  # the solve's report, whether or not its files could be written
-        print(to_json(json_report(solution)))
-    elif not args.quiet:
-        print(human_report(solution))
+    report = to_json(json_report(solution)) if args.json else None if args.quiet else human_report(solution)
+    if report is not None:  # the solve's report, whether or not its files could be written
+        try:
+            print(report, flush=True)
+        except BrokenPipeError:
+            raise  # the reader closed the pipe (``| head``): see below
+        except OSError as exc:  # a full disk, a closed descriptor
+            _error(f"cannot write to standard output ({exc.strerror or exc})")
+            code = code or 1
     if failure is not None:
         _error(failure)
     return code

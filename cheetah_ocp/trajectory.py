@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cheetah_ocp.checks import check_count, is_json_number, one_line
+from cheetah_ocp.checks import check_count, is_json_number
 from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import CheetahOcpError, TrajectoryFileError
 from cheetah_ocp.files import atomic_write, to_json
@@ -320,7 +320,7 @@ def load_solution(path: str | Path, model: PlanarModel | None = None) -> Solutio
         packaged = (model is None and isinstance(saved_urdf, str) and saved_urdf != ""
                     and not os.path.lexists(saved_urdf))
         if packaged and Path(saved_urdf).name != DEFAULT_URDF.name:
-            raise TrajectoryFileError(f"{path}: its URDF {one_line(saved_urdf)} is not on this machine "
+            raise TrajectoryFileError(f"{path}: its URDF {saved_urdf} is not on this machine "
                                       "(load_solution(path, model=...) takes the model)")
         if packaged:
             spec = {**spec, "model": {**spec["model"], "urdf": str(DEFAULT_URDF)}}
@@ -334,10 +334,10 @@ def load_solution(path: str | Path, model: PlanarModel | None = None) -> Solutio
             if model is not None:
                 cause = "the model given is not the one it was saved with, or its URDF changed"
             elif packaged:
-                cause = (f"the package's URDF {DEFAULT_URDF}, read in place of {one_line(saved_urdf)} (not on this "
+                cause = (f"the package's URDF {DEFAULT_URDF}, read in place of {saved_urdf} (not on this "
                          "machine), is not the one it was saved with (load_solution(path, model=...) takes the model)")
             else:
-                cause = (f"its URDF {one_line(problem.model.urdf)} changed since it was saved, meta 'problem' was "
+                cause = (f"its URDF {problem.model.urdf} changed since it was saved, meta 'problem' was "
                          "edited, or the model was built with another SagittalSpec (load_solution(path, model=...) "
                          "takes it)")
             raise TrajectoryFileError(
@@ -458,7 +458,8 @@ def _reading(path: Path) -> Iterator[None]:
         yield
     except OSError as exc:
         raise TrajectoryFileError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    except (ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+    except (ValueError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError, RuntimeError) as exc:
+        # zipfile: RuntimeError for an encrypted member, NotImplementedError for an unknown compression
         raise TrajectoryFileError(f"{path}: not a cheetah_ocp trajectory file ({exc})") from None
 
 

@@ -18,6 +18,13 @@ from cheetah_ocp.shooting import ShootingOptions, solve_shooting
 from cheetah_ocp.solvers import solve
 
 
+def test_error_messages_are_one_line():
+    """Line breaks and control characters in what a message quotes (a file name, a key) are escaped."""
+    quoted = "a\nb\r\x00c\x1b[31md\u2028e é"
+    assert exceptions.one_line(quoted) == "a\\nb\\r\\x00c\\x1b[31md\\u2028e é"
+    assert str(exceptions.TrajectoryFileError(f"{quoted}: bad")) == exceptions.one_line(quoted) + ": bad"
+
+
 def test_every_exception_is_exported():
     classes = {name for name, value in vars(exceptions).items()
                if inspect.isclass(value) and issubclass(value, Exception) and value.__module__ == exceptions.__name__}

@@ -98,6 +98,21 @@ def _header_only(key, descr, shape, data=b""):
     return build
 
 
+def _central_directory(offset, value):
+    """An npz whose every member's central-directory header has ``value`` (2 bytes) at ``offset``:
+    8 holds the flags (bit 0: encrypted), 10 the compression method."""
+    def build(path, arrays, meta):
+        np.savez(path, **arrays)
+        data = bytearray(path.read_bytes())
+        start = data.find(b"PK\x01\x02")
+        while start != -1:
+            data[start + offset:start + offset + 2] = value.to_bytes(2, "little")
+            start = data.find(b"PK\x01\x02", start + 1)
+        path.write_bytes(bytes(data))
+
+    return build
+
+
 def _drop(section, key):
     def edit(meta):
         del _section(meta, section)[key]
@@ -199,6 +214,10 @@ MALFORMED = {
         urdf="/gone/my\ncheckout/robot.urdf")), "its URDF /gone/my\\ncheckout/robot.urdf is not on this machine"),
     "URDF path a directory": (lambda p, a, m: _with_meta(p, a, m, lambda meta: meta["problem"]["model"].update(
         urdf=str(p.parent))), "malformed meta 'problem' ("),
+    "members encrypted": (_central_directory(8, 1), "not a cheetah_ocp trajectory file (File "),
+    "members of an unknown compression": (_central_directory(10, 99), "That compression method is not supported"),
+    "a member name with a line break": (lambda p, a, m: _with(p, a, **{"duals_x\nerror: no": np.zeros(3)}),
+                                        "duals_x\\nerror: no"),
     "format 1 without model.urdf": (lambda p, a, m: _with_meta(p, a, m, lambda meta: (
         meta.update(format_version=1), meta["problem"]["model"].pop("urdf"))),
         "malformed meta 'problem' (model.urdf must be a file name, got null)"),

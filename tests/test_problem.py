@@ -31,9 +31,10 @@ def test_named_boxes_contain_the_standing_pose(planar_model):
 
 
 @pytest.mark.parametrize(("kwargs", "message"), [
-    ({"horizon": 0.0}, "horizon must be a positive finite number"),
-    ({"horizon": float("nan")}, "horizon must be a positive finite number"),
-    ({"dt": -1e-3}, "dt must be a positive finite number"),
+    ({"horizon": 0.0}, "horizon must be a positive number of seconds up to 10"),
+    ({"horizon": float("nan")}, "horizon must be a positive number of seconds up to 10"),
+    ({"dt": -1e-3}, "dt must be a positive number of seconds up to 10"),
+    ({"horizon": 10.5, "dt": 0.5}, "horizon must be a positive number of seconds up to 10"),
     ({"dt": 3e-3}, "does not divide the horizon"),
     ({"x0": np.zeros(9)}, r"x0 must have shape \(10,\), got \(9,\)"),
     ({"x0": np.full(10, np.nan)}, "x0 must be finite, got 10 non-finite values"),
@@ -122,10 +123,11 @@ def test_model_fingerprint_is_the_models_alone(planar_model):
     ({"x0": 0.3}, r"x0 must have shape \(10,\), got \(\)"),
     ({"x0": ["a"] * 10}, "x0 must be real numbers, got dtype <U1"),
     ({"x0": None}, "x0 must be real numbers, got dtype object"),
-    ({"horizon": True, "dt": True}, "horizon must be a positive finite number"),
+    ({"horizon": True, "dt": True}, "horizon must be a positive number of seconds up to 10"),
     ({"dt": 1e-300}, "from 1 to 50000 are supported"),
-    ({"horizon": 1e300, "dt": 1.0}, "from 1 to 50000 are supported"),
-    ({"dt": 1e9}, "from 1 to 50000 are supported"),
+    ({"horizon": 1e300, "dt": 1.0}, "horizon must be a positive number of seconds up to 10"),
+    ({"horizon": 10.0, "dt": 1e-4}, "from 1 to 50000 are supported"),
+    ({"dt": 1e9}, "dt must be a positive number of seconds up to 10"),
     ({"limits": "x"}, "limits must be a Limits or None, got str"),
     ({"weights": None}, "weights must be a Weights, got NoneType"),
 ])

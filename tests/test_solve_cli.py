@@ -159,14 +159,36 @@ def test_a_diverged_solve_is_not_written_and_exits_1_with_one_line(monkeypatch, 
                                    status="Diverging_Iterates")
 
     monkeypatch.setattr(cli, "solve", diverged)
-    out = tmp_path / "drop.npz"
+    out, plot = tmp_path / "drop.npz", tmp_path / "drop.png"
     assert main(["--pitch", "30", *FAST, "--json", "--out", str(out)]) == 1
     captured = capsys.readouterr()
     assert captured.err == (f"error: {out}: not written: 'x' holds non-finite values "
                             "(the solve did not converge: Diverging_Iterates)\n")
     report = json.loads(captured.out, parse_constant=_refuse)  # the report is printed all the same
     assert report["status"] == "Diverging_Iterates" and report["converged"] is False
+    assert main(["--pitch", "30", *FAST, "--json", "--plot", str(plot)]) == 1
+    captured = capsys.readouterr()
+    assert captured.err == (f"error: {plot}: not written: the trajectory holds non-finite values "
+                            "(the solve did not converge: Diverging_Iterates)\n")
+    assert json.loads(captured.out, parse_constant=_refuse)["converged"] is False
     assert list(tmp_path.iterdir()) == []
+
+
+class _FullDisk:
+    """A standard output on a full disk: every write fails (ENOSPC)."""
+
+    def write(self, text):
+        raise OSError(28, "No space left on device")
+
+    def flush(self):
+        pass
+
+
+def test_a_report_that_cannot_be_printed_exits_1_with_one_line(monkeypatch, capsys):
+    """A converged solve whose report cannot reach standard output says so on stderr, in one line."""
+    monkeypatch.setattr("sys.stdout", _FullDisk())
+    assert main(["--pitch", "30", *FAST, "--json"]) == 1
+    assert capsys.readouterr().err == "error: cannot write to standard output (No space left on device)\n"
 
 
 #: Runs the CLI with a writer of the trajectory file that says when it has written part of the
@@ -274,6 +296,7 @@ def test_help_states_units_defaults_and_exit_codes(capsys):
     (["--pitch", "inf"], "must be finite"),
     (["--pitch", "181"], "outside [-180, 180]"),
     (["--pitch", "10", "--horizon", "0"], "horizon must be a positive"),
+    (["--pitch", "10", "--horizon", "1e300", "--dt", "1e300"], "horizon must be a positive number of seconds up to 10"),
     (["--pitch", "10", "--horizon", "0.5", "--dt", "0.003"], "does not divide the horizon"),
     (["--pitch", "10", "--solver", "snopt"], "unknown --solver 'snopt'"),
     (["--pitch", "10", "--model", "toy"], "unknown --model 'toy'"),
