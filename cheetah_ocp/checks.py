@@ -20,6 +20,26 @@ def is_real(value: object) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
+#: Loosest stopping tolerance a solver takes: a looser one would call a trajectory with gaps and
+#: bound violations of that size converged, and a file would hold it as optimal.
+MAX_TOL = 1e-2
+#: Most threads a solver's maps take.
+MAX_THREADS = 256
+
+
+def check_type(name: str, value: object, expected: type, error: type[CheetahOcpError] = SolverError) -> None:
+    """Raise ``error`` unless ``value`` is an instance of ``expected`` (named ``name``)."""
+    if not isinstance(value, expected):
+        raise error(f"{name} must be a {expected.__name__}, got {type(value).__name__}")
+
+
+def check_tolerance(error: type[CheetahOcpError] = SolverError, **values: float) -> None:
+    """Raise ``error`` unless every value is a number in (0, ``MAX_TOL``] (named by its keyword)."""
+    for name, value in values.items():
+        if not (is_real(value) and 0 < value <= MAX_TOL):
+            raise error(f"{name} must be a number in (0, {MAX_TOL:g}], got {value!r}")
+
+
 def check_positive(error: type[CheetahOcpError] = SolverError, **values: float) -> None:
     """Raise ``error`` unless every value is a finite number > 0 (named by its keyword; True is not one)."""
     for name, value in values.items():

@@ -47,7 +47,16 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from cheetah_ocp.checks import check_choice, check_count, check_flags, check_nonnegative, check_positive
+from cheetah_ocp.checks import (
+    MAX_THREADS,
+    check_choice,
+    check_count,
+    check_flags,
+    check_nonnegative,
+    check_positive,
+    check_tolerance,
+    check_type,
+)
 from cheetah_ocp.codegen import compiled_mapaccums
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.guesses import REPAIR_MARGIN, check_clear_start, check_repair_depth, checked_guess, repaired
@@ -150,9 +159,10 @@ class DDPOptions:
     def __post_init__(self) -> None:
         check_repair_depth(self.repair_depth)
         check_choice("hessian", self.hessian, DDPHessian)
-        check_positive(tol=self.tol, defect_tol=self.defect_tol, mu_init=self.mu_init, mu_warm=self.mu_warm,
-                       mu_final=self.mu_final, barrier_delta=self.barrier_delta, bound_push=self.bound_push,
-                       reg_init=self.reg_init, reg_min=self.reg_min, reg_max=self.reg_max, alpha_min=self.alpha_min)
+        check_tolerance(tol=self.tol, defect_tol=self.defect_tol)
+        check_positive(mu_init=self.mu_init, mu_warm=self.mu_warm, mu_final=self.mu_final, mu_factor=self.mu_factor,
+                       barrier_delta=self.barrier_delta, bound_push=self.bound_push, reg_init=self.reg_init,
+                       reg_min=self.reg_min, reg_max=self.reg_max, alpha_min=self.alpha_min)
         if self.mu_kappa is not None:
             check_positive(mu_kappa=self.mu_kappa)
         if not (self.mu_final <= self.mu_init and self.mu_final <= self.mu_warm):
@@ -169,7 +179,7 @@ class DDPOptions:
             raise SolverError("regularisation and line search must satisfy reg_min <= reg_max, reg_factor > 1, "
                               "alpha_min <= 1, 0 <= armijo < 1 and a finite accept_increase >= 0")
         check_count("max_iter", self.max_iter)
-        check_count("threads", self.threads, 1)
+        check_count("threads", self.threads, 1, maximum=MAX_THREADS)
         check_count("box_qp_iter", self.box_qp_iter)
 
 
@@ -481,6 +491,9 @@ def solve_ddp(
             self-collision constraint (its margins must be positive), or the guess does
             with ``repair_depth=None``.
     """
+    check_type("problem", problem, Problem)
+    check_type("options", options, DDPOptions)
+    check_flags(compiled=compiled)
     if functions is None:
         functions = ocp_functions(problem, compiled)
     check_functions(problem, functions)

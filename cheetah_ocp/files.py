@@ -14,8 +14,20 @@ from typing import BinaryIO
 
 import numpy as np
 
+from cheetah_ocp.exceptions import CheetahOcpError
+
 #: Attempts at an unused temporary name before giving up (each name has 48 random bits).
 _NAME_ATTEMPTS = 100
+
+
+def checked_path(path: object, error: type[CheetahOcpError]) -> Path:
+    """``path`` (a str or an os.PathLike) as a Path, or ``error`` naming what it is: another type, or a NUL in it."""
+    if not isinstance(path, str | os.PathLike):
+        raise error(f"a file path must be a str or a Path, got {type(path).__name__}")
+    path = Path(path)
+    if "\0" in str(path):
+        raise error(f"{path}: a file path cannot hold a NUL character")
+    return path
 
 
 def atomic_write(path: Path, write: Callable[[BinaryIO], None]) -> Path:

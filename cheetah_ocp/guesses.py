@@ -106,6 +106,9 @@ def check_box_start(problem: Problem, box_start: BoxStart | None, guess: Guess |
     """
     if box_start is None:
         return
+    if not isinstance(box_start, BoxStart):
+        raise SolverError(f"box_start must be a BoxStart (solvers.collision_free_box_start), got "
+                          f"{type(box_start).__name__}")
     if guess is not None or options.start != "collision_free_box":
         raise SolverError("box_start starts only a cold start with start='collision_free_box' (no guess)")
     xs, _ = checked_guess(problem, (box_start.xs, box_start.us))

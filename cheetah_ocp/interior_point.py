@@ -64,7 +64,16 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from cheetah_ocp.checks import check_choice, check_count, check_flags, check_nonnegative, check_positive
+from cheetah_ocp.checks import (
+    MAX_THREADS,
+    check_choice,
+    check_count,
+    check_flags,
+    check_nonnegative,
+    check_positive,
+    check_tolerance,
+    check_type,
+)
 from cheetah_ocp.codegen import compiled_mapaccums, made_parts
 from cheetah_ocp.dynamics import MIDPOINT_TABLEAU, explicit_rk_derivatives, rk4
 from cheetah_ocp.exceptions import SolverError
@@ -254,15 +263,15 @@ class InteriorPointOptions:
                           dual_floor=self.dual_floor)
         check_flags(verbose=self.verbose)
         check_start(self.start)
-        check_positive(mu_init=self.mu_init, mu_warm=self.mu_warm, mu_box_start=self.mu_box_start, tol=self.tol,
-                       box_start_tol=self.box_start_tol, screen_mu=self.screen_mu, bound_push=self.bound_push,
-                       cost_scale=self.cost_scale)
+        check_positive(mu_init=self.mu_init, mu_warm=self.mu_warm, mu_box_start=self.mu_box_start,
+                       screen_mu=self.screen_mu, bound_push=self.bound_push, cost_scale=self.cost_scale)
+        check_tolerance(tol=self.tol, box_start_tol=self.box_start_tol)
         check_positive(mu_factor=self.mu_factor, mu_superlinear=self.mu_superlinear)
         if not (self.mu_factor < 1 < self.mu_superlinear):
             raise SolverError(f"mu_factor must be in (0, 1) and mu_superlinear > 1, got {self.mu_factor} and "
                               f"{self.mu_superlinear}")
         check_count("max_iter", self.max_iter)
-        check_count("threads", self.threads, 1)
+        check_count("threads", self.threads, 1, maximum=MAX_THREADS)
         check_count("restarts", self.restarts)
         if self.exact_after is not None:
             check_count("exact_after", self.exact_after, 1)
@@ -1178,8 +1187,11 @@ def solve_interior_point(
 
     Raises:
         SolverError: the guess, the duals or the box start have the wrong shape or values,
-            or x0 violates the self-collision constraint.
+            or x0 violates the self-collision constraint; arguments of other types.
     """
+    check_type("problem", problem, Problem)
+    check_type("options", options, InteriorPointOptions)
+    check_flags(compiled=compiled)
     N, nx, nu = problem.N, problem.nx, problem.nu
     functions = ocp_functions(problem, compiled)
     stats: dict = {"options": dataclasses.asdict(options), "hessian": options.hessian}

@@ -306,7 +306,7 @@ def solve_multistart(problem: Problem, starts: int = 4, seed: int = 0,
     options = options if options is not None else ShootingOptions()
     if not isinstance(options, MultistartOptions):
         raise SolverError(f"options must be ShootingOptions or InteriorPointOptions, got {type(options).__name__}")
-    check_flags(symmetric=symmetric, mirrored_hind=mirrored_hind)
+    check_flags(symmetric=symmetric, mirrored_hind=mirrored_hind, compiled=compiled)
     if symmetric:
         check_symmetric_box(problem)
     if mirrored_hind:

@@ -7,9 +7,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from cheetah_ocp.checks import check_type
 from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import OutputFileError
-from cheetah_ocp.files import atomic_write
+from cheetah_ocp.files import atomic_write, checked_path
 from cheetah_ocp.problem import JOINT_ANGLES, JOINT_RATES
 from cheetah_ocp.simulation import angular_momentum
 from cheetah_ocp.trajectory import Solution
@@ -121,7 +122,8 @@ def plot_solution(solution: Solution, path: str | Path) -> Path:
         OutputFileError: the PNG cannot be written at ``path``, or the trajectory is not
             finite (a diverged solve's): nothing is written.
     """
-    path = Path(path)
+    check_type("solution", solution, Solution, OutputFileError)
+    path = checked_path(path, OutputFileError)
     if not (np.all(np.isfinite(solution.xs)) and np.all(np.isfinite(solution.us))):
         raise OutputFileError(f"{path}: not written: the trajectory holds non-finite values")
     fig = solution_figure(solution)

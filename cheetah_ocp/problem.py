@@ -20,7 +20,7 @@ from typing import Literal
 
 import numpy as np
 
-from cheetah_ocp.checks import checked_array, is_json_number, is_real
+from cheetah_ocp.checks import check_choice, check_flags, check_type, checked_array, is_json_number, is_real
 from cheetah_ocp.collision import CLEARANCE, COLLISION_FREE_LOWER, COLLISION_FREE_UPPER
 from cheetah_ocp.exceptions import ProblemError
 from cheetah_ocp.model import PlanarModel, load_planar_model
@@ -67,6 +67,9 @@ JOINT_BOXES: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
 #: Boxes whose every configuration is free of self-collision, proven in the tests.
 SELF_COLLISION_FREE_BOXES: tuple[str, ...] = ("collision_free",)
 DEFAULT_BOX: JointBox = "mechanical"
+#: Largest cost weight a problem takes: 1e5 times the paper's largest; beyond, the cost of a
+#: drop overflows the solvers' arithmetic.
+MAX_WEIGHT = 1e9
 #: Longest horizon a problem takes [s], 20 times the paper's 0.5 s: a free fall of 490 m.
 MAX_HORIZON = 10.0
 #: Most RK4 intervals a problem may have (horizon / dt), 100 times the default 500
@@ -99,8 +102,8 @@ class Weights:
     def __post_init__(self) -> None:
         for name, size in (("Q", NX), ("R", NU), ("Qf", NX)):
             array = _vector(f"weights.{name}", getattr(self, name), size)
-            if np.any(array < 0):
-                raise ProblemError(f"weights.{name} must be non-negative, got {array.tolist()}")
+            if np.any(array < 0) or np.any(array > MAX_WEIGHT):
+                raise ProblemError(f"weights.{name} must be in [0, {MAX_WEIGHT:g}], got {array.tolist()}")
             object.__setattr__(self, name, array)
 
     @classmethod
@@ -169,8 +172,9 @@ class Limits:
         ``CLEARANCE``. ``speed_limits`` bounds the joint rates by the model's joint speed
         limits (``PlanarModel.velocity_limit``, the URDF's) [rad/s].
         """
-        if box not in JOINT_BOXES:
-            raise ProblemError(f"unknown joint box '{box}' (expected one of: {', '.join(JOINT_BOXES)})")
+        check_type("model", model, PlanarModel, ProblemError)
+        check_choice("joint box", box, JointBox, ProblemError)
+        check_flags(ProblemError, speed_limits=speed_limits)
         box_lower, box_upper = JOINT_BOXES[box]
         lower = np.maximum(box_lower, model.joint_lower)
         upper = np.minimum(box_upper, model.joint_upper)
@@ -180,7 +184,10 @@ class Limits:
 
 
 def standing_state(pitch: float = 0.0, pitch_rate: float = 0.0) -> np.ndarray:
-    """Return the state at the standing pose with the given pitch [rad] and rate [rad/s]."""
+    """Return the state at the standing pose at pitch [rad] and pitch rate [rad/s], two real numbers."""
+    for name, value in (("pitch", pitch), ("pitch rate", pitch_rate)):
+        if not is_real(value):
+            raise ProblemError(f"{name} must be a real number, got {value!r}")
     return np.array([pitch, pitch_rate, *STANDING_JOINTS, 0.0, 0.0, 0.0, 0.0])
 
 
@@ -248,6 +255,13 @@ class Problem:
         if np.any(outside):
             names = [STATE_NAMES[2 + i] for i in np.flatnonzero(outside)]
             raise ProblemError(f"initial joint angles outside the joint limits: {', '.join(names)}")
+        if abs(self.x_des[0]) > math.pi or np.abs(self.x_des[rates]).max() > MAX_RATE:
+            raise ProblemError(f"desired state x_des must have its pitch in [-pi, pi] and its rates within "
+                               f"+-{MAX_RATE:g} rad/s, got {np.round(self.x_des, 4).tolist()}")
+        desired = self.x_des[JOINT_ANGLES]
+        if np.any(desired < self.model.joint_lower) or np.any(desired > self.model.joint_upper):
+            raise ProblemError(f"desired joint angles {np.round(desired, 4).tolist()} rad are outside the model's "
+                               f"joint range")
         if self.limits.joint_speed is not None:
             fast = np.flatnonzero(np.abs(self.x0[JOINT_RATES]) > self.limits.joint_speed + 1e-12)
             if fast.size:

@@ -23,7 +23,7 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from cheetah_ocp.checks import check_choice, check_count, check_flags, check_positive
+from cheetah_ocp.checks import MAX_THREADS, check_choice, check_count, check_flags, check_tolerance, check_type
 from cheetah_ocp.codegen import compiled_library, compiler
 from cheetah_ocp.exceptions import GuessError, SolverError, SolverFailedError
 from cheetah_ocp.guesses import (
@@ -85,9 +85,9 @@ class ShootingOptions:
         check_repair_depth(self.repair_depth)
         check_choice("backend", self.backend, Backend)
         check_start(self.start)
-        check_positive(tol=self.tol)
+        check_tolerance(tol=self.tol)
         check_count("max_iter", self.max_iter, maximum=2**31 - 1)  # the backends take a 32-bit integer
-        check_count("threads", self.threads, 1)
+        check_count("threads", self.threads, 1, maximum=MAX_THREADS)
         check_flags(verbose=self.verbose)
         if not isinstance(self.extra, dict):
             raise SolverError(f"extra must be a dict of solver options, got {type(self.extra).__name__}")
@@ -393,8 +393,10 @@ class ShootingNLP:
             raise SolverFailedError(f"{options.backend} raised an error, no solution: {_last_line(exc)}") from None
         elapsed = time.perf_counter() - start
         stats = solver.stats()
-        xs_opt, us_opt = self.unpack(np.asarray(out["x"]).ravel())
         status = stats.get("return_status", "unknown")
+        if status == "Invalid_Option":  # Ipopt did not run (an unavailable linear solver, a value out of range)
+            raise SolverError(f"{options.backend} refused its options: {status} (see its extra options)")
+        xs_opt, us_opt = self.unpack(np.asarray(out["x"]).ravel())
         return RawResult(
             xs=xs_opt,
             us=us_opt,
@@ -502,9 +504,13 @@ def solve_shooting(
         (with multipliers, Ipopt's warm-start options).
 
     Raises:
-        SolverError: a guess, duals or box start of the wrong shape or values, or x0 in collision.
+        SolverError: a guess, duals or box start of the wrong shape or values, x0 in collision, or
+            arguments of other types.
         SolverFailedError: the backend raised an error and returned no solution.
     """
+    check_type("problem", problem, Problem)
+    check_type("options", options, ShootingOptions)
+    check_flags(compiled=compiled)
     stats: dict = {"options": dataclasses.asdict(options)}
     iterations, solve_time = 0, 0.0
     check_box_start(problem, box_start, guess, options)

@@ -22,10 +22,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cheetah_ocp.checks import check_count, is_json_number
+from cheetah_ocp.checks import check_count, check_type, is_json_number
 from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import CheetahOcpError, TrajectoryFileError
-from cheetah_ocp.files import atomic_write, to_json
+from cheetah_ocp.files import atomic_write, checked_path, to_json
 from cheetah_ocp.model import COORDINATES, DEFAULT_URDF, PlanarModel
 from cheetah_ocp.problem import JOINT_ANGLES, JOINT_RATES, Problem, problem_from_dict
 from cheetah_ocp.simulation import full_trajectory, rollout, total_angular_momentum
@@ -240,7 +240,8 @@ def save_solution(solution: Solution, path: str | Path) -> Path:
     """
     from cheetah_ocp import __version__
 
-    path = Path(path)
+    check_type("solution", solution, Solution, TrajectoryFileError)
+    path = checked_path(path, TrajectoryFileError)
     refused = f"{path}: not written"
     arrays = {"t": solution.t, "q": np.asarray(solution.q), "v": np.asarray(solution.v),
               "x": np.asarray(solution.xs), "u": np.asarray(solution.us)}
@@ -302,7 +303,7 @@ def load_solution(path: str | Path, model: PlanarModel | None = None) -> Solutio
             problem no longer the one saved (``fingerprint``: its URDF was edited since;
             ``model_numbers``: the model rebuilt, or given, has other dynamics).
     """
-    path = Path(path)
+    path = checked_path(path, TrajectoryFileError)
     with _archive(path) as (archive, duals):
         meta = _read_meta(path, archive)
         version = _entry(path, meta, "format_version", int)

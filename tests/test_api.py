@@ -25,6 +25,31 @@ def test_error_messages_are_one_line():
     assert str(exceptions.TrajectoryFileError(f"{quoted}: bad")) == exceptions.one_line(quoted) + ": bad"
 
 
+@pytest.mark.parametrize(("call", "message"), [
+    (lambda p: solve_interior_point(p, ShootingOptions()), "must be a InteriorPointOptions, got Shooting"),
+    (lambda p: solve_shooting(p, InteriorPointOptions()), "must be a ShootingOptions, got InteriorPoint"),
+    (lambda p: solve_ddp(p, InteriorPointOptions()), "options must be a DDPOptions, got InteriorPointOptions"),
+    (lambda p: solve_ddp("p"), "problem must be a Problem, got str"),
+    (lambda p: solve_interior_point(p, None), "options must be a InteriorPointOptions, got NoneType"),
+    (lambda p: solve(p, InteriorPointOptions(), box_start="x"), "box_start must be a BoxStart"),
+    (lambda p: solve(p, InteriorPointOptions(), compiled="no"), "compiled must be True or False"),
+    (lambda p: InteriorPointOptions(tol=1.0), r"tol must be a number in \(0, 0.01\]"),
+    (lambda p: ShootingOptions(tol=1e3), r"tol must be a number in \(0, 0.01\]"),
+    (lambda p: DDPOptions(defect_tol=1.0), r"defect_tol must be a number in \(0, 0.01\]"),
+    (lambda p: DDPOptions(mu_factor="0.5"), "mu_factor must be a positive finite number"),
+    (lambda p: InteriorPointOptions(threads=10**19), "threads must be an integer from 1 to 256"),
+    (lambda p: p.with_initial_pitch(np.array([1.0])), "pitch must be a real number"),
+    (lambda p: p.with_initial_pitch(True), "pitch must be a real number"),
+    (lambda p: Limits.for_model(p.model, ["mechanical"]), "unknown joint box"),
+    (lambda p: Limits.for_model(p.model, speed_limits="yes"), "speed_limits must be True or False"),
+])
+def test_public_entry_points_refuse_what_they_cannot_take(small_problem, call, message):
+    """Arguments of another type or out of range get the package's one-line error before any work,
+    and no tolerance so loose that an infeasible trajectory would count as converged."""
+    with pytest.raises(exceptions.CheetahOcpError, match=message):
+        call(small_problem)
+
+
 def test_every_exception_is_exported():
     classes = {name for name, value in vars(exceptions).items()
                if inspect.isclass(value) and issubclass(value, Exception) and value.__module__ == exceptions.__name__}

@@ -243,6 +243,25 @@ def test_a_format_1_file_without_its_urdf_path_is_refused_with_a_model_too(saved
         load_solution(path, model=load_planar_model("hardware"))
 
 
+@pytest.mark.parametrize(("path", "message"), [
+    (None, "a file path must be a str or a Path, got NoneType"),
+    (b"drop.npz", "a file path must be a str or a Path, got bytes"),
+    ("drop\0.npz", r"drop\\x00.npz: a file path cannot hold a NUL character"),
+])
+def test_paths_of_other_types_or_with_a_nul_are_refused_in_one_line(solution, path, message):
+    """Saving, loading and plotting take a str or a Path; what else they are given is named in one line."""
+    from cheetah_ocp.exceptions import OutputFileError
+    from cheetah_ocp.plotting import plot_solution
+
+    for call, error in ((lambda: save_solution(solution, path), TrajectoryFileError),
+                        (lambda: load_solution(path), TrajectoryFileError),
+                        (lambda: plot_solution(solution, path), OutputFileError)):
+        with pytest.raises(error, match=message):
+            call()
+    with pytest.raises(TrajectoryFileError, match="solution must be a Solution, got str"):
+        save_solution("x", "drop.npz")
+
+
 def test_a_name_too_long_is_a_one_line_trajectory_file_error(tmp_path):
     path = tmp_path / ("a" * 300 + ".npz")
     with pytest.raises(TrajectoryFileError) as info:

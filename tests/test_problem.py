@@ -52,8 +52,10 @@ def test_invalid_problems_are_refused(planar_model, kwargs, message):
 def test_invalid_weights_and_limits():
     with pytest.raises(ProblemError, match=r"weights\.Q must have shape \(10,\), got \(3,\)"):
         Weights(Q=np.ones(3), R=np.ones(4), Qf=np.ones(10))
-    with pytest.raises(ProblemError, match=r"weights\.R must be non-negative"):
+    with pytest.raises(ProblemError, match=r"weights\.R must be in \[0, 1e\+09\]"):
         Weights(Q=np.ones(10), R=-np.ones(4), Qf=np.ones(10))
+    with pytest.raises(ProblemError, match=r"weights\.Q must be in \[0, 1e\+09\]"):  # the cost would overflow
+        Weights(Q=np.full(10, 1e300), R=np.ones(4), Qf=np.ones(10))
     with pytest.raises(ProblemError, match="joint_lower must be below"):
         Limits(joint_lower=np.ones(4), joint_upper=np.zeros(4), torque=np.ones(4))
     with pytest.raises(ProblemError, match="unknown weight reading 'foo'"):
@@ -130,8 +132,11 @@ def test_model_fingerprint_is_the_models_alone(planar_model):
     ({"dt": 1e9}, "dt must be a positive number of seconds up to 10"),
     ({"limits": "x"}, "limits must be a Limits or None, got str"),
     ({"weights": None}, "weights must be a Weights, got NoneType"),
+    ({"x_des": np.array([1e300, 0, *STANDING_JOINTS, 0, 0, 0, 0])}, r"x_des must have its pitch in \[-pi, pi\]"),
+    ({"x_des": np.array([0, 0, 9.0, *STANDING_JOINTS[1:], 0, 0, 0, 0])}, "desired joint angles"),
 ])
 def test_malformed_fields_get_one_line_errors(planar_model, kwargs, message):
+    """Wrong types, shapes and ranges of a problem's fields (also of x_des) are refused in one line."""
     with pytest.raises(ProblemError, match=message):
         Problem(model=planar_model, **kwargs)
 
@@ -167,7 +172,7 @@ def test_vectors_take_real_numbers_only(value):
 
 
 def test_an_initial_pitch_given_as_text_is_refused(planar_model):
-    with pytest.raises(ProblemError, match="x0 must be real numbers, got dtype <U"):
+    with pytest.raises(ProblemError, match=r"pitch must be a real number, got '1\.0'"):
         Problem(model=planar_model).with_initial_pitch("1.0")
 
 

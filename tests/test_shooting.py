@@ -135,10 +135,10 @@ def test_bad_warm_start_and_backend(small_problem):
 
 @pytest.mark.parametrize(("options", "message"), [
     ({"start": "bogus"}, "unknown start 'bogus'"),
-    ({"tol": float("nan")}, "tol must be a positive finite number"),
+    ({"tol": float("nan")}, r"tol must be a number in \(0, 0.01\]"),
     ({"max_iter": -5}, "max_iter must be an integer from 0 to 2147483647"),
     ({"max_iter": 2**32}, "max_iter must be an integer from 0 to 2147483647"),
-    ({"threads": 0}, "threads must be an integer >= 1"),
+    ({"threads": 0}, "threads must be an integer from 1 to 256"),
     ({"extra": ["tol"]}, "extra must be a dict"),
     ({"extra": {"tol": 1e-4}}, r"extra\['tol'\]: set tol by its own field"),
     ({"extra": {"max_iter": 2**40}}, r"extra\['max_iter'\]: set max_iter by its own field"),
