@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from cheetah_ocp.checks import check_count, check_nonnegative, check_positive, checked_array
 from cheetah_ocp.exceptions import ModelError
 from cheetah_ocp.model import DEFAULT_URDF, MINI_CHEETAH, SagittalSpec, load_robot_model
 
@@ -208,11 +209,9 @@ class SelfCollisionChecker:
             and right joint at its pair's angle.
 
         Raises:
-            ValueError: ``joints`` has the wrong shape or is not finite.
+            ModelError: ``joints`` is not an array of that shape of finite real numbers.
         """
-        joints = np.asarray(joints, dtype=float)
-        if joints.shape != (len(self._q_index),) or not np.all(np.isfinite(joints)):
-            raise ValueError(f"joints must be {len(self._q_index)} finite angles [rad], got {joints!r}")
+        joints = checked_array("joints", joints, (len(self._q_index),), ModelError)
         q = pin.neutral(self._model)
         for angle, (left, right) in zip(joints, self._q_index, strict=True):
             q[left] = q[right] = angle
@@ -262,10 +261,9 @@ class SelfCollisionChecker:
             Distinct ``(link, link)`` pairs, sorted; empty when the configuration is free.
 
         Raises:
-            ValueError: ``margin`` is negative, or ``joints`` is malformed.
+            ModelError: ``margin`` is not a finite number >= 0, or ``joints`` is malformed.
         """
-        if not margin >= 0.0:
-            raise ValueError(f"margin must be >= 0 m, got {margin}")
+        check_nonnegative(ModelError, margin=margin)
         q = self.configuration(joints)
         for request in self._geom_data.collisionRequests:
             request.security_margin = margin
@@ -295,15 +293,17 @@ class SelfCollisionChecker:
             The verdict, with the closest configuration seen.
 
         Raises:
-            ValueError: the bounds are malformed, ``clearance`` is not a finite number >= 0,
-                ``min_half_width`` not positive or ``max_cells`` below 1.
+            ModelError: the bounds are not two arrays of joint angles with lower <= upper,
+                ``clearance`` is not a finite number >= 0, ``min_half_width`` not positive or
+                ``max_cells`` not an integer >= 1.
         """
-        lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
-        if lower.shape != upper.shape or np.any(upper < lower):
-            raise ValueError(f"need lower <= upper of equal shapes, got {lower!r} and {upper!r}")
-        if not (0.0 <= clearance < np.inf and min_half_width > 0 and max_cells >= 1):
-            raise ValueError(f"need a finite clearance >= 0 m, min_half_width > 0 rad and max_cells >= 1, got "
-                             f"{clearance!r}, {min_half_width!r} and {max_cells!r}")
+        n = len(self._q_index)
+        lower, upper = checked_array("lower", lower, (n,), ModelError), checked_array("upper", upper, (n,), ModelError)
+        if np.any(upper < lower):
+            raise ModelError(f"need lower <= upper, got {lower.tolist()} and {upper.tolist()}")
+        check_nonnegative(ModelError, clearance=clearance)
+        check_positive(ModelError, min_half_width=min_half_width)
+        check_count("max_cells", max_cells, 1, ModelError)
         stack = [(lower, upper)]
         closest: tuple[float, LinkPair, np.ndarray] = (np.inf, ("", ""), lower)
         bound, cells, unsettled = np.inf, 0, False
@@ -338,8 +338,6 @@ class SelfCollisionChecker:
         return verdict(not unsettled, not unsettled)
 
 
-
-@functools.lru_cache(maxsize=4)
 def collision_checker(urdf: str | Path | None = None) -> SelfCollisionChecker:
     """The checker of a URDF with the Mini Cheetah's sagittal spec, built once per process and file.
 
@@ -347,6 +345,13 @@ def collision_checker(urdf: str | Path | None = None) -> SelfCollisionChecker:
         urdf: path of the URDF; the packaged Mini Cheetah when None.
 
     Raises:
-        ModelError: as ``SelfCollisionChecker``.
+        ModelError: ``urdf`` is not a path or None, or as ``SelfCollisionChecker``.
     """
+    if urdf is not None and not isinstance(urdf, str | Path):
+        raise ModelError(f"urdf must be a file path or None, got {type(urdf).__name__}")
+    return _checker(urdf)
+
+
+@functools.lru_cache(maxsize=4)
+def _checker(urdf: str | Path | None) -> SelfCollisionChecker:
     return SelfCollisionChecker(urdf)

@@ -13,6 +13,7 @@ from cheetah_ocp.collision import (
     COLLISION_FREE_LOWER,
     COLLISION_FREE_UPPER,
     SelfCollisionChecker,
+    collision_checker,
 )
 from cheetah_ocp.exceptions import ModelError
 from cheetah_ocp.model import DEFAULT_URDF, load_planar_model
@@ -147,7 +148,7 @@ def test_margin_counts_close_pairs(checker):
     pair, distance = checker.closest_pair(STAND)
     assert checker.colliding_pairs(STAND, margin=distance - 1e-3) == []
     assert tuple(sorted(pair)) in checker.colliding_pairs(STAND, margin=distance + 1e-3)
-    with pytest.raises(ValueError, match="margin"):
+    with pytest.raises(ModelError, match="margin must be a finite number >= 0"):
         checker.colliding_pairs(STAND, margin=-0.01)
 
 
@@ -191,16 +192,24 @@ def test_rate_bounds_bound_the_change_of_distance(checker):
 
 
 def test_malformed_input_is_refused(checker, tmp_path):
-    with pytest.raises(ValueError, match="4 finite angles"):
+    with pytest.raises(ModelError, match=r"joints must have shape \(4,\), got \(3,\)"):
         checker.min_distance(np.zeros(3))
-    with pytest.raises(ValueError, match="4 finite angles"):
+    with pytest.raises(ModelError, match="joints must be finite, got 1 non-finite values"):
         checker.colliding_pairs(np.array([0.0, np.nan, 0.0, 0.0]))
-    with pytest.raises(ValueError, match="finite clearance"):
+    with pytest.raises(ModelError, match="joints must be real numbers, got dtype <U"):
+        checker.distances(["0", "0", "0", "0"])
+    with pytest.raises(ModelError, match="margin must be a finite number >= 0, got 'x'"):
+        checker.colliding_pairs(STAND, "x")
+    with pytest.raises(ModelError, match="clearance must be a finite number >= 0"):
         checker.certify_box(LOWER, UPPER, clearance=float("nan"))
-    with pytest.raises(ValueError, match="min_half_width > 0"):
+    with pytest.raises(ModelError, match="min_half_width must be a positive finite number"):
         checker.certify_box(LOWER, UPPER, min_half_width=0.0)
-    with pytest.raises(ValueError, match="lower <= upper"):
+    with pytest.raises(ModelError, match=r"max_cells must be an integer >= 1, got 1\.5"):
+        checker.certify_box(LOWER, UPPER, max_cells=1.5)
+    with pytest.raises(ModelError, match="lower <= upper"):
         checker.certify_box(UPPER, LOWER)
+    with pytest.raises(ModelError, match="urdf must be a file path or None, got list"):
+        collision_checker(["/tmp"])
     with pytest.raises(ModelError, match="not found"):
         SelfCollisionChecker(tmp_path / "missing.urdf")
     root = ET.parse(DEFAULT_URDF).getroot()
