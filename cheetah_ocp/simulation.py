@@ -34,7 +34,15 @@ def full_trajectory(model: PlanarModel, xs: np.ndarray, t: np.ndarray) -> tuple[
 
     Returns:
         q (K, 7) and v (K, 7): ``[x, z, pitch, joints]`` [m, rad] and their rates.
+
+    Raises:
+        ProblemError: ``xs`` or ``t`` is not an array of finite real numbers of those shapes,
+            or a time is negative.
     """
+    xs = checked_array("xs", xs, (None, 10), ProblemError)
+    t = checked_array("t", t, (len(xs),), ProblemError)
+    if np.any(t < 0):
+        raise ProblemError(f"t must be times from 0 s, got {t.min():g} s")
     m, data = model.model, model.model.createData()
     g = np.array([m.gravity.linear[0], m.gravity.linear[2]])
     qs, vs = np.empty((len(xs), m.nq)), np.empty((len(xs), m.nv))
@@ -100,7 +108,12 @@ def rollout(model: PlanarModel, q0: np.ndarray, v0: np.ndarray, us: np.ndarray,
 
 
 def total_angular_momentum(model: PlanarModel, qs: np.ndarray, vs: np.ndarray) -> np.ndarray:
-    """Angular momentum about the COM (y component) [kg m^2/s] of the whole robot, (K,): Pinocchio's centroidal."""
+    """Angular momentum about the COM (y component) [kg m^2/s] of the whole robot, (K,): Pinocchio's centroidal.
+
+    ``qs`` (K, nq) and ``vs`` (K, nv) as ``full_trajectory`` returns them; a ProblemError when
+    they are not arrays of finite real numbers of those shapes.
+    """
+    qs, vs = _checked_motion(model, qs, vs)
     m, data = model.model, model.model.createData()
     return np.array([pin.computeCentroidalMomentum(m, data, q, v).angular[1] for q, v in zip(qs, vs, strict=True)])
 
@@ -116,6 +129,7 @@ def angular_momentum(model: PlanarModel, qs: np.ndarray, vs: np.ndarray) -> dict
         ``{"trunk", "legs", "total"}``, each of shape (K,); ``total`` is
         ``total_angular_momentum`` and equals trunk + legs.
     """
+    qs, vs = _checked_motion(model, qs, vs)
     m, data = model.model, model.model.createData()
     trunk, total = np.empty(len(qs)), total_angular_momentum(model, qs, vs)
     for k, (q, v) in enumerate(zip(qs, vs, strict=True)):
@@ -124,3 +138,9 @@ def angular_momentum(model: PlanarModel, qs: np.ndarray, vs: np.ndarray) -> dict
         h = data.oMi[1].act(m.inertias[1] * data.v[1])
         trunk[k] = (h.angular - np.cross(com, h.linear))[1]
     return {"trunk": trunk, "legs": total - trunk, "total": total}
+
+
+def _checked_motion(model: PlanarModel, qs: object, vs: object) -> tuple[np.ndarray, np.ndarray]:
+    """Configurations (K, nq) and velocities (K, nv) of the model, checked (``checks.checked_array``)."""
+    qs = checked_array("qs", qs, (None, model.model.nq), ProblemError)
+    return qs, checked_array("vs", vs, (len(qs), model.model.nv), ProblemError)

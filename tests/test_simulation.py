@@ -5,7 +5,7 @@ import pinocchio as pin
 import pytest
 
 from cheetah_ocp.exceptions import ProblemError
-from cheetah_ocp.simulation import rollout
+from cheetah_ocp.simulation import angular_momentum, full_trajectory, rollout, total_angular_momentum
 
 DT = 1e-3
 
@@ -49,6 +49,22 @@ def test_malformed_inputs_are_refused_in_one_line(planar_model, start, change, m
     with pytest.raises(ProblemError, match=message) as refused:
         rollout(planar_model, **args)
     assert "\n" not in str(refused.value)
+
+
+def test_malformed_trajectories_are_refused_in_one_line(planar_model):
+    """The lifting to full coordinates and the momenta take arrays of the shapes they document only."""
+    xs, t = np.zeros((5, 10)), np.linspace(0.0, 0.004, 5)
+    qs, vs = full_trajectory(planar_model, xs, t)
+    for call, message in (
+        (lambda: full_trajectory(planar_model, np.zeros((5, 11)), t), r"xs must have shape \(N, 10\), got \(5, 11\)"),
+        (lambda: full_trajectory(planar_model, xs, t[:4]), r"t must have shape \(5,\), got \(4,\)"),
+        (lambda: full_trajectory(planar_model, np.full((5, 10), np.nan), t), "xs must be finite"),
+        (lambda: full_trajectory(planar_model, xs, -t), "t must be times from 0 s"),
+        (lambda: total_angular_momentum(planar_model, qs[:, :6], vs), r"qs must have shape \(N, 7\), got \(5, 6\)"),
+        (lambda: angular_momentum(planar_model, qs, vs[:3]), r"vs must have shape \(5, 7\), got \(3, 7\)"),
+    ):
+        with pytest.raises(ProblemError, match=message):
+            call()
 
 
 def test_a_pinocchio_model_is_refused(planar_model, start):
