@@ -84,12 +84,13 @@ def _shape_text(shape: tuple[int | None, ...]) -> str:
 
 
 def checked_array(name: str, value: object, shape: tuple[int | None, ...],
-                  error: type[CheetahOcpError] = SolverError) -> np.ndarray:
+                  error: type[CheetahOcpError] = SolverError, finite: bool = True) -> np.ndarray:
     """A float copy of an array of finite real numbers of ``shape`` (None: any size), or ``error`` naming the problem.
 
     Refused: what numpy cannot make an array of (nested sequences of unequal lengths), other
     dtypes than integer and float (strings, which numpy would parse, complex numbers, whose
-    imaginary part it would drop, bools, objects), another shape, NaN or inf.
+    imaginary part it would drop, bools, objects), another shape, and unless not ``finite``
+    NaN or inf.
     """
     try:
         array = np.asarray(value)
@@ -101,7 +102,7 @@ def checked_array(name: str, value: object, shape: tuple[int | None, ...],
     if array.ndim != len(shape) or any(want not in (None, got) for want, got in zip(shape, array.shape, strict=True)):
         raise error(f"{name} must have shape {_shape_text(shape)}, got {array.shape}")
     array = np.array(array, dtype=float)
-    if not np.all(np.isfinite(array)):
+    if finite and not np.all(np.isfinite(array)):
         raise error(f"{name} must be finite, got {np.count_nonzero(~np.isfinite(array))} non-finite values")
     return array
 

@@ -36,10 +36,10 @@ def full_trajectory(model: PlanarModel, xs: np.ndarray, t: np.ndarray) -> tuple[
         q (K, 7) and v (K, 7): ``[x, z, pitch, joints]`` [m, rad] and their rates.
 
     Raises:
-        ProblemError: ``xs`` or ``t`` is not an array of finite real numbers of those shapes,
-            or a time is negative.
+        ProblemError: ``xs`` is not an array of real numbers of that shape (NaN lifts to NaN:
+            a diverged solve's), ``t`` not one of finite times from 0.
     """
-    xs = checked_array("xs", xs, (None, 10), ProblemError)
+    xs = checked_array("xs", xs, (None, 10), ProblemError, finite=False)
     t = checked_array("t", t, (len(xs),), ProblemError)
     if np.any(t < 0):
         raise ProblemError(f"t must be times from 0 s, got {t.min():g} s")
@@ -111,7 +111,7 @@ def total_angular_momentum(model: PlanarModel, qs: np.ndarray, vs: np.ndarray) -
     """Angular momentum about the COM (y component) [kg m^2/s] of the whole robot, (K,): Pinocchio's centroidal.
 
     ``qs`` (K, nq) and ``vs`` (K, nv) as ``full_trajectory`` returns them; a ProblemError when
-    they are not arrays of finite real numbers of those shapes.
+    they are not arrays of real numbers of those shapes.
     """
     qs, vs = _checked_motion(model, qs, vs)
     m, data = model.model, model.model.createData()
@@ -142,5 +142,5 @@ def angular_momentum(model: PlanarModel, qs: np.ndarray, vs: np.ndarray) -> dict
 
 def _checked_motion(model: PlanarModel, qs: object, vs: object) -> tuple[np.ndarray, np.ndarray]:
     """Configurations (K, nq) and velocities (K, nv) of the model, checked (``checks.checked_array``)."""
-    qs = checked_array("qs", qs, (None, model.model.nq), ProblemError)
-    return qs, checked_array("vs", vs, (len(qs), model.model.nv), ProblemError)
+    qs = checked_array("qs", qs, (None, model.model.nq), ProblemError, finite=False)
+    return qs, checked_array("vs", vs, (len(qs), model.model.nv), ProblemError, finite=False)

@@ -58,7 +58,7 @@ def test_malformed_trajectories_are_refused_in_one_line(planar_model):
     for call, message in (
         (lambda: full_trajectory(planar_model, np.zeros((5, 11)), t), r"xs must have shape \(N, 10\), got \(5, 11\)"),
         (lambda: full_trajectory(planar_model, xs, t[:4]), r"t must have shape \(5,\), got \(4,\)"),
-        (lambda: full_trajectory(planar_model, np.full((5, 10), np.nan), t), "xs must be finite"),
+        (lambda: full_trajectory(planar_model, [["0"] * 10] * 5, t), "xs must be real numbers, got dtype <U1"),
         (lambda: full_trajectory(planar_model, xs, -t), "t must be times from 0 s"),
         (lambda: total_angular_momentum(planar_model, qs[:, :6], vs), r"qs must have shape \(N, 7\), got \(5, 6\)"),
         (lambda: angular_momentum(planar_model, qs, vs[:3]), r"vs must have shape \(5, 7\), got \(3, 7\)"),
