@@ -21,7 +21,7 @@ import dataclasses
 
 import numpy as np
 
-from cheetah_ocp.checks import check_count, check_flags, is_real
+from cheetah_ocp.checks import check_count, check_flags, check_type, is_real
 from cheetah_ocp.collision import collision_checker
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.guesses import BoxStart, Guess, repaired
@@ -119,11 +119,21 @@ def symmetric_starts(problem: Problem, default: Solution, opposite: Solution,
         optimum). They are starts, not solutions.
     """
     check_symmetric_box(problem)
+    _check_of_drop("default", default, problem, Solution)
+    _check_of_drop("opposite", opposite, opposite_drop(problem), Solution)
     own, mirror = (default.xs, default.us), reflected(opposite.xs, opposite.us)
     combined = {"reflected": mirror,
                 "front + reflected hind": _front_and_hind(own, mirror, default.xs),
                 "reflected front + hind": _front_and_hind(mirror, own, default.xs)}
     return [(name, *_feasible_start(problem, guess, default.xs, compiled)) for name, guess in combined.items()]
+
+
+def _check_of_drop(name: str, run: object, drop: Problem, kind: type) -> None:
+    """Refuse a ``run`` (Solution or BoxStart) not of ``kind`` or not of ``drop`` (its horizon, its first state)."""
+    check_type(name, run, kind)
+    if run.xs.shape != (drop.N + 1, drop.nx) or not np.allclose(run.xs[0], drop.x0, rtol=0.0, atol=1e-6):
+        raise SolverError(f"{name} is not of the drop it must be of (pitch {np.rad2deg(drop.x0[0]):.6g} deg, "
+                          f"{drop.N} intervals): its first state or its horizon differs")
 
 
 def _front_and_hind(front: Guess, hind: Guess, pitch_from: np.ndarray) -> Guess:
@@ -181,6 +191,8 @@ def mirrored_hind_start(problem: Problem, box: BoxStart, opposite_box: BoxStart,
         self-collision margins and took the box optimum's state instead.
     """
     check_mirrored_hind(problem)
+    _check_of_drop("box", box, problem, BoxStart)
+    _check_of_drop("opposite_box", opposite_box, opposite_drop(problem), BoxStart)
     guess = _front_and_hind((box.xs, box.us), reflected(opposite_box.xs, opposite_box.us), box.xs)
     return _feasible_start(problem, guess, box.xs, compiled)
 

@@ -314,6 +314,17 @@ def test_the_mirrored_hind_start_takes_the_opposite_drops_front_pair_reflected(d
     assert box.xs[:, 5].max() < 0 < xs[1:, 5].min()
 
 
+def test_symmetric_and_mirrored_hind_starts_refuse_optima_of_other_drops(drop):
+    """Their inputs must be the drop's and the opposite drop's: swapped, or of another type, they are refused."""
+    box, opposite_box = _box_start(drop), _box_start(opposite_drop(drop))
+    with pytest.raises(SolverError, match="opposite_box is not of the drop it must be of"):
+        mirrored_hind_start(drop, box, box, compiled=False)
+    with pytest.raises(SolverError, match="box is not of the drop it must be of"):
+        mirrored_hind_start(drop, opposite_box, opposite_box, compiled=False)
+    with pytest.raises(SolverError, match="default must be a Solution, got BoxStart"):
+        symmetric_starts(drop, box, opposite_box, compiled=False)
+
+
 def test_infeasible_nodes_of_the_mirrored_hind_start_are_the_box_optimum(drop):
     box, opposite_box = _box_start(drop), _box_start(opposite_drop(drop))
     xs = opposite_box.xs.copy()
