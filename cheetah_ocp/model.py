@@ -175,11 +175,15 @@ def load_robot_model(
 
     Raises:
         ModelError: the file is missing or cannot be read, is not XML, is a URDF that Pinocchio (urdfdom)
-            rejects or that lacks the spec's boot links, or the variant is unknown.
-            The message names the file and urdfdom's reason, in one line.
+            rejects or that lacks the spec's boot links, the variant is unknown, or an
+            argument is of another type. The message names the file and urdfdom's reason, in one line.
     """
-    if variant not in VARIANTS:
-        raise ModelError(f"unknown model variant '{variant}' (expected one of: {', '.join(VARIANTS)})")
+    if not isinstance(variant, str) or variant not in VARIANTS:
+        raise ModelError(f"unknown model variant {variant!r} (expected one of: {', '.join(VARIANTS)})")
+    if urdf is not None and not isinstance(urdf, str | os.PathLike):
+        raise ModelError(f"urdf must be a file path or None, got {type(urdf).__name__}")
+    if not isinstance(spec, SagittalSpec):
+        raise ModelError(f"spec must be a SagittalSpec, got {type(spec).__name__}")
     path = Path(urdf) if urdf is not None else DEFAULT_URDF
     root = _read_urdf(path)
     model = _build_model(root, path)  # the file as written must be valid, whatever the variant
@@ -487,9 +491,11 @@ def load_planar_model(
     Raises:
         ModelError: missing, unreadable or malformed URDF, unknown variant, impossible reduction.
     """
+    if armature is not None and not isinstance(armature, bool):
+        raise ModelError(f"armature must be True, False or None, got {armature!r}")
     full = load_robot_model(urdf, variant, spec)
     path = Path(urdf) if urdf is not None else DEFAULT_URDF
-    use_armature = (variant == "hardware") if armature is None else bool(armature)
+    use_armature = (variant == "hardware") if armature is None else armature
     try:
         planar = reduce_to_sagittal(full, spec, armature=use_armature)
     except ModelError as exc:

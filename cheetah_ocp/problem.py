@@ -113,8 +113,8 @@ class Weights:
         ``uniform_rates`` (every joint-rate weight 0.1) lands the ±90 deg drops within
         a few degrees; ``printed`` (joint-rate weights 0.1, 10, 0.1, 10) leaves more.
         """
-        if reading not in WEIGHT_READINGS:
-            raise ProblemError(f"unknown weight reading '{reading}' (expected one of: "
+        if not isinstance(reading, str) or reading not in WEIGHT_READINGS:
+            raise ProblemError(f"unknown weight reading {reading!r} (expected one of: "
                                f"{', '.join(WEIGHT_READINGS)})")
         rates = WEIGHT_READINGS[reading]
         return cls(

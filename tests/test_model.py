@@ -321,6 +321,18 @@ def test_unknown_variant():
     assert str(info.value) == "unknown model variant 'cat' (expected one of: hardware, paper)"
 
 
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"variant": ["paper"]}, r"unknown model variant \['paper'\]"),
+    ({"armature": "no"}, "armature must be True, False or None, got 'no'"),
+    ({"spec": "mini cheetah"}, "spec must be a SagittalSpec, got str"),
+    ({"urdf": 5}, "urdf must be a file path or None, got int"),
+])
+def test_arguments_of_other_types_are_refused(kwargs, message):
+    """Not a string for the variant, a truthy string for a flag: refused in one line, not taken as True."""
+    with pytest.raises(ModelError, match=message):
+        load_planar_model(**kwargs)
+
+
 @pytest.mark.parametrize("variant", ["hardware", "paper"])
 @pytest.mark.parametrize(
     ("old", "new", "problem"),

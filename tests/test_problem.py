@@ -58,6 +58,8 @@ def test_invalid_weights_and_limits():
         Weights(Q=np.full(10, 1e300), R=np.ones(4), Qf=np.ones(10))
     with pytest.raises(ProblemError, match="joint_lower must be below"):
         Limits(joint_lower=np.ones(4), joint_upper=np.zeros(4), torque=np.ones(4))
+    with pytest.raises(ProblemError, match=r"unknown weight reading \['printed'\]"):
+        Weights.paper(["printed"])
     with pytest.raises(ProblemError, match="unknown weight reading 'foo'"):
         Weights.paper("foo")
 
