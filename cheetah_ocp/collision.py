@@ -28,7 +28,7 @@ import pinocchio as pin
 
 from cheetah_ocp.checks import check_count, check_nonnegative, check_positive, checked_array
 from cheetah_ocp.exceptions import ModelError
-from cheetah_ocp.model import DEFAULT_URDF, MINI_CHEETAH, SagittalSpec, load_robot_model
+from cheetah_ocp.model import MINI_CHEETAH, SagittalSpec, load_robot_model, urdf_path
 
 #: Link names as reported in a pair: ``(link, link)``, in the geometry's order.
 LinkPair = tuple[str, str]
@@ -87,7 +87,7 @@ class SelfCollisionChecker:
     """
 
     def __init__(self, urdf: str | Path | None = None, spec: SagittalSpec = MINI_CHEETAH) -> None:
-        path = Path(urdf) if urdf is not None else DEFAULT_URDF
+        path = urdf_path(urdf)
         self._model = load_robot_model(path, "hardware", spec)
         try:
             self._geom = pin.buildGeomFromUrdf(self._model, str(path), pin.GeometryType.COLLISION)
@@ -347,11 +347,9 @@ def collision_checker(urdf: str | Path | None = None) -> SelfCollisionChecker:
     Raises:
         ModelError: ``urdf`` is not a path or None, or as ``SelfCollisionChecker``.
     """
-    if urdf is not None and not isinstance(urdf, str | Path):
-        raise ModelError(f"urdf must be a file path or None, got {type(urdf).__name__}")
-    return _checker(urdf)
+    return _checker(urdf_path(urdf))  # checked before the cache, which needs a hashable key
 
 
 @functools.lru_cache(maxsize=4)
-def _checker(urdf: str | Path | None) -> SelfCollisionChecker:
+def _checker(urdf: Path) -> SelfCollisionChecker:
     return SelfCollisionChecker(urdf)

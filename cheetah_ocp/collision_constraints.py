@@ -51,7 +51,7 @@ import pinocchio as pin
 
 from cheetah_ocp.collision import SelfCollisionChecker
 from cheetah_ocp.exceptions import ModelError
-from cheetah_ocp.model import DEFAULT_URDF, MINI_CHEETAH, SagittalSpec
+from cheetah_ocp.model import MINI_CHEETAH, SagittalSpec, urdf_path
 
 #: Guard of the square roots at zero distance [m]: the bound is lowered by at most this.
 _EPS = 1e-6
@@ -183,7 +183,7 @@ class CollisionConstraints:
                  clearance: float = 0.005, sharpness: float = 2000.0, max_excess: float = 1.5e-3) -> None:
         if not clearance >= 0.0:
             raise ModelError(f"clearance must be >= 0 m, got {clearance}")
-        path = Path(urdf) if urdf is not None else DEFAULT_URDF
+        path = urdf_path(urdf)
         checker = SelfCollisionChecker(path, spec)  # loads and checks the model and its collision geometry
         model, geom = checker.model, checker.geometry
         self._model = model

@@ -528,7 +528,7 @@ def solve_ddp(
     merit = solver.merit(it.xs, it.task, mu)
     reg = options.reg_init
     curvature = options.hessian == "exact"  # this iteration uses the dynamics' curvature
-    duality = (2 * problem.state_bounds()[1].size + functions.nc) * (problem.horizon + 1.0)  # weighted count of bounds
+    duality = (2 * solver._bounded.size + functions.nc) * (problem.horizon + 1.0)  # weighted count of bounds
     kappa = options.mu_kappa if options.mu_kappa is not None else (0.1 if functions.nc else 10.0)
     status, converged, iterations = "max_iter", False, 0
     decrement, max_gap, alpha, box_residual = float("nan"), float("nan"), 0.0, float("nan")

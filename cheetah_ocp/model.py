@@ -47,6 +47,15 @@ def _default_urdf() -> Path:
 
 DEFAULT_URDF = _default_urdf()
 
+
+def urdf_path(urdf: str | os.PathLike | None) -> Path:
+    """The path of a URDF argument: the packaged Mini Cheetah's for None; a ModelError for what is not a path."""
+    if urdf is None:
+        return DEFAULT_URDF
+    if not isinstance(urdf, str | os.PathLike):
+        raise ModelError(f"urdf must be a file path or None, got {type(urdf).__name__}")
+    return Path(urdf)
+
 Variant = Literal["hardware", "paper"]
 VARIANTS: tuple[str, ...] = ("hardware", "paper")
 
@@ -180,11 +189,9 @@ def load_robot_model(
     """
     if not isinstance(variant, str) or variant not in VARIANTS:
         raise ModelError(f"unknown model variant {variant!r} (expected one of: {', '.join(VARIANTS)})")
-    if urdf is not None and not isinstance(urdf, str | os.PathLike):
-        raise ModelError(f"urdf must be a file path or None, got {type(urdf).__name__}")
+    path = urdf_path(urdf)
     if not isinstance(spec, SagittalSpec):
         raise ModelError(f"spec must be a SagittalSpec, got {type(spec).__name__}")
-    path = Path(urdf) if urdf is not None else DEFAULT_URDF
     root = _read_urdf(path)
     model = _build_model(root, path)  # the file as written must be valid, whatever the variant
     _check_boots(root, spec.boots, path)
@@ -494,7 +501,7 @@ def load_planar_model(
     if armature is not None and not isinstance(armature, bool):
         raise ModelError(f"armature must be True, False or None, got {armature!r}")
     full = load_robot_model(urdf, variant, spec)
-    path = Path(urdf) if urdf is not None else DEFAULT_URDF
+    path = urdf_path(urdf)
     use_armature = (variant == "hardware") if armature is None else armature
     try:
         planar = reduce_to_sagittal(full, spec, armature=use_armature)

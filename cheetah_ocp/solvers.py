@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from cheetah_ocp import interior_point, shooting
+from cheetah_ocp.checks import check_type
 from cheetah_ocp.ddp import DDPOptions, solve_ddp
 from cheetah_ocp.exceptions import SolverError
 from cheetah_ocp.guesses import BoxStart
@@ -46,8 +47,7 @@ def solve(problem: Problem, options: SolverOptions, guess: tuple[np.ndarray, np.
             duals or box start (or duals or a box start for DDP), options the backend refuses.
         SolverFailedError: Ipopt or FATROP raised an error and returned no solution.
     """
-    if not isinstance(problem, Problem):
-        raise SolverError(f"problem must be a Problem, got {type(problem).__name__}")
+    check_type("problem", problem, Problem)
     if isinstance(options, InteriorPointOptions):
         return solve_interior_point(problem, options, guess=guess, duals=duals, compiled=compiled,
                                     box_start=box_start)
